@@ -1,0 +1,135 @@
+"""The paper's state vector (§IV-B), built from a Frame, the same for every backend.
+
+Layout (indices are fixed, see ``ObservationLayout``):
+  0..23  six sectors x (d, phi, v, theta) in the order front, rear, front-left, rear-left, front-right, rear-right
+  24, 25 v_ego, theta_ego
+  26     d_goal                      (scenarios with a goal feature)
+  26/27, 27/28  d_tl, z_tl           (scenarios with traffic lights; after d_goal)
+
+Sectors are ego-relative: a road user is transformed into the ego's frame (x forward, y left). Users whose
+lateral offset is within ``LANE_BAND`` of the ego's centre line are front/rear; the others are left or right,
+and each side splits into front (ahead of the ego's centre) and rear. A band, not an angle, so a car in the
+adjacent lane 40 m ahead is "front-left", as a driver would say, rather than "front". The nearest user
+within ``SENSOR_RANGE`` of each sector fills it; an empty sector reads "far and still" (d = 1, v = -1,
+phi = theta = 0). Pedestrians are road users like any other.
+
+Normalisation (all in about [-1, 1]):
+  d     = 2 * min(dist, 200) / 200 - 1          phi   = bearing in ego frame / pi
+  v     = 2 * min(speed, 2 v_max) / (2 v_max) - 1 theta = (heading_i - heading_ego) wrapped / pi
+  v_ego as v; theta_ego = map-frame heading / pi; d_goal = 2 min(d_goal, d_max)/d_max - 1
+  d_tl  = as d (no light ahead: 1);  z_tl = red 1, yellow 0, green or none -1
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from gtr2l.scenarios.frame import Frame, wrap_angle
+from gtr2l.scenarios.spec import ScenarioSpec
+
+SENSOR_RANGE = 200.0
+LANE_BAND = 2.0  # metres either side of the ego's centre line that count as "its lane"
+SECTORS = ("front", "rear", "front_left", "rear_left", "front_right", "rear_right")
+FEATURES_PER_USER = 4
+EMPTY_SECTOR = (1.0, 0.0, -1.0, 0.0)
+LIGHT_PHASE = {"r": 1.0, "y": 0.0, "g": -1.0}
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """Where each feature lives in the vector, and how distances were scaled (the barrier needs both)."""
+
+    dim: int
+    distance_indices: tuple[int, ...]  # the d feature of each sector
+    speed_index: int
+    goal_index: int | None
+    light_distance_index: int | None
+    light_phase_index: int | None
+    distance_scale: float = SENSOR_RANGE  # metres per unit of (d + 1) / 2 ... see distance_to_metres
+
+    @staticmethod
+    def for_spec(spec: ScenarioSpec) -> "ObservationLayout":
+        goal = 26 if spec.has_goal_feature else None
+        light0 = 26 + int(spec.has_goal_feature) if spec.has_light_feature else None
+        return ObservationLayout(
+            dim=spec.obs_dim,
+            distance_indices=tuple(FEATURES_PER_USER * i for i in range(len(SECTORS))),
+            speed_index=24,
+            goal_index=goal,
+            light_distance_index=light0,
+            light_phase_index=None if light0 is None else light0 + 1,
+        )
+
+
+def normalised_distance(metres: float) -> float:
+    return 2.0 * min(max(metres, 0.0), SENSOR_RANGE) / SENSOR_RANGE - 1.0
+
+
+def distance_to_metres(feature: np.ndarray | float) -> np.ndarray | float:
+    """Inverse of the d normalisation (feature -1 -> 0 m, 1 -> 200 m)."""
+    return (np.asarray(feature) + 1.0) * 0.5 * SENSOR_RANGE
+
+
+def _speed_feature(speed: float, v_max: float) -> float:
+    top = 2.0 * v_max
+    return 2.0 * min(max(speed, 0.0), top) / top - 1.0
+
+
+def sector_of(dx: float, dy: float) -> int:
+    """Sector index of a point (dx forward, dy left) in the ego frame."""
+    if abs(dy) <= LANE_BAND:
+        return 0 if dx >= 0.0 else 1
+    if dy > 0.0:
+        return 2 if dx >= 0.0 else 3
+    return 4 if dx >= 0.0 else 5
+
+
+def nearest_by_sector(frame: Frame) -> list[tuple[int, float] | None]:
+    """For each sector, (actor index, distance) of the nearest road user within range, or None."""
+    ego = frame.ego
+    c, s = math.cos(ego.heading), math.sin(ego.heading)
+    best: list[tuple[int, float] | None] = [None] * len(SECTORS)
+    for i, a in enumerate(frame.actors):
+        rx, ry = a.x - ego.x, a.y - ego.y
+        dist = math.hypot(rx, ry)
+        if dist > SENSOR_RANGE:
+            continue
+        dx, dy = c * rx + s * ry, -s * rx + c * ry
+        k = sector_of(dx, dy)
+        if best[k] is None or dist < best[k][1]:
+            best[k] = (i, dist)
+    return best
+
+
+def build_observation(frame: Frame, spec: ScenarioSpec) -> np.ndarray:
+    """The state vector of the paper for this frame (float32, shape (spec.obs_dim,))."""
+    ego = frame.ego
+    c, s = math.cos(ego.heading), math.sin(ego.heading)
+    obs = np.empty(spec.obs_dim, dtype=np.float32)
+    for k, hit in enumerate(nearest_by_sector(frame)):
+        base = FEATURES_PER_USER * k
+        if hit is None:
+            obs[base : base + 4] = EMPTY_SECTOR
+            continue
+        i, dist = hit
+        a = frame.actors[i]
+        rx, ry = a.x - ego.x, a.y - ego.y
+        bearing = math.atan2(-s * rx + c * ry, c * rx + s * ry)
+        obs[base] = normalised_distance(dist)
+        obs[base + 1] = bearing / math.pi
+        obs[base + 2] = _speed_feature(a.speed, spec.v_max)
+        obs[base + 3] = wrap_angle(a.heading - ego.heading) / math.pi
+    obs[24] = _speed_feature(ego.speed, spec.v_max)
+    obs[25] = wrap_angle(ego.heading) / math.pi
+    j = 26
+    if spec.has_goal_feature:
+        gd = min(max(frame.goal_distance, 0.0), spec.d_max)
+        obs[j] = 2.0 * gd / spec.d_max - 1.0
+        j += 1
+    if spec.has_light_feature:
+        light = frame.next_light()
+        obs[j] = 1.0 if light is None else normalised_distance(light.distance)
+        obs[j + 1] = -1.0 if light is None else LIGHT_PHASE.get(light.state, -1.0)
+    return obs

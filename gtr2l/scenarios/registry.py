@@ -1,0 +1,113 @@
+"""The six scenarios by name, their gymnasium ids, and `make_env`.
+
+Backends are imported lazily, so using the highway scenario never needs SUMO and vice versa.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+from gtr2l.errors import UserError
+from gtr2l.scenarios.env import DrivingEnv
+from gtr2l.scenarios.spec import ScenarioSpec
+
+
+class ScenarioError(UserError, ValueError):
+    """Bad scenario name or option; the message names the valid choices."""
+
+
+def _sumo_backend(scenario: str):
+    def make(**kwargs):
+        from gtr2l.scenarios.sumo.backend import SumoBackend
+
+        return SumoBackend(scenario, **kwargs)
+
+    return make
+
+
+def _highway_backend(**kwargs):
+    from gtr2l.scenarios.highway.backend import HighwayBackend
+
+    return HighwayBackend(**kwargs)
+
+
+SCENARIOS: dict[str, ScenarioSpec] = {
+    s.name: s
+    for s in (
+        ScenarioSpec(
+            name="left-turn", env_id="gtr2l/LeftTurn-v0", paper_index=1,
+            description="unprotected left turn at an unsignalised 4-way junction (oncoming + lateral flows)",
+            make_backend=_sumo_backend("left-turn"), omega1=10.0, time_limit=60.0,
+        ),
+        ScenarioSpec(
+            name="crossing", env_id="gtr2l/Crossing-v0", paper_index=2,
+            description="straight through an unsignalised junction against oncoming left-turners and lateral flows",
+            make_backend=_sumo_backend("crossing"), omega1=10.0, time_limit=60.0,
+        ),
+        ScenarioSpec(
+            name="two-signals", env_id="gtr2l/TwoSignals-v0", paper_index=3,
+            description="two signalised intersections 470 m apart, traffic from all directions, to a goal",
+            make_backend=_sumo_backend("two-signals"), lane_change=True, has_goal_feature=True,
+            has_light_feature=True, goal_reward=True, d_max=800.0, time_limit=150.0,
+        ),
+        ScenarioSpec(
+            name="composite", env_id="gtr2l/Composite-v0", paper_index=4,
+            description="junction -> roundabout -> junction -> right turn at a signal -> on-ramp -> highway to goal",
+            make_backend=_sumo_backend("composite"), flows=("mixed", "1", "2"), lane_change=True,
+            has_goal_feature=True, has_light_feature=True, goal_reward=True, d_max=2000.0, v_max=25.0,
+            time_limit=300.0,
+        ),
+        ScenarioSpec(
+            name="ped-left-turn", env_id="gtr2l/PedLeftTurn-v0", paper_index=5,
+            description="unprotected urban left turn among 10-15 vehicles at 20-50 km/h and crossing pedestrians",
+            make_backend=_sumo_backend("ped-left-turn"), flows=("default",), lane_change=True,
+            has_goal_feature=True, goal_reward=True, d_max=300.0, time_limit=90.0,
+        ),
+        ScenarioSpec(
+            name="highway", env_id="gtr2l/HighwayEmergency-v0", paper_index=6,
+            description="multi-lane highway, 15-25 vehicles at 40-70 km/h, one random emergency (stop or cut-in)",
+            make_backend=_highway_backend, flows=("default",), lane_change=True, has_goal_feature=True,
+            goal_reward=True, d_max=1000.0, v_max=25.0, a_max=5.0, time_limit=80.0,
+        ),
+    )
+}
+
+BY_ENV_ID = {s.env_id: s for s in SCENARIOS.values()}
+
+
+def get_spec(name: str) -> ScenarioSpec:
+    """Look up a scenario by CLI name or gymnasium id."""
+    if name in SCENARIOS:
+        return SCENARIOS[name]
+    if name in BY_ENV_ID:
+        return BY_ENV_ID[name]
+    raise ScenarioError(f"unknown scenario {name!r}; choose one of: {', '.join(SCENARIOS)}")
+
+
+def check_flow(spec: ScenarioSpec, flow: str | int | None) -> str:
+    if flow is None:
+        return spec.flows[0]
+    flow = str(flow)
+    if flow not in spec.flows:
+        raise ScenarioError(f"unknown flow {flow!r} for scenario {spec.name!r}; choose one of: {', '.join(spec.flows)}")
+    return flow
+
+
+def make_env(name: str, flow: str | int | None = None, **options: Any) -> DrivingEnv:
+    """Build scenario `name` (CLI name or gymnasium id) with the given flow option."""
+    spec = get_spec(name)
+    return DrivingEnv(spec, flow=check_flow(spec, flow), **options)
+
+
+def _entry_point(env_id: str):
+    def make(flow=None, **options):
+        return make_env(env_id, flow=flow, **options)
+
+    return make
+
+
+def register_all() -> None:
+    for spec in SCENARIOS.values():
+        if spec.env_id not in gym.registry:
+            gym.register(id=spec.env_id, entry_point=_entry_point(spec.env_id), disable_env_checker=True)

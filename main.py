@@ -1,0 +1,56 @@
+"""GTR2L Driving Lab command line: one command, several sub-commands; no logic of its own.
+
+    python main.py                      the app: a trained GTR2L agent drives scenario 1 with live risk
+    python main.py <command> --help     help on one command
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+
+# name -> (module with add_arguments(parser) and run(args) -> int, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "app": ("app.cli", "run the app (default): agent or human driving with the live risk overlay"),
+    "evaluate": ("gtr2l.training.evaluate", "evaluate a method on a scenario and print the metrics table"),
+    "train": ("gtr2l.training.train", "train an agent (gtr2l, sac, sac-lag, smbpo, fni-rl)"),
+    "replay": ("app.replay", "replay a recorded MCAP session"),
+    "web": ("app.web", "run a live session in the browser view (viser)"),
+    "calibrate-wheel": ("drivers.calibrate", "write a calibration file for a USB steering wheel"),
+    "draw-map": ("gtr2l.scenarios.plot", "draw a scenario's road network with traffic to a PNG"),
+    "scenarios": ("gtr2l.scenarios.listing", "list the scenarios and their options"),
+}
+
+
+def _usage() -> str:
+    width = max(map(len, COMMANDS))
+    lines = [__doc__.strip(), "", "commands:"]
+    lines += [f"  {name:<{width}}  {help_}" for name, (_, help_) in COMMANDS.items()]
+    lines += ["", "With no command, `app` runs (its options, e.g. --headless --seconds N, may be given directly)."]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in ("-h", "--help"):
+        print(_usage())
+        return 0
+    name = argv.pop(0) if argv and argv[0] in COMMANDS else "app"
+    module = importlib.import_module(COMMANDS[name][0])
+    parser = argparse.ArgumentParser(prog=f"main.py {name}", description=COMMANDS[name][1])
+    module.add_arguments(parser)
+    args = parser.parse_args(argv)
+    from gtr2l.errors import UserError
+
+    try:
+        return int(module.run(args) or 0)
+    except UserError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

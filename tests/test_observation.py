@@ -1,0 +1,64 @@
+"""The shared observation builder: sector assignment, normalisation, layout per scenario."""
+import math
+
+import numpy as np
+import pytest
+
+from gtr2l.scenarios import get_spec
+from gtr2l.scenarios.frame import EgoState, Frame, LightState, RoadUser
+from gtr2l.scenarios.observation import EMPTY_SECTOR, ObservationLayout, build_observation, distance_to_metres
+
+
+def _frame(actors=(), heading=0.0, lights=(), goal=math.inf, speed=10.0):
+    return Frame(time=0.0, step=0, ego=EgoState(x=0.0, y=0.0, speed=speed, accel=0.0, heading=heading),
+                 actors=tuple(actors), lights=tuple(lights), goal_distance=goal)
+
+
+def _car(i, x, y, speed=5.0, heading=0.0):
+    return RoadUser(id=str(i), kind="vehicle", x=x, y=y, speed=speed, heading=heading, length=4.5, width=1.8)
+
+
+@pytest.mark.parametrize("name,dim", [("left-turn", 26), ("crossing", 26), ("two-signals", 29),
+                                      ("composite", 29), ("ped-left-turn", 27), ("highway", 27)])
+def test_dimensions(name, dim):
+    spec = get_spec(name)
+    assert spec.obs_dim == dim
+    assert build_observation(_frame(), spec).shape == (dim,)
+
+
+def test_empty_sectors_are_far_and_still():
+    obs = build_observation(_frame(), get_spec("left-turn"))
+    assert np.allclose(obs[:24], np.tile(EMPTY_SECTOR, 6))
+
+
+def test_sectors_are_ego_relative_and_hand_computed():
+    spec = get_spec("left-turn")
+    # ego faces north (heading pi/2): a car 20 m north is "front", one 30 m west (left) and 5 m north is front-left
+    actors = [_car(1, 0.0, 20.0, speed=spec.v_max, heading=math.pi / 2), _car(2, -30.0, 5.0, heading=math.pi)]
+    obs = build_observation(_frame(actors, heading=math.pi / 2), spec)
+    assert obs[0] == pytest.approx(2 * 20 / 200 - 1)  # d
+    assert obs[1] == pytest.approx(0.0)  # straight ahead
+    assert obs[2] == pytest.approx(0.0)  # v = v_max -> 2*v_max/(2 v_max)... = 0
+    assert obs[3] == pytest.approx(0.0)  # same heading
+    d = math.hypot(30, 5)
+    assert obs[8] == pytest.approx(2 * d / 200 - 1)
+    assert obs[9] == pytest.approx(math.atan2(30, 5) / math.pi, abs=1e-6)  # bearing to the left, ahead
+    assert obs[11] == pytest.approx(0.5)  # heading west vs ego north: +pi/2
+    assert np.allclose(obs[4:8], EMPTY_SECTOR)
+
+
+def test_nearest_wins_and_range_cut():
+    spec = get_spec("left-turn")
+    obs = build_observation(_frame([_car(1, 50, 0), _car(2, 30, 0.5), _car(3, -250, 0)]), spec)
+    assert distance_to_metres(obs[0]) == pytest.approx(math.hypot(30, 0.5), rel=1e-5)
+    assert np.allclose(obs[4:8], EMPTY_SECTOR)  # the car 250 m behind is out of range
+
+
+def test_goal_and_light_features():
+    spec = get_spec("two-signals")
+    lay = ObservationLayout.for_spec(spec)
+    obs = build_observation(_frame(goal=400.0, lights=[LightState("a", 0, 0, "r", 50.0),
+                                                       LightState("b", 0, 0, "g", -10.0)]), spec)
+    assert obs[lay.goal_index] == pytest.approx(2 * 400 / 800 - 1)
+    assert obs[lay.light_distance_index] == pytest.approx(2 * 50 / 200 - 1)
+    assert obs[lay.light_phase_index] == 1.0  # red; the passed green light is ignored
