@@ -43,11 +43,13 @@ class ObservationLayout:
 
     dim: int
     distance_indices: tuple[int, ...]  # the d feature of each sector
-    speed_index: int
+    speed_indices: tuple[int, ...]  # the v feature of each sector
+    speed_index: int  # v_ego
     goal_index: int | None
     light_distance_index: int | None
     light_phase_index: int | None
-    distance_scale: float = SENSOR_RANGE  # metres per unit of (d + 1) / 2 ... see distance_to_metres
+    v_max: float  # speed feature f <-> (f + 1) * v_max m/s
+    sensor_range: float = SENSOR_RANGE  # distance feature d <-> (d + 1) / 2 * sensor_range metres
 
     @staticmethod
     def for_spec(spec: ScenarioSpec) -> "ObservationLayout":
@@ -56,10 +58,12 @@ class ObservationLayout:
         return ObservationLayout(
             dim=spec.obs_dim,
             distance_indices=tuple(FEATURES_PER_USER * i for i in range(len(SECTORS))),
+            speed_indices=tuple(FEATURES_PER_USER * i + 2 for i in range(len(SECTORS))),
             speed_index=24,
             goal_index=goal,
             light_distance_index=light0,
             light_phase_index=None if light0 is None else light0 + 1,
+            v_max=spec.v_max,
         )
 
 
