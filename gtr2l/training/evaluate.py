@@ -1,0 +1,112 @@
+"""Run a policy for episodes on fixed seeds and report the paper's metrics (`main.py evaluate`).
+
+Evaluation seeds are fresh (offset from any training seed) and fixed per run seed, so every method, and every
+human, faces the identical episodes: run seed r plays episode seeds EVAL_SEED_BASE + 1000 r + i.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from tqdm import tqdm
+
+from gtr2l.errors import UserError
+from gtr2l.scenarios import SCENARIOS, get_spec, make_env
+from gtr2l.scenarios.env import DrivingEnv
+from gtr2l.scenarios.frame import Frame
+from gtr2l.training.metrics import EpisodeRecord, Summary, markdown_table, summarize, write_csv, write_episodes_csv
+
+EVAL_SEED_BASE = 10_000_000
+Policy = Callable[[np.ndarray, Frame], np.ndarray]  # (observation, frame) -> normalised action
+LEARNED_METHODS = ("gtr2l", "sac", "sac-lag", "smbpo", "fni-rl")
+
+
+def episode_seeds(run_seed: int, episodes: int) -> list[int]:
+    return [EVAL_SEED_BASE + 1000 * run_seed + i for i in range(episodes)]
+
+
+def run_episode(env: DrivingEnv, policy: Policy, seed: int) -> EpisodeRecord:
+    """Play one episode; speed and |acc| are averaged over simulation-time samples of each decision step."""
+    obs, info = env.reset(seed=seed)
+    frame: Frame = info["frame"]
+    speeds, accs, ret, cost, steps = [], [], 0.0, 0.0, 0
+    extra: dict = {}
+    while True:
+        obs, reward, terminated, truncated, info = env.step(policy(obs, frame))
+        frame = info["frame"]
+        speeds.append(frame.ego.speed)
+        accs.append(abs(frame.ego.accel))
+        ret += reward
+        cost += info["cost"]
+        steps += 1
+        for ev in info["events"]:
+            if ev["kind"] == "emergency":
+                extra["emergency"] = ev["detail"]
+        if terminated or truncated:
+            break
+    ep = info["episode"]
+    return EpisodeRecord(
+        seed=seed, success=bool(ep["success"]), collision=bool(ep["collision"]), violation=bool(ep["violation"]),
+        mean_speed=float(np.mean(speeds)), mean_abs_acc=float(np.mean(accs)), episode_return=float(ret),
+        episode_cost=float(cost), length=steps, sim_time=float(frame.time), extra=extra,
+    )
+
+
+def evaluate_policy(env: DrivingEnv, policy: Policy, seeds: list[int], desc: str = "") -> list[EpisodeRecord]:
+    return [run_episode(env, policy, s) for s in tqdm(seeds, desc=desc, unit="ep", leave=False)]
+
+
+def make_policy(method: str, env: DrivingEnv, checkpoint: str | None, shield: bool) -> Policy:
+    """IDM needs no checkpoint; a learned method acts from its checkpoint (deterministic, optional risk shield)."""
+    if method == "idm":
+        from gtr2l.agents.idm import IDMDriver
+
+        idm = IDMDriver(env.scenario)
+        return lambda obs, frame: idm.act(frame)
+    if checkpoint is None:
+        raise UserError(f"--method {method} needs --checkpoint FILE (a trained agent, e.g. gtr2l/pretrained/<scenario>.pt)")
+    from gtr2l.agents import load_agent
+
+    agent = load_agent(checkpoint)
+    if shield and hasattr(agent, "shielded_act"):
+        return lambda obs, frame: agent.shielded_act(obs)[0]
+    return lambda obs, frame: agent.act(obs, deterministic=True)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--method", default="idm", choices=("idm", *LEARNED_METHODS))
+    p.add_argument("--scenario", default="left-turn", help=f"one of: {', '.join(SCENARIOS)}")
+    p.add_argument("--flow", default=None, help="flow option of the scenario (S1-S3: 1 or 2; S4: mixed, 1, 2)")
+    p.add_argument("--episodes", type=int, default=50, help="episodes per run seed")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0], help="run seeds (one per checkpoint for learned methods)")
+    p.add_argument("--checkpoint", nargs="+", default=None, help="checkpoint file(s) of a learned method, one per seed")
+    p.add_argument("--no-shield", action="store_true", help="GTR2L: act without the test-time risk shield")
+    p.add_argument("--csv", type=Path, default=None, help="summary CSV (default runs/eval/<method>-<scenario>-flow<f>.csv)")
+
+
+def run(args: argparse.Namespace) -> int:
+    spec = get_spec(args.scenario)
+    if args.episodes < 1:
+        raise UserError("--episodes must be at least 1")
+    checkpoints = args.checkpoint or [None]
+    if args.checkpoint and len(args.checkpoint) != len(args.seeds):
+        args.seeds = list(range(len(args.checkpoint)))
+    env = make_env(spec.name, flow=args.flow)
+    try:
+        records: dict[int, list[EpisodeRecord]] = {}
+        for i, seed in enumerate(args.seeds):
+            ckpt = checkpoints[i] if i < len(checkpoints) else checkpoints[-1]
+            policy = make_policy(args.method, env, ckpt, shield=not args.no_shield)
+            records[seed] = evaluate_policy(env, policy, episode_seeds(seed, args.episodes), desc=f"{args.method} seed {seed}")
+    finally:
+        env.close()
+    name = f"{args.method}-{spec.name}-flow{env.flow}"
+    summary: Summary = summarize(args.method, f"{spec.name} (flow {env.flow})", records, spec.v_max)
+    print(markdown_table([summary]))
+    out = args.csv or Path("runs") / "eval" / f"{name}.csv"
+    write_csv(out, [summary])
+    write_episodes_csv(out.with_name(out.stem + "-episodes.csv"), records)
+    print(f"\nwrote {out} and {out.with_name(out.stem + '-episodes.csv')}")
+    return 0
