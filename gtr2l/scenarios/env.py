@@ -10,6 +10,7 @@ the episode on collision, goal or time limit. A red-light violation costs 1 but 
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -17,7 +18,7 @@ import numpy as np
 
 from gtr2l.scenarios.frame import COLLISION, GOAL, RED_LIGHT, Control, Event, Frame, RoadMap
 from gtr2l.scenarios.observation import ObservationLayout, build_observation
-from gtr2l.scenarios.reward import outcome
+from gtr2l.scenarios.reward import StepOutcome, outcome
 from gtr2l.scenarios.spec import Backend, ScenarioSpec
 
 
@@ -36,6 +37,39 @@ def control_to_action(control: Control, spec: ScenarioSpec) -> np.ndarray:
     if spec.lane_change:
         return np.array([acc, 0.67 * control.lane_change], dtype=np.float32)
     return np.array([acc], dtype=np.float32)
+
+
+def new_episode_flags() -> dict[str, bool]:
+    return {"collision": False, "violation": False, "goal": False, "success": False}
+
+
+@dataclass(frozen=True)
+class IntervalResult:
+    """Reward, cost, event flags and termination of one decision interval."""
+
+    outcome: StepOutcome
+    collision: bool
+    violation: bool
+    goal: bool
+    terminated: bool
+    truncated: bool
+
+
+def close_interval(frame: Frame, events, spec: ScenarioSpec, episode: dict[str, bool]) -> IntervalResult:
+    """Score a decision interval that ended in `frame` with these events; updates `episode` flags in place.
+
+    Shared by DrivingEnv and the app's step-by-step session so both score a drive the same way.
+    """
+    kinds = {e.kind for e in events}
+    collision, violation, goal = COLLISION in kinds, RED_LIGHT in kinds, GOAL in kinds
+    result = outcome(frame, spec, collision, violation, goal)
+    episode["collision"] |= collision
+    episode["violation"] |= violation
+    episode["goal"] |= goal and not collision
+    episode["success"] = episode["goal"] and not episode["collision"] and not episode["violation"]
+    terminated = collision or goal
+    truncated = not terminated and frame.time >= spec.time_limit - 1e-9
+    return IntervalResult(result, collision, violation, goal, terminated, truncated)
 
 
 class DrivingEnv(gym.Env):
@@ -62,7 +96,7 @@ class DrivingEnv(gym.Env):
             seed = int(self.np_random.integers(0, 2**31 - 1))
         self.seed_used = int(seed)
         self.frame = self.backend.reset(self.seed_used)
-        self._episode = {"collision": False, "violation": False, "goal": False, "success": False}
+        self._episode = new_episode_flags()
         return self.observe(self.frame), self._info(self.frame, (), 0.0, False, False, False)
 
     def step(self, action):
@@ -76,19 +110,10 @@ class DrivingEnv(gym.Env):
             if frame.collided or frame.reached_goal:
                 break
         self.frame = frame
-        kinds = {e.kind for e in events}
-        collision, violation, goal = COLLISION in kinds, RED_LIGHT in kinds, GOAL in kinds
-        result = outcome(frame, self.scenario, collision, violation, goal)
-        ep = self._episode
-        ep["collision"] |= collision
-        ep["violation"] |= violation
-        ep["goal"] |= goal and not collision
-        ep["success"] = ep["goal"] and not ep["collision"] and not ep["violation"]
-        terminated = collision or goal
-        truncated = not terminated and frame.time >= self.scenario.time_limit - 1e-9
-        info = self._info(frame, events, result.cost, collision, violation, goal)
-        info["task_reward"] = result.task_reward
-        return self.observe(frame), float(result.reward), bool(terminated), bool(truncated), info
+        res = close_interval(frame, events, self.scenario, self._episode)
+        info = self._info(frame, events, res.outcome.cost, res.collision, res.violation, res.goal)
+        info["task_reward"] = res.outcome.task_reward
+        return self.observe(frame), float(res.outcome.reward), bool(res.terminated), bool(res.truncated), info
 
     def close(self):
         self.backend.close()
