@@ -1,0 +1,134 @@
+"""Agent-type drivers: a trained checkpoint (with the test-time risk shield) and the rule-based IDM.
+
+Both decide once per decision interval (`spec.decision_interval`, the interval the agents were trained
+with) and hold the action over the simulation steps in between, exactly as `DrivingEnv` does, so an agent
+driving the app behaves as it did in training and evaluation.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drivers.base import DecisionHold, DriverOutput, DriverStatus
+from gtr2l.scenarios.frame import Frame
+from gtr2l.scenarios.spec import ScenarioSpec
+
+
+def _plain(value: Any) -> Any:
+    """Shield info as JSON-able values (numbers, lists, dicts) for the recorder."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if hasattr(value, "detach"):
+        value = value.detach().cpu().numpy()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    return value
+
+
+class AgentDriver:
+    """A trained agent (any method, via `gtr2l.agents.load_agent`) driving deterministically.
+
+    With `shield` (the default) an agent that has the paper's test-time risk shield (`shielded_act`, GTR2L)
+    uses it: when the chosen action's predicted risk exceeds the threshold, the lowest-risk perturbed
+    candidate replaces it. Methods without a world model act plainly.
+    """
+
+    name = "agent"
+    human = False
+
+    def __init__(self, spec: ScenarioSpec, checkpoint: str | Path | None = None, agent=None, shield: bool = True):
+        if agent is None:
+            from gtr2l.agents import load_agent
+
+            if checkpoint is None:
+                from gtr2l.errors import UserError
+
+                raise UserError("the agent driver needs a checkpoint; pass --checkpoint PATH (written by `main.py train`)")
+            agent = load_agent(checkpoint, spec)
+        self.agent = agent
+        self.checkpoint = None if checkpoint is None else Path(checkpoint)
+        self.spec = spec
+        self.shield = bool(shield) and hasattr(agent, "shielded_act")
+        self.hold = DecisionHold()
+        self.last_info: dict[str, Any] = {}
+
+    def reset(self, spec: ScenarioSpec) -> None:
+        self.spec = spec
+        self.hold.reset()
+
+    def handle_event(self, event) -> None:
+        pass
+
+    def decide(self, obs: np.ndarray) -> np.ndarray:
+        if self.shield:
+            action, info = self.agent.shielded_act(obs)
+            self.last_info = _plain(info or {})
+        else:
+            action = self.agent.act(obs, deterministic=True)
+            self.last_info = {}
+        return np.clip(np.asarray(action, dtype=np.float32).reshape(-1), -1.0, 1.0)
+
+    def act(self, frame: Frame, obs: np.ndarray) -> DriverOutput:
+        decided = self.hold.due(frame.time)
+        if decided:
+            self.hold.hold(self.decide(obs), frame.time, self.spec.decision_interval)
+        raw = {"decided": decided, "shield": self.shield}
+        if decided and self.last_info:
+            raw["shield_info"] = self.last_info
+        return DriverOutput(self.hold.action.copy(), raw)
+
+    def status(self) -> DriverStatus:
+        return DriverStatus(True, "")
+
+    def close(self) -> None:
+        pass
+
+
+class IDMDriverAdapter:
+    """The rule-based IDM baseline (`gtr2l.agents.idm.IDMDriver`) as an app driver."""
+
+    name = "idm"
+    human = False
+
+    def __init__(self, spec: ScenarioSpec, **params) -> None:
+        import dataclasses
+
+        from gtr2l.agents.idm import IDMDriver, IDMParams
+        from gtr2l.errors import UserError
+
+        valid = [f.name for f in dataclasses.fields(IDMParams)]
+        unknown = sorted(set(params) - set(valid))
+        if unknown:
+            raise UserError(f"the idm driver has no option(s) {', '.join(unknown)}; valid: {', '.join(valid)}")
+        self.spec = spec
+        self.params = IDMParams(**params)
+        self.policy = IDMDriver(spec, self.params)
+        self.hold = DecisionHold()
+
+    def reset(self, spec: ScenarioSpec) -> None:
+        from gtr2l.agents.idm import IDMDriver
+
+        self.spec = spec
+        self.policy = IDMDriver(spec, self.params)
+        self.hold.reset()
+
+    def handle_event(self, event) -> None:
+        pass
+
+    def act(self, frame: Frame, obs: np.ndarray) -> DriverOutput:
+        decided = self.hold.due(frame.time)
+        if decided:
+            self.hold.hold(self.policy.act(frame, obs), frame.time, self.spec.decision_interval)
+        return DriverOutput(self.hold.action.copy(), {"decided": decided})
+
+    def status(self) -> DriverStatus:
+        return DriverStatus(True, "")
+
+    def close(self) -> None:
+        pass
