@@ -1,0 +1,221 @@
+"""Batched ensemble vs a plain Python loop over N separate member networks, side by side in one run.
+
+Both arms are the same `WorldModel` code (same losses, Adam, normalisers, K-level wiring, risk, imagination,
+barrier); the loop arm only replaces each level's batched [N, in, out] ensemble by N separate member MLPs
+(nn.Linear layers) called one after another in a Python loop. Same sizes, same data, same mini-batch indices,
+same start states and policy. Timings alternate between the arms over several rounds and report the median.
+
+Both arms run with torch.set_num_threads(1), so neither gains from intra-op threads on this shared 2-core
+machine and the ratio measures the batching alone.
+
+    .venv/bin/python benchmarks/world_model.py            # N=5, K=2, batch 128, obs 29, act 2
+    .venv/bin/python benchmarks/world_model.py --hidden 200 200 --rounds 5
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from gtr2l.models import Barrier, StateSemantics, WorldModel, WorldModelConfig  # noqa: E402
+from gtr2l.models.ensemble import cost_nll, gaussian_nll  # noqa: E402
+
+TARGETS = {"training": 3.0, "rollout": 4.0}
+
+
+class MemberNet(nn.Module):
+    """One ensemble member as a standalone network: nn.Linear layers, SiLU, its own soft log-variance bounds."""
+
+    def __init__(self, in_dim: int, out_dim: int, hidden: tuple[int, ...]):
+        super().__init__()
+        widths = [in_dim, *hidden]
+        self.hidden = nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths[:-1], widths[1:]))
+        self.head = nn.Linear(widths[-1], 2 * out_dim + 1)
+        self.out_dim = out_dim
+        self.max_logvar = nn.Parameter(torch.full((1, out_dim), 0.5))
+        self.min_logvar = nn.Parameter(torch.full((1, out_dim), -10.0))
+
+    def forward(self, x: torch.Tensor):
+        h = x
+        for layer in self.hidden:
+            h = F.silu(layer(h))
+        out = self.head(h)
+        d = self.out_dim
+        logvar = self.max_logvar - F.softplus(self.max_logvar - out[:, d : 2 * d])
+        logvar = self.min_logvar + F.softplus(logvar - self.min_logvar)
+        return out[:, :d], logvar, out[:, 2 * d]
+
+    def bound_penalty(self) -> torch.Tensor:
+        return (self.max_logvar - self.min_logvar).sum()
+
+
+class LoopLevel(nn.Module):
+    """One reasoning level as N separate member networks, evaluated in a Python loop over members."""
+
+    def __init__(self, n_members: int, in_dim: int, out_dim: int, hidden: tuple[int, ...]):
+        super().__init__()
+        self.members = nn.ModuleList(MemberNet(in_dim, out_dim, hidden) for _ in range(n_members))
+
+    def forward(self, x: torch.Tensor):
+        outs = [member(x[n] if x.dim() == 3 else x) for n, member in enumerate(self.members)]
+        return tuple(torch.stack(parts) for parts in zip(*outs))
+
+    def bound_penalty(self) -> torch.Tensor:
+        return sum(m.bound_penalty() for m in self.members) / len(self.members)
+
+
+class LoopWorldModel(WorldModel):
+    """The same world model with each level's members as separate networks in a Python loop.
+
+    separate=True trains them as N independent networks are trained: per member its own loss, backward and
+    Adam step. separate=False sums all members' losses for one backward and one Adam over all parameters.
+    """
+
+    def __init__(self, obs_dim, act_dim, semantics, config, separate: bool):
+        super().__init__(obs_dim, act_dim, semantics, config)
+        base_in = obs_dim + act_dim
+        self.levels = nn.ModuleList(
+            LoopLevel(config.ensemble_size, base_in + (obs_dim + 1 if k else 0), obs_dim, config.hidden)
+            for k in range(config.n_levels)
+        )
+        self.separate = separate
+        adam = dict(lr=config.lr, weight_decay=config.weight_decay)
+        self.optimizer = torch.optim.Adam(self.levels.parameters(), **adam)
+        self.member_optimizers = [[torch.optim.Adam(m.parameters(), **adam) for m in level.members]
+                                  for level in self.levels]
+
+    def update_step(self, x, y, c):
+        if not self.separate:
+            return super().update_step(x, y, c)
+        cfg, total, prev = self.config, torch.zeros(()), None
+        for level, optims in zip(self.levels, self.member_optimizers):
+            outputs = []
+            for n, (member, opt) in enumerate(zip(level.members, optims)):
+                inp = x[n] if prev is None else torch.cat([x[n], prev[n]], dim=-1)
+                mean, logvar, logit = member(inp)
+                loss = (gaussian_nll(mean[None], logvar[None], y[n][None]).sum()
+                        + cfg.cost_weight * cost_nll(logit[None], c[n][None]).sum()
+                        + cfg.logvar_bound_weight * member.bound_penalty())
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                total += loss.detach()
+                outputs.append(torch.cat([mean, (2.0 * torch.sigmoid(logit) - 1.0).unsqueeze(-1)], -1).detach())
+            prev = outputs
+        return total
+
+
+def synthetic_data(n: int, obs_dim: int, act_dim: int, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    obs = torch.rand(n, obs_dim, generator=g) * 2 - 1
+    act = torch.rand(n, act_dim, generator=g) * 2 - 1
+    mix = torch.randn(obs_dim + act_dim, obs_dim, generator=g) * 0.3
+    nxt = obs + 0.05 * torch.tanh(torch.cat([obs, act], 1) @ mix) + 0.01 * torch.randn(n, obs_dim, generator=g)
+    cost = (torch.rand(n, generator=g) < 0.05).float()
+    return obs, act, nxt, cost
+
+
+def time_training(model: WorldModel, x, y, c, idx_batches) -> float:
+    """Training steps per second over the given pre-drawn per-member index batches."""
+    t0 = time.perf_counter()
+    for idx in idx_batches:
+        model.update_step(x[idx], y[idx], c[idx])
+    return len(idx_batches) / (time.perf_counter() - t0)
+
+
+def time_rollout(model: WorldModel, starts, policy: nn.Module, barrier, repeats: int) -> float:
+    """Imagined transitions per second (every padded row is computed by both arms alike)."""
+    t0 = time.perf_counter()
+    transitions = 0
+    for _ in range(repeats):
+        img = model.imagine(starts, policy, barrier)
+        transitions += img.valid.numel()
+    return transitions / (time.perf_counter() - t0)
+
+
+def measure(members: int, levels: int, batch: int, hidden: tuple[int, ...], obs_dim: int, act_dim: int,
+            train_steps: int, rollouts: int, rounds: int) -> dict[str, dict[str, float]]:
+    """Median rates per arm: training steps/s and imagination transitions/s, arms interleaved per round."""
+    torch.manual_seed(0)
+    cfg = WorldModelConfig(ensemble_size=members, levels=levels, hidden=hidden, batch_size=batch,
+                           adaptive_horizon=False, stop_on_cost=None)
+    sem = StateSemantics(distance_indices=tuple(range(0, 24, 4)), speed_indices=tuple(range(2, 24, 4)),
+                         ego_speed_index=24, v_max=13.89, sensor_range=200.0)
+    obs, act, nxt, cost = synthetic_data(4096, obs_dim, act_dim)
+    arms = {"batched": WorldModel(obs_dim, act_dim, sem, cfg),
+            "loop": LoopWorldModel(obs_dim, act_dim, sem, cfg, separate=True),
+            "loop_shared": LoopWorldModel(obs_dim, act_dim, sem, cfg, separate=False)}
+    for model in arms.values():  # fits the normalisers (same data, same statistics)
+        model.fit(obs, act, nxt, cost, max_updates=1)
+    ref = arms["batched"]
+    x = ref.input_norm(torch.cat([obs, act], 1))
+    y, c = ref.target_norm(nxt - obs), cost
+    policy_net = nn.Sequential(nn.Linear(obs_dim, 64), nn.SiLU(), nn.Linear(64, act_dim), nn.Tanh())
+    barrier = Barrier(obs_dim, sem, cfg)
+    starts = obs[:batch]
+    rates: dict[str, dict[str, list[float]]] = {arm: {"training": [], "rollout": []} for arm in arms}
+    for rnd in range(rounds + 1):  # round 0 warms up and is discarded
+        idx_batches = [torch.randint(len(obs), (members, batch)) for _ in range(train_steps)]
+        for arm, model in arms.items():
+            train_rate = time_training(model, x, y, c, idx_batches)
+            roll_rate = time_rollout(model, starts, policy_net, barrier, rollouts) if arm != "loop_shared" else 0.0
+            if rnd:
+                rates[arm]["training"].append(train_rate)
+                rates[arm]["rollout"].append(roll_rate)
+    return {arm: {k: statistics.median(v) for k, v in r.items()} for arm, r in rates.items()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--members", type=int, default=5)
+    p.add_argument("--levels", type=int, default=2)
+    p.add_argument("--batch", type=int, default=128)
+    p.add_argument("--hidden", type=int, nargs="+", default=list(WorldModelConfig().hidden))
+    p.add_argument("--obs-dim", type=int, default=29)
+    p.add_argument("--act-dim", type=int, default=2)
+    p.add_argument("--train-steps", type=int, default=30, help="training steps per arm per round")
+    p.add_argument("--rollouts", type=int, default=8, help="imagination calls per arm per round")
+    p.add_argument("--rounds", type=int, default=5)
+    p.add_argument("--sweep", action="store_true", help="also measure batch 16 and hidden 64 / 200")
+    args = p.parse_args(argv)
+
+    torch.set_num_threads(1)  # both arms alike: the ratio measures batching, not threads
+    common = dict(members=args.members, levels=args.levels, obs_dim=args.obs_dim, act_dim=args.act_dim,
+                  train_steps=args.train_steps, rollouts=args.rollouts, rounds=args.rounds)
+    hidden = tuple(args.hidden)
+    r = measure(batch=args.batch, hidden=hidden, **common)
+    print(f"World model: batched ensemble vs Python loop over N separate member networks\n"
+          f"N={args.members}, K={args.levels} levels, batch {args.batch}, hidden {hidden}, obs {args.obs_dim}, "
+          f"act {args.act_dim}, rollout {int(WorldModelConfig().m_base)} steps with policy + barrier; "
+          f"torch {torch.__version__}, torch.set_num_threads(1) in every arm; median of {args.rounds} rounds\n")
+    print("| measure | batched | loop | ratio | target |")
+    print("|---|---:|---:|---:|---:|")
+    rows = (("training", "loop", "training steps/s, loop = N networks each with own backward + Adam"),
+            ("training", "loop_shared", "training steps/s, loop = N networks, one summed loss + one Adam"),
+            ("rollout", "loop", "imagination transitions/s"))
+    for key, arm, label in rows:
+        b, loop = r["batched"][key], r[arm][key]
+        print(f"| {label} | {b:,.1f} | {loop:,.1f} | {b / loop:.2f}x | >= {TARGETS[key]:.0f}x |")
+    if args.sweep:
+        print("\nRatios batched / loop (own backward + Adam; rollout) by batch and hidden size:\n")
+        print("| batch | hidden | training ratio | rollout ratio | batched train steps/s | batched rollout tr/s |")
+        print("|---:|---|---:|---:|---:|---:|")
+        for batch in (16, args.batch):
+            for h in ((64, 64), hidden, (200, 200)):
+                q = r if (batch, h) == (args.batch, hidden) else measure(batch=batch, hidden=h, **common)
+                print(f"| {batch} | {h} | {q['batched']['training'] / q['loop']['training']:.2f}x | "
+                      f"{q['batched']['rollout'] / q['loop']['rollout']:.2f}x | {q['batched']['training']:,.0f} | "
+                      f"{q['batched']['rollout']:,.0f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,102 @@
+"""Every constant of the GTR2L world model (paper §III-B/C, DESIGN.md §5) in one documented dataclass."""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+
+@dataclass
+class WorldModelConfig:
+    """Sizes, learning rates and the paper's constants. Defaults are ours where the paper gives none."""
+
+    # --- ensemble (Eq. 1-3) -------------------------------------------------------------------------------
+    ensemble_size: int = 5
+    """N, Gaussian members per reasoning level."""
+    levels: int = 2
+    """Number of reasoning levels (level 0 .. levels-1); the paper's K = 2 means levels 0 and 1 here."""
+    hidden: tuple[int, ...] = (128, 128)
+    """Hidden layer widths of every member (SiLU activations); sized for ~30-feature states on a CPU."""
+    lr: float = 1e-3
+    """World-model learning rate l_w (paper Table I)."""
+    weight_decay: float = 2.5e-5
+    """L2 penalty on member weights (Adam weight_decay)."""
+    batch_size: int = 128
+    """Transitions per member per gradient step (paper Table I)."""
+    cost_weight: float = 1.0
+    """Weight of the cost head's Bernoulli NLL (BCE) beside the Gaussian NLL of the state change."""
+    logvar_bound_weight: float = 0.01
+    """Weight of the PETS penalty (max_logvar - min_logvar) that keeps the learned soft bounds tight."""
+    holdout_fraction: float = 0.2
+    """Share of the data held out for early stopping."""
+    holdout_max: int = 5000
+    """At most this many held-out transitions."""
+    max_epochs: int = 50
+    """Most passes over the (bootstrapped) training split per `fit` call."""
+    patience: int = 5
+    """Stop after this many epochs without a 1% relative improvement of the held-out NLL."""
+
+    # --- risk (Eq. 7-10, 12-13) ---------------------------------------------------------------------------
+    beta: float = 0.9
+    """β in f = β·ĉ + (1-β)·σ̂ (paper Table I)."""
+    u1: float = 1.0
+    """Maximum uncertainty amplification κ (Eq. 10)."""
+    kappa_speed_ref: float = 10.0
+    """Speed difference (m/s) per unit of κ/u1: κ = min(u1·max|Δv|/kappa_speed_ref, u1). 1.0 is the paper's
+    literal formula with speeds in m/s (κ saturates at 1 m/s); 10 m/s makes κ grow over typical traffic."""
+    sigma_ref: float = 1.0
+    """σ̂ = tanh(κ·σ_tot / sigma_ref), σ_tot in standardised state-change units (1 = the data's own spread)."""
+    obstacle_range: float = 0.99
+    """A sector counts as occupied (an obstacle, a 'nearby' user) when its distance is below this fraction of
+    the sensor range; an empty sector reads exactly the full range."""
+
+    # --- adaptive horizon (Eq. 11) ------------------------------------------------------------------------
+    adaptive_horizon: bool = True
+    """False: every rollout runs m_base steps (ablation w/o AH)."""
+    u2: float = 4.0
+    """Horizon sensitivity to σ̂: m* = ⌊clip(-u2·σ̂ + m_base, m_min, m_max)⌋; σ̂ = 1 gives m_min here."""
+    m_base: float = 5.0
+    """Nominal horizon (steps)."""
+    m_min: int = 1
+    """Shortest horizon."""
+    m_max: int = 5
+    """Longest horizon (pads the imagination tensors)."""
+    imagine_sample: bool = True
+    """Imagined next states are drawn from the ensemble mixture (Eq. 13); False uses its mean."""
+    stop_on_cost: float | None = 0.5
+    """An imagined trajectory ends after a step whose predicted cost exceeds this (unsafe = absorbing)."""
+
+    # --- K-level reasoning (Eq. 4-6) ----------------------------------------------------------------------
+    game_reasoning: bool = True
+    """False: level 0 alone (ablation w/o GR)."""
+
+    # --- reachability / barrier (Eq. 14-16) ---------------------------------------------------------------
+    reachability: bool = True
+    """False: distances are never adjusted (ablation w/o RC)."""
+    u3: float = 10.0
+    """Metres of margin per unit of b·σ̂·|N(0,1)| (Eq. 15)."""
+    barrier_hidden: tuple[int, ...] = (64, 64)
+    """Hidden widths of the barrier policy B_ψ."""
+    barrier_lr: float = 1e-3
+    """Barrier learning rate l_b (paper Table I)."""
+    barrier_reach_weight: float = 1.0
+    """w in the barrier loss f·(1-b)² + w·(1-f)·b² (see barrier.py); its optimum is b* = f / (f + w(1-f))."""
+
+    @property
+    def n_levels(self) -> int:
+        """Levels actually built: 1 without game reasoning."""
+        return max(1, self.levels) if self.game_reasoning else 1
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "WorldModelConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown WorldModelConfig fields {unknown}")
+        values = dict(data)
+        for name in ("hidden", "barrier_hidden"):
+            if name in values:
+                values[name] = tuple(int(v) for v in values[name])
+        return cls(**values)

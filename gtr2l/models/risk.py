@@ -1,0 +1,85 @@
+"""Uncertainty, potential risk and adaptive horizon (paper Eq. 7-13) as plain tensor functions.
+
+Shapes: member outputs are [N, B, D] (N members, B states, D state dims); results are per state, [B].
+Variances are in standardised state-change units (each dim divided by the data's Δs std) and averaged over
+the D dims, so every feature counts alike whatever its physical scale.
+
+Eq. 13 and Eq. 8-10 agree under one reading, which we use: the prediction is the uniform mixture
+(1/N) Σ_n N(μ_n, σ_n²). Its mean is the mean of member means, its cost the mean of member cost probabilities,
+and its variance is exactly σ²_a + σ²_e (law of total variance) with
+  σ²_a = mean_n σ_n²            (aleatoric, Eq. 8 first part)
+  σ²_e = mean_n (μ_n - μ̄)²      (epistemic, population variance over members, Eq. 8)
+so σ̂ = κ·sqrt(σ²_a + σ²_e) is κ times the mixture's std (Eq. 13's γ read as κ).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from gtr2l.models.semantics import StateSemantics
+
+
+@dataclass
+class Aggregate:
+    """The ensemble mixture of Eq. 13 for a batch of states."""
+
+    mean: torch.Tensor  # [B, D] mixture mean
+    sample: torch.Tensor  # [B, D] one draw: a uniformly chosen member, then its Gaussian
+    cost: torch.Tensor  # [B] mean member cost probability
+    aleatoric_dims: torch.Tensor  # [B, D] mean member variance
+    epistemic_dims: torch.Tensor  # [B, D] variance of member means
+
+    @property
+    def aleatoric(self) -> torch.Tensor:
+        return self.aleatoric_dims.mean(-1)
+
+    @property
+    def epistemic(self) -> torch.Tensor:
+        return self.epistemic_dims.mean(-1)
+
+
+def aggregate(means: torch.Tensor, variances: torch.Tensor, cost_probs: torch.Tensor) -> Aggregate:
+    """Eq. 8 and 13: mixture mean, one mixture sample, mean cost and the aleatoric / epistemic split."""
+    n, b, _ = means.shape
+    member = torch.randint(n, (b,), device=means.device)
+    rows = torch.arange(b, device=means.device)
+    sample = means[member, rows] + variances[member, rows].sqrt() * torch.randn_like(means[0])
+    mean = means.mean(0)
+    return Aggregate(
+        mean=mean,
+        sample=sample,
+        cost=cost_probs.mean(0),
+        aleatoric_dims=variances.mean(0),
+        # written out: torch.var over the member dim is ~50x slower on CPU for these shapes
+        epistemic_dims=((means - mean) ** 2).mean(0),
+    )
+
+
+def kappa(obs: torch.Tensor, sem: StateSemantics, u1: float, speed_ref: float, obstacle_range: float) -> torch.Tensor:
+    """Eq. 10: κ = min(u1·max_i |v_ego - v_i| / speed_ref, u1) over the road users present -> [B].
+
+    No user present gives κ = 0 (no interaction to amplify); semantics without speeds give κ = u1.
+    """
+    if not sem.speed_indices or sem.ego_speed_index is None:
+        return torch.full(obs.shape[:-1], float(u1), dtype=obs.dtype, device=obs.device)
+    dv = (sem.ego_speed_ms(obs).unsqueeze(-1) - sem.speeds_ms(obs)).abs()
+    if sem.distance_indices:
+        dv = dv * sem.occupied(obs, obstacle_range)
+    return torch.clamp(u1 * dv.max(-1).values / speed_ref, max=u1)
+
+
+def sigma_hat(aleatoric: torch.Tensor, epistemic: torch.Tensor, kappa_: torch.Tensor, sigma_ref: float) -> torch.Tensor:
+    """Eq. 9, normalised to [0, 1): σ̂ = tanh(κ·sqrt(σ²_a + σ²_e) / sigma_ref) -> [B]."""
+    total_std = (aleatoric + epistemic).clamp_min(1e-12).sqrt()
+    return torch.tanh(kappa_ * total_std / sigma_ref)
+
+
+def potential_risk(cost: torch.Tensor, sigma_hat_: torch.Tensor, beta: float) -> torch.Tensor:
+    """Eq. 7 / 12: f = β·ĉ + (1-β)·σ̂, in [0, 1] when both parts are (they are clamped to make sure)."""
+    return beta * cost.clamp(0.0, 1.0) + (1.0 - beta) * sigma_hat_.clamp(0.0, 1.0)
+
+
+def adaptive_horizon(sigma_hat_: torch.Tensor, u2: float, m_base: float, m_min: int, m_max: int) -> torch.Tensor:
+    """Eq. 11: m* = ⌊clip(-u2·σ̂ + m_base, m_min, m_max)⌋ -> [B] int64."""
+    return torch.floor(torch.clamp(-u2 * sigma_hat_ + m_base, m_min, m_max)).long()
