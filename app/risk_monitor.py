@@ -1,0 +1,275 @@
+"""Live world-model risk for the app: f, ĉ, σ̂ (aleatoric / epistemic), m*, b, the predicted ego path and
+each road user's share of the risk, computed off the render thread (paper §III-B/C, DESIGN.md §7).
+
+`RiskMonitor.compute` scores one decision step synchronously (headless runs and the benchmark use it);
+`submit` hands the newest (frame, obs, action) to a worker thread and returns at once, and `latest` returns the
+newest finished `Risk`. The worker keeps only the newest submission ("latest wins"), so a slow model skips
+decision steps rather than falling behind or blocking the frame.
+
+Choices where the paper is silent:
+- Predicted ego path: the world model's predicted next observation (mixture mean) gives v_ego and θ_ego
+  (features 24, 25, scales from ObservationLayout); the driver's action is held for m* decision steps (the "if
+  I keep doing this" path) and the predicted speed/heading are integrated from the ego's current pose. Its
+  uncertainty per point (metres) uses the predicted per-feature variance (aleatoric + epistemic) of v_ego and
+  θ_ego: the longitudinal spread Δt·σ_v accumulates step by step and the lateral spread is s·σ_θ (s = distance
+  travelled), added in quadrature, treating the steps as independent.
+- actor_risk (occlusion): each road user that fills an observation sector is removed from the state (its sector
+  set to the "far and still" value) and f re-scored; its contribution is max(0, f - f_without), clipped to
+  [0, 1]. One batched model call scores the action, the shadow action and the six occlusions together.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gtr2l.scenarios.frame import Frame
+from gtr2l.scenarios.observation import EMPTY_SECTOR, FEATURES_PER_USER, ObservationLayout, nearest_by_sector
+from gtr2l.scenarios.spec import ScenarioSpec
+
+PATH_SUBSTEPS = 4  # points drawn per decision step of the predicted path
+
+
+@dataclass
+class Risk:
+    """The world model's view of one decision step, as drawn by the views and written by the recorder."""
+
+    time: float  # simulation time of the frame scored
+    f: float  # potential risk f = β ĉ + (1 - β) σ̂, in [0, 1]
+    cost: float  # ĉ, predicted collision / violation probability
+    sigma: float  # σ̂, total (normalised) uncertainty
+    aleatoric: float
+    epistemic: float
+    m_star: int  # adaptive prediction horizon (decision steps)
+    barrier: float  # b from the barrier policy
+    shadow_action: list[float] | None = None  # the agent's suggestion while a human drives
+    shadow_f: float | None = None  # f of that suggestion
+    path: list[tuple[float, float]] = field(default_factory=list)  # predicted ego path (map frame)
+    path_sigma: list[float] = field(default_factory=list)  # its uncertainty (metres) per point
+    actor_risk: dict[str, float] = field(default_factory=dict)  # road-user id -> contribution in [0, 1]
+    action: list[float] | None = None  # the action that was scored (the driver's)
+    latency_ms: float = 0.0  # wall time the model took for this step
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["path"] = [list(p) for p in self.path]
+        return d
+
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> "Risk":
+        names = {f.name for f in dataclasses.fields(Risk)}
+        kw = {k: v for k, v in d.items() if k in names}
+        kw["path"] = [(float(x), float(y)) for x, y in kw.get("path", ())]
+        kw["m_star"] = int(kw.get("m_star", 0))
+        return Risk(**kw)
+
+
+def _floats(x) -> np.ndarray:
+    """A model output (tensor, array or number) as a 1-D float64 numpy array."""
+    if hasattr(x, "detach"):
+        x = x.detach().cpu().numpy()
+    return np.asarray(x, dtype=np.float64).reshape(-1)
+
+
+class RiskMonitor:
+    """Scores the driver's (and the shadow agent's) action with a GTR2L agent's world model and barrier."""
+
+    def __init__(self, checkpoint_path: str | Path | None, spec: ScenarioSpec, *, agent: Any = None):
+        """Load the agent from `checkpoint_path` (or use `agent`, already loaded); it must carry a world model."""
+        if agent is None:
+            from gtr2l.agents import load_agent
+
+            agent = load_agent(Path(checkpoint_path), spec)
+        if getattr(agent, "world_model", None) is None:
+            from gtr2l.errors import UserError
+
+            raise UserError(f"{checkpoint_path}: this checkpoint has no world model; the risk overlay needs a GTR2L checkpoint")
+        self.agent = agent
+        self.model = agent.world_model
+        self.spec = spec
+        self.layout = ObservationLayout.for_spec(spec)
+        self.checkpoint_path = None if checkpoint_path is None else Path(checkpoint_path)
+        self._cond = threading.Condition()
+        self._pending: tuple | None = None
+        self._latest: Risk | None = None
+        self._busy = False
+        self._generation = 0  # bumped by clear(): results of an earlier episode are dropped
+        self._closed = False
+        self._error: BaseException | None = None
+        self._thread: threading.Thread | None = None
+
+    # -- asynchronous use (the app) -----------------------------------------------------------------------
+    def submit(self, frame: Frame, obs: np.ndarray, action: np.ndarray, shadow: bool = False) -> None:
+        """Queue this decision step for scoring and return at once; an unscored older submission is dropped."""
+        with self._cond:
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._work, name="risk-monitor", daemon=True)
+                self._thread.start()
+            job = (frame, np.array(obs, dtype=np.float32), np.array(action, dtype=np.float32), shadow)
+            self._pending = (self._generation, job)
+            self._cond.notify()
+
+    def latest(self) -> Risk | None:
+        """The newest finished Risk (None before the first); re-raises a failure of the worker."""
+        if self._error is not None:
+            err, self._error = self._error, None
+            raise err
+        return self._latest
+
+    def idle(self) -> bool:
+        """True when nothing is queued or being scored."""
+        with self._cond:
+            return self._pending is None and not self._busy
+
+    def wait_idle(self, timeout: float = 5.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.idle():
+                return True
+            time.sleep(0.001)
+        return self.idle()
+
+    def clear(self) -> None:
+        """Forget the latest result (a new episode starts)."""
+        with self._cond:
+            self._pending = None
+            self._latest = None
+            self._generation += 1
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+
+    def _work(self) -> None:
+        import torch
+
+        torch.set_num_threads(1)  # the render thread keeps the other core
+        while True:
+            with self._cond:
+                while self._pending is None and not self._closed:
+                    self._cond.wait()
+                if self._closed:
+                    return
+                (generation, job), self._pending = self._pending, None
+                self._busy = True
+            try:
+                risk = self.compute(*job)
+                with self._cond:
+                    if generation == self._generation:
+                        self._latest = risk
+            except BaseException as err:  # surfaced on the render thread by latest()
+                self._error = err
+            finally:
+                with self._cond:
+                    self._busy = False
+
+    # -- synchronous scoring --------------------------------------------------------------------------------
+    def compute(self, frame: Frame, obs: np.ndarray, action: np.ndarray, shadow: bool = False) -> Risk:
+        """Score `action` in `frame` (and, with `shadow`, the agent's own suggestion) for one decision step."""
+        import torch
+
+        start = time.perf_counter()
+        obs = np.asarray(obs, dtype=np.float32).reshape(-1)
+        action = np.clip(np.asarray(action, dtype=np.float32).reshape(-1), -1.0, 1.0)
+        with torch.no_grad():
+            shadow_action = self._suggest(obs) if shadow else None
+            sectors = nearest_by_sector(frame)
+            occupied = [k for k, hit in enumerate(sectors) if hit is not None]
+            rows_obs = [obs]
+            rows_act = [action]
+            if shadow_action is not None:
+                rows_obs.append(obs)
+                rows_act.append(shadow_action)
+            first_occ = len(rows_obs)
+            for k in occupied:
+                o = obs.copy()
+                o[FEATURES_PER_USER * k : FEATURES_PER_USER * (k + 1)] = EMPTY_SECTOR
+                rows_obs.append(o)
+                rows_act.append(action)
+            est = self.model.risk(np.stack(rows_obs), np.stack(rows_act))
+            f = _floats(est.f)
+            barrier = self._barrier(obs)
+            m_star = int(_floats(est.m_star)[0])
+            path, path_sigma = self._path(frame, obs, action, max(m_star, 1))
+        actor_risk = {}
+        for j, k in enumerate(occupied):
+            actor_id = frame.actors[sectors[k][0]].id
+            actor_risk[actor_id] = float(np.clip(f[0] - f[first_occ + j], 0.0, 1.0))
+        return Risk(
+            time=frame.time,
+            f=float(f[0]),
+            cost=float(_floats(est.cost)[0]),
+            sigma=float(_floats(est.sigma_hat)[0]),
+            aleatoric=float(_floats(est.aleatoric)[0]),
+            epistemic=float(_floats(est.epistemic)[0]),
+            m_star=m_star,
+            barrier=barrier,
+            shadow_action=None if shadow_action is None else [float(v) for v in shadow_action],
+            shadow_f=None if shadow_action is None else float(f[1]),
+            path=path,
+            path_sigma=path_sigma,
+            actor_risk=actor_risk,
+            action=[float(v) for v in action],
+            latency_ms=(time.perf_counter() - start) * 1e3,
+        )
+
+    def _suggest(self, obs: np.ndarray) -> np.ndarray:
+        """The agent's own action for this state, through its risk shield when it has one."""
+        if hasattr(self.agent, "shielded_act"):
+            act, _info = self.agent.shielded_act(obs)
+        else:
+            act = self.agent.act(obs, deterministic=True)
+        return np.clip(_floats(act).astype(np.float32), -1.0, 1.0)
+
+    def _barrier(self, obs: np.ndarray) -> float:
+        """b = B_ψ(s) of the agent's barrier policy (0 for an agent without one)."""
+        barrier = getattr(self.agent, "barrier", None)
+        if barrier is None:
+            return 0.0
+        import torch
+
+        return float(_floats(barrier(torch.as_tensor(obs[None], dtype=torch.float32)))[0])
+
+    def _path(self, frame: Frame, obs: np.ndarray, action: np.ndarray, m: int):
+        """Integrate the predicted v_ego / θ_ego over m decision steps with the action held (module docstring)."""
+        lay, dt = self.layout, self.spec.decision_interval
+        x, y = float(frame.ego.x), float(frame.ego.y)
+        v0, th0 = frame.ego.speed, frame.ego.heading
+        path, sig = [(x, y)], [0.0]
+        var_long, travelled, sth_prev = 0.0, 0.0, 0.0
+        o = obs[None]
+        a = action[None]
+        for _ in range(m):
+            pred = self.model.predict(o, a)
+            nxt = _floats(pred.next_obs)
+            std = np.sqrt(_floats(pred.aleatoric_var_obs) + _floats(pred.epistemic_var_obs))
+            v1 = (float(nxt[lay.speed_index]) + 1.0) * lay.v_max
+            th1 = float(nxt[lay.speed_index + 1]) * math.pi
+            sv = float(std[lay.speed_index]) * lay.v_max
+            sth = float(std[lay.speed_index + 1]) * math.pi
+            dth = (th1 - th0 + math.pi) % (2 * math.pi) - math.pi
+            for i in range(1, PATH_SUBSTEPS + 1):
+                u = i / PATH_SUBSTEPS
+                v = max(0.0, v0 + (v1 - v0) * u)
+                th = th0 + dth * u
+                step = v * dt / PATH_SUBSTEPS
+                x += step * math.cos(th)
+                y += step * math.sin(th)
+                travelled += step
+                path.append((float(x), float(y)))
+                lon = var_long + (u * dt * sv) ** 2
+                lat = travelled * (sth_prev + (sth - sth_prev) * u)
+                sig.append(math.sqrt(lon + lat**2))
+            var_long += (dt * sv) ** 2
+            v0, th0, sth_prev = v1, th0 + dth, sth
+            o = nxt[None].astype(np.float32)
+        return path, sig

@@ -1,0 +1,102 @@
+"""Stand-ins for the app tests: a scripted driver and a small world-model agent with known outputs."""
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.base import DriverOutput, DriverStatus
+from gtr2l.scenarios.observation import ObservationLayout
+
+
+class ScriptedDriver:
+    """Plays a fixed list of actions (the last one repeats); `human` decides the session's mode."""
+
+    def __init__(self, actions, name: str = "scripted", human: bool = False):
+        self.actions = [np.asarray(a, dtype=np.float32) for a in actions]
+        self.name, self.human = name, human
+        self.calls, self.events = 0, []
+        self.ok = True
+
+    def reset(self, spec) -> None:
+        self.calls = 0
+
+    def handle_event(self, event) -> None:
+        self.events.append(event)
+
+    def act(self, frame, obs) -> DriverOutput:
+        a = self.actions[min(self.calls, len(self.actions) - 1)]
+        self.calls += 1
+        return DriverOutput(a, {"step": frame.step} if self.human else {})
+
+    def status(self) -> DriverStatus:
+        return DriverStatus(self.ok, "" if self.ok else "Scripted device unplugged - press K for keyboard")
+
+    def close(self) -> None:
+        pass
+
+
+@dataclass
+class Estimate:
+    f: np.ndarray
+    cost: np.ndarray
+    sigma_hat: np.ndarray
+    aleatoric: np.ndarray
+    epistemic: np.ndarray
+    m_star: np.ndarray
+
+
+@dataclass
+class Prediction:
+    next_obs: np.ndarray
+    aleatoric_var_obs: np.ndarray
+    epistemic_var_obs: np.ndarray
+
+
+class FakeWorldModel:
+    """Risk grows as the front gap shrinks: f = 0.5 (1 - d_front) / 2 + 0.1 a; speed follows the action.
+
+    `gate` (a threading.Event) lets a test hold the model mid-call to prove the monitor never blocks.
+    """
+
+    def __init__(self, spec, gate: threading.Event | None = None):
+        self.lay = ObservationLayout.for_spec(spec)
+        self.spec = spec
+        self.gate = gate
+        self.calls = 0
+
+    def risk(self, obs, act):
+        if self.gate is not None:
+            self.gate.wait(5.0)
+        self.calls += 1
+        obs, act = np.atleast_2d(obs), np.atleast_2d(act)
+        f = np.clip(0.5 * (1.0 - obs[:, 0]) / 2.0 + 0.1 * act[:, 0], 0.0, 1.0)
+        n = len(obs)
+        return Estimate(f, 0.8 * f, np.full(n, 0.3), np.full(n, 0.2), np.full(n, 0.1), np.full(n, 4))
+
+    def predict(self, obs, act):
+        obs, act = np.atleast_2d(obs).copy(), np.atleast_2d(act)
+        dv = act[:, 0] * self.spec.a_max * self.spec.decision_interval / self.lay.v_max / 2.0
+        obs[:, self.lay.speed_index] += dv
+        var = np.zeros_like(obs)
+        var[:, self.lay.speed_index] = 0.02**2
+        var[:, self.lay.speed_index + 1] = 0.005**2
+        return Prediction(obs, var / 2, var / 2)
+
+
+class FakeAgent:
+    """An agent with a world model, a barrier and a fixed suggestion (brake gently)."""
+
+    def __init__(self, spec, gate=None):
+        self.world_model = FakeWorldModel(spec, gate)
+        self.act_dim = spec.act_dim
+
+    def act(self, obs, deterministic=True):
+        return np.full(self.act_dim, -0.2, dtype=np.float32)
+
+    def shielded_act(self, obs):
+        return self.act(obs), {"shield_used": False}
+
+    def barrier(self, obs):
+        return np.array([0.4])

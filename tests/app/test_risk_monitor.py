@@ -1,0 +1,94 @@
+"""RiskMonitor: the fields it reports, the predicted path, actor shares, latest-wins and never blocking."""
+import json
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from app.risk_monitor import PATH_SUBSTEPS, Risk, RiskMonitor
+from app_fakes import FakeAgent
+from fake_backend import FakeBackend, fake_spec
+from gtr2l.scenarios.frame import Control
+from gtr2l.scenarios.observation import build_observation
+
+
+def first_frame(seed=0):
+    b = FakeBackend()
+    return b.reset(seed)
+
+
+def test_fields_path_and_actor_risk_hand_computed():
+    spec = fake_spec()
+    mon = RiskMonitor(None, spec, agent=FakeAgent(spec))
+    frame = first_frame()
+    obs = build_observation(frame, spec)
+    r = mon.compute(frame, obs, np.array([0.3]), shadow=True)
+    f_expected = 0.5 * (1 - obs[0]) / 2 + 0.1 * 0.3  # the fake model's formula
+    assert r.f == pytest.approx(f_expected, abs=1e-6) and r.cost == pytest.approx(0.8 * f_expected, abs=1e-6)
+    assert (r.sigma, r.aleatoric, r.epistemic, r.m_star, r.barrier) == pytest.approx((0.3, 0.2, 0.1, 4, 0.4))
+    assert r.shadow_action == pytest.approx([-0.2]) and r.shadow_f == pytest.approx(f_expected - 0.05, abs=1e-6)
+    # path: speed grows by a*a_max*dt/2 per decision step, held for m* = 4 steps, straight east
+    assert len(r.path) == 4 * PATH_SUBSTEPS + 1 and r.path[0] == (frame.ego.x, frame.ego.y)
+    v0, dv, dt, m = frame.ego.speed, 0.3 * spec.a_max * spec.decision_interval / 2, spec.decision_interval, 4
+    distance = m * dt * v0 + dv * dt * m * m / 2  # integral of a linearly growing speed
+    assert r.path[-1][0] - frame.ego.x == pytest.approx(distance, abs=0.15)
+    assert all(y == pytest.approx(0.0) for _, y in r.path)
+    assert np.all(np.diff(r.path_sigma) > 0) and r.path_sigma[0] == 0.0
+    # longitudinal spread after 4 steps: sqrt(4) * dt * 0.02 * v_max (plus a tiny heading term)
+    assert r.path_sigma[-1] >= 2 * dt * 0.02 * spec.v_max
+    # the car in front fills the front sector: removing it drops f from its distance term to the empty value
+    front = min((a for a in frame.actors if abs(a.y) < 2), key=lambda a: a.x)
+    assert r.actor_risk[front.id] == pytest.approx(0.5 * (1 - obs[0]) / 2, abs=1e-6)
+    back = Risk.from_dict(json.loads(json.dumps(r.to_dict())))
+    assert back == r
+
+
+def test_submit_never_blocks_and_latest_wins():
+    spec = fake_spec()
+    gate = threading.Event()
+    agent = FakeAgent(spec, gate=gate)
+    mon = RiskMonitor(None, spec, agent=agent)
+    b = FakeBackend()
+    frames = [b.reset(0)] + [b.step(Control(0.0)) for _ in range(3)]
+    mon.submit(frames[0], build_observation(frames[0], spec), np.array([0.0]))
+    while mon._pending is not None:  # the worker has taken the first job and is now stuck in the model
+        time.sleep(0.001)
+    for f in frames[1:]:  # every submit must still return at once
+        mon.submit(f, build_observation(f, spec), np.array([0.0]))
+    assert mon.latest() is None and not gate.is_set()
+    gate.set()
+    assert mon.wait_idle(5.0)
+    assert mon.latest().time == frames[-1].time  # the newest submission was scored, the middle ones dropped
+    assert agent.world_model.calls == 2
+    mon.clear()
+    assert mon.latest() is None
+    mon.close()
+
+
+def test_worker_failure_surfaces_on_latest():
+    spec = fake_spec()
+    agent = FakeAgent(spec)
+    agent.world_model.risk = lambda o, a: (_ for _ in ()).throw(RuntimeError("model broke"))
+    mon = RiskMonitor(None, spec, agent=agent)
+    f = first_frame()
+    mon.submit(f, build_observation(f, spec), np.array([0.0]))
+    mon.wait_idle(5.0)
+    with pytest.raises(RuntimeError, match="model broke"):
+        mon.latest()
+    mon.close()
+
+
+def test_real_world_model_gives_bounded_values():
+    torch = pytest.importorskip("torch")
+    torch.set_num_threads(1)
+    from gtr2l.agents import make_agent
+
+    spec = fake_spec(lane_change=True)
+    mon = RiskMonitor(None, spec, agent=make_agent("gtr2l", spec))
+    f = first_frame()
+    r = mon.compute(f, build_observation(f, spec), np.array([0.2, 0.0]), shadow=True)
+    assert 0.0 <= r.f <= 1.0 and 0.0 <= r.barrier <= 1.0 and 1 <= r.m_star <= 5
+    assert len(r.path) == r.m_star * PATH_SUBSTEPS + 1 and all(math.isfinite(s) for s in r.path_sigma)
+    assert len(r.shadow_action) == 2 and set(r.actor_risk) <= {a.id for a in f.actors}
