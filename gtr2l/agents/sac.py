@@ -20,7 +20,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -28,6 +28,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from gtr2l.scenarios.spec import ScenarioSpec
 from gtr2l.training.replay import ReplayBuffer
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
@@ -117,10 +118,11 @@ class SACAgent:
     Config = SACConfig
 
     def __init__(self, obs_dim: int, act_dim: int, config: SACConfig | None = None, seed: int = 0,
-                 scenario: str | None = None):
+                 spec: ScenarioSpec | None = None):
         self.config = config if config is not None else self.Config()
         cfg = self.config
-        self.obs_dim, self.act_dim, self.scenario = obs_dim, act_dim, scenario
+        self.obs_dim, self.act_dim, self.spec = obs_dim, act_dim, spec
+        self.scenario = spec.name if spec is not None else None
         self.rng = np.random.default_rng(seed)
         hidden = tuple(cfg.hidden_sizes)
         self.actor = SquashedGaussianActor(obs_dim, act_dim, hidden)
@@ -179,9 +181,9 @@ class SACAgent:
         """Called after every episode (model-based methods fit their world model here)."""
         return {}
 
-    def update(self) -> dict[str, float]:
-        """One gradient step of critics, actor, temperature, then the targets."""
-        batch = self.sample(self.replay)
+    def update(self, batch: dict[str, torch.Tensor] | None = None) -> dict[str, float]:
+        """One gradient step of critics, actor, temperature, then the targets (on a fresh batch of D)."""
+        batch = self.sample(self.replay) if batch is None else batch
         info = self.update_critic(batch)
         info.update(self.update_actor(self.actor_states(batch)))
         info.update(self.after_update(batch))
@@ -261,8 +263,9 @@ class SACAgent:
         self.total_updates = int(state["total_updates"])
 
     def state_dict(self, training_state: bool = True) -> dict[str, Any]:
-        """Everything to rebuild the agent; with ``training_state`` also buffers, optimisers and RNG states
-        (what an exact resume needs). Plain containers and tensors only (``weights_only`` loading)."""
+        """Everything to rebuild the agent; with ``training_state`` also buffers, optimisers and the agent's
+        numpy RNG (what an exact resume needs; the trainer saves torch's global RNG). Plain containers and
+        tensors only (``weights_only`` loading)."""
         state: dict[str, Any] = {
             "format": CHECKPOINT_FORMAT,
             "version": CHECKPOINT_VERSION,
@@ -277,7 +280,7 @@ class SACAgent:
         if training_state:
             state["optimizers"] = {k: o.state_dict() for k, o in self.optimizers().items()}
             state["buffers"] = {k: b.state_dict() for k, b in self.buffers().items()}
-            state["rng"] = {"numpy": self.rng.bit_generator.state, "torch": torch.get_rng_state()}
+            state["rng"] = {"numpy": self.rng.bit_generator.state}
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -292,7 +295,6 @@ class SACAgent:
                 b.load_state_dict(state["buffers"][k])
         if "rng" in state:
             self.rng.bit_generator.state = state["rng"]["numpy"]
-            torch.set_rng_state(state["rng"]["torch"])
 
     def save(self, path, training_state: bool = False) -> None:
         """Write a checkpoint that `gtr2l.agents.load_agent` reads (policy only unless ``training_state``)."""

@@ -59,6 +59,12 @@ class ReplayBuffer:
         idx = rng.integers(0, self.size, size=batch_size)
         return {k: v[idx] for k, v in self.data.items()}
 
+    def latest(self, n: int) -> dict[str, np.ndarray]:
+        """The newest min(n, size) rows, oldest first (e.g. the recent data a world model is fitted on)."""
+        n = min(int(n), self.size)
+        idx = (self.head - n + np.arange(n)) % self.capacity
+        return {k: v[idx] for k, v in self.data.items()}
+
     def clear(self) -> None:
         self.size = 0
         self.head = 0

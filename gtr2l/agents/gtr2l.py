@@ -1,0 +1,163 @@
+"""GTR2L: game-theoretic risk-shaped RL (paper §III, Algorithm 1), on the shared SAC core.
+
+Algorithm 1, line by line, and where each line lives:
+  7-10   act with π and store (s, a, r, c, s') in D ........ training loop + `observe`
+  11-16  fit the K-level world model on D (Eq. 3) ........... `ModelBasedAgent.fit_world_model`
+  18     sample states s from D ............................. `ModelBasedAgent.update`
+  19-20  σ̂(s, a) and the adaptive horizon m* (Eq. 9, 11) ... inside `WorldModel.imagine`
+  21-26  roll out m* steps with π and the K-level model, risk f (Eq. 12), barrier-adjusted
+         distances (Eq. 14-15), store (ŝ^m, â^m, ĉ^m, ŝ^{m+1}) in D' ..... `GTR2LAgent.imagine`
+  27     critics on D only (Eq. 20): y = r + γ(min Q̄(s', a') − α log π − λ f(s', a')) for safe
+         transitions, y = −c* (Eq. 21) for unsafe ones (real cost > 0) ..... `GTR2LAgent.td_target`
+  28     actor on D ∪ D': minimise α log π − Q(s, a) + λ f(s, a) (Eq. 25) .... `actor_penalty`
+  29     barrier on D ∪ D' (Eq. 16, in the learnable form of `gtr2l.models.barrier`) and the dual
+         λ ← max(0, λ + l_d (E[f] − f₀)) (Eq. 26) ....................... `after_update`
+  30     Polyak targets ......................................... `SACAgent.update`
+
+f(s^m, a^m) in Eq. 22-26 is read as follows: the actor, dual and barrier terms evaluate the world model's
+one-step risk f(s, π(s)) on states drawn from D ∪ D', where the D' states *are* the imagined m-step states
+ŝ^m; the critic target uses f(s', a') at the real next state. The entropy term of SAC stays in V.
+
+At test time `shielded_act` is the risk shield: when f(s, a) of the policy's action exceeds
+`shield_threshold`, Gaussian-perturbed candidates around it are scored by the world model and the one with
+the lowest f is taken.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from gtr2l.agents.model_based import ModelBasedAgent, ModelBasedConfig
+from gtr2l.agents.safety import c_star, dual_step
+from gtr2l.models import Barrier
+from gtr2l.scenarios.spec import ScenarioSpec
+
+
+@dataclass
+class GTR2LConfig(ModelBasedConfig):
+    """GTR2L on top of the model-based schedule (paper Table I values where it gives them)."""
+
+    f0: float = 0.5  # risk constraint threshold f₀ (Eq. 17)
+    dual_lr: float = 1e-3  # l_d
+    init_lambda: float = 0.0  # λ at the start (kept >= 0)
+    adaptive_horizon: bool = True  # ablation switch (w/o AH), passed to the world model config
+    game_reasoning: bool = True  # ablation switch (w/o GR): K-level reasoning or level 0 only
+    reachability: bool = True  # ablation switch (w/o RC): barrier-adjusted imagination
+    shield_threshold: float = 0.5  # test-time shield acts when f(s, a) exceeds this
+    shield_candidates: int = 32  # Gaussian-perturbed candidate actions scored by the shield
+    shield_noise: float = 0.3  # std of the perturbation (normalised action units)
+    shield_seed: int = 12345  # seed of the shield's own generator (deterministic evaluation)
+
+
+class GTR2LAgent(ModelBasedAgent):
+    method = "gtr2l"
+    Config = GTR2LConfig
+    world_model_defaults = {"hidden": (128, 128)}
+
+    def __init__(self, obs_dim: int, act_dim: int, config: GTR2LConfig | None = None, seed: int = 0,
+                 spec: ScenarioSpec | None = None):
+        super().__init__(obs_dim, act_dim, config, seed, spec)
+        self.barrier = Barrier(obs_dim, self.world_model.semantics, self.world_model.config)
+        self.lam = float(self.config.init_lambda)
+        self.shield_rng = torch.Generator().manual_seed(self.config.shield_seed)
+        self._actor_obs: torch.Tensor | None = None
+        self._actor_f: torch.Tensor | None = None
+
+    def world_model_overrides(self):
+        cfg = self.config
+        return {**super().world_model_overrides(), "adaptive_horizon": cfg.adaptive_horizon,
+                "game_reasoning": cfg.game_reasoning, "reachability": cfg.reachability}
+
+    # -- lines 21-26: imagination into D' ------------------------------------------------------------------
+    def imagine(self, start_obs: torch.Tensor) -> dict[str, float]:
+        img = self.world_model.imagine(start_obs, self.policy_for_imagination, barrier=self.barrier)
+        flat = img.flat()
+        self.imagined.add_batch(obs=flat["obs"], act=flat["act"], cost=flat["cost"], next_obs=flat["next_obs"],
+                                risk=flat["risk"])
+        return {"horizon": float(img.m_star.float().mean()), "imagined_risk": float(flat["risk"].mean())}
+
+    # -- line 27: critics on real data, −c* for unsafe transitions ------------------------------------------
+    def c_star(self) -> float:
+        return c_star(self.r_max, self.r_min, self.config.gamma, self.config.safe_horizon, self.lam)
+
+    def td_target(self, batch):
+        with torch.no_grad():
+            next_act, next_logp = self.actor(batch["next_obs"])
+            v = self.critic_target.min_q(batch["next_obs"], next_act) - self.alpha * next_logp
+            if self.model_ready:
+                v = v - self.lam * self.world_model.risk(batch["next_obs"], next_act).f
+            y_safe = batch["rew"] + self.config.gamma * (1.0 - batch["done"]) * v
+            return torch.where(batch["cost"] > 0, torch.full_like(y_safe, -self.c_star()), y_safe)
+
+    # -- line 28: actor on D ∪ D' with −λ·f -------------------------------------------------------------------
+    def actor_states(self, batch):
+        return self.mixed_states(batch)
+
+    def actor_penalty(self, obs, act):
+        if not self.model_ready:
+            self._actor_f = None
+            return None
+        f = self.world_model.risk(obs, act).f
+        self._actor_obs, self._actor_f = obs.detach(), f.detach()
+        return self.lam * f
+
+    # -- line 29: barrier and dual --------------------------------------------------------------------------
+    def after_update(self, batch):
+        self.world_model.zero_grad(set_to_none=True)  # the actor's risk term reached the model's weights
+        if self._actor_f is None:
+            return {"lambda": self.lam}
+        f_mean = float(self._actor_f.mean())
+        self.lam = dual_step(self.lam, self.config.dual_lr, f_mean - self.config.f0)
+        info = {"lambda": self.lam, "f": f_mean}
+        if self.config.reachability:
+            loss = self.barrier.loss(self._actor_obs, self._actor_f)
+            self.barrier.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            self.barrier.optimizer.step()
+            info["barrier_loss"] = loss.item()
+        return info
+
+    # -- test time --------------------------------------------------------------------------------------------
+    def risk_of(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """f(s, a) for one observation and [K, act_dim] candidate actions."""
+        with torch.no_grad():
+            o = torch.as_tensor(obs, dtype=torch.float32).reshape(1, -1).expand(len(actions), -1)
+            return self.world_model.risk(o, torch.as_tensor(actions, dtype=torch.float32)).f.numpy()
+
+    def shielded_act(self, obs: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        """The deterministic policy action, replaced by the lowest-risk perturbed candidate when f > threshold.
+
+        info: f_before (f of the policy's action), f_after (f of the action returned), shield_used (bool),
+        candidates (how many were scored; 0 when the shield stayed off).
+        """
+        cfg = self.config
+        action = self.act(obs, deterministic=True)
+        f_before = float(self.risk_of(obs, action[None])[0]) if self.model_ready else 0.0
+        info: dict[str, Any] = {"f_before": f_before, "f_after": f_before, "shield_used": False, "candidates": 0}
+        if not self.model_ready or f_before <= cfg.shield_threshold:
+            return action, info
+        noise = torch.randn((cfg.shield_candidates, self.act_dim), generator=self.shield_rng).numpy()
+        candidates = np.clip(action[None] + cfg.shield_noise * noise, -1.0, 1.0).astype(np.float32)
+        candidates = np.concatenate([action[None], candidates])
+        risks = self.risk_of(obs, candidates)
+        best = int(np.argmin(risks))
+        info.update(f_after=float(risks[best]), shield_used=best != 0, candidates=len(candidates))
+        return candidates[best], info
+
+    # -- checkpoints --------------------------------------------------------------------------------------------
+    def modules(self):
+        return {**super().modules(), "barrier": self.barrier}
+
+    def optimizers(self):
+        return {**super().optimizers(), "barrier": self.barrier.optimizer}
+
+    def extra_state(self):
+        return {**super().extra_state(), "lambda": self.lam, "shield_rng": self.shield_rng.get_state()}
+
+    def load_extra_state(self, state):
+        super().load_extra_state(state)
+        self.lam = float(state["lambda"])
+        self.shield_rng.set_state(state["shield_rng"])

@@ -1,0 +1,144 @@
+"""What the model-based methods (GTR2L, SMBPO, FNI-RL) share: a world model fitted on D, an imagined buffer
+D', and the episode-level schedule of Algorithm 1.
+
+Schedule (paper Algorithm 1, the same for all three so they differ only in what they imagine and how they
+use it): during an episode the agent only acts and stores transitions in D (lines 7-10); after it,
+the world model is fitted on recent data of D (lines 11-16), then the agent makes one update per
+environment step of the episode (lines 17-31), each update starting with an imagination round from the
+sampled real states when one is due.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from gtr2l.agents.sac import SACAgent, SACConfig
+from gtr2l.agents.safety import reward_bounds
+from gtr2l.models import StateSemantics, WorldModel, WorldModelConfig
+from gtr2l.scenarios.observation import ObservationLayout
+from gtr2l.scenarios.spec import ScenarioSpec
+from gtr2l.training.replay import ReplayBuffer
+
+
+@dataclass
+class ModelBasedConfig(SACConfig):
+    """SAC plus the world-model schedule."""
+
+    world_model: dict = field(default_factory=dict)  # WorldModelConfig field overrides (e.g. {"ensemble_size": 7})
+    model_fit_every: int = 1  # episodes between world-model fits (Algorithm 1: every episode)
+    model_fit_updates: int = 60  # gradient steps per fit at most (early stopping may end sooner)
+    model_fit_window: int = 20_000  # fit on the newest this many real transitions
+    model_min_transitions: int = 256  # no fit (and no imagination) before D holds this many transitions
+    imagined_buffer_size: int = 20_000  # capacity of D' (old imagined data goes first)
+    imagine_every: int = 4  # agent updates between imagination rounds
+    rollout_batch: int = 64  # start states per imagination round (sampled from D)
+    safe_horizon: int = 5  # H of the c* penalty (Eq. 21)
+
+
+class ModelBasedAgent(SACAgent):
+    """SACAgent + world model + D'. Subclasses set `world_model_defaults` and the imagination they need."""
+
+    Config = ModelBasedConfig
+    world_model_defaults: dict[str, Any] = {}
+
+    def __init__(self, obs_dim: int, act_dim: int, config: ModelBasedConfig | None = None, seed: int = 0,
+                 spec: ScenarioSpec | None = None):
+        super().__init__(obs_dim, act_dim, config, seed, spec)
+        sem = StateSemantics.from_layout(ObservationLayout.for_spec(spec)) if spec is not None else StateSemantics()
+        self.world_model = WorldModel(obs_dim, act_dim, sem, self.world_model_config())
+        self.imagined = ReplayBuffer(self.config.imagined_buffer_size, self.imagined_columns())
+        self.r_max, self.r_min = reward_bounds(spec)
+        self.model_ready = False  # the world model has been fitted at least once
+        self.episodes_seen = 0
+        self._episode_steps = 0
+
+    def world_model_overrides(self) -> dict[str, Any]:
+        """WorldModelConfig values this method sets (the config's `world_model` dict still wins)."""
+        return dict(self.world_model_defaults)
+
+    def world_model_config(self) -> WorldModelConfig:
+        values = {**WorldModelConfig().to_dict(), **self.world_model_overrides(), **self.config.world_model}
+        return WorldModelConfig.from_dict(values)
+
+    def imagined_columns(self) -> dict[str, int]:
+        return {"obs": self.obs_dim, "act": self.act_dim, "cost": 1, "next_obs": self.obs_dim, "risk": 1}
+
+    # -- Algorithm 1 schedule --------------------------------------------------------------------------
+    def observe(self, obs, act, rew, cost, next_obs, terminated) -> None:
+        super().observe(obs, act, rew, cost, next_obs, terminated)
+        self._episode_steps += 1
+
+    def step_updates(self) -> dict[str, float]:
+        return {}  # model-based methods update after the episode (Algorithm 1)
+
+    def end_episode(self) -> dict[str, float]:
+        steps, self._episode_steps = self._episode_steps, 0
+        self.episodes_seen += 1
+        cfg = self.config
+        if self.total_steps < cfg.learning_starts:
+            return {}
+        logs: dict[str, float] = {}
+        if len(self.replay) >= cfg.model_min_transitions and (self.episodes_seen % cfg.model_fit_every == 0
+                                                             or not self.model_ready):
+            logs.update(self.fit_world_model())
+        updates = [self.update() for _ in range(steps * cfg.updates_per_step)]
+        for k in {k for d in updates for k in d}:
+            logs[k] = float(np.mean([d[k] for d in updates if k in d]))
+        return logs
+
+    def fit_world_model(self) -> dict[str, float]:
+        """Lines 11-16: fit every level and member on (s, a) -> (s' - s, c) from recent real data."""
+        data = self.replay.latest(self.config.model_fit_window)
+        stats = self.world_model.fit(data["obs"], data["act"], data["next_obs"], data["cost"][:, 0],
+                                     max_updates=self.config.model_fit_updates)
+        self.model_ready = True
+        return {"model_loss": float(np.mean(stats["holdout_nll"])), "model_epochs": float(stats["epochs"])}
+
+    def update(self, batch=None) -> dict[str, float]:
+        """Imagine from the sampled real states when due, then one SAC-core update on `training_batch`."""
+        batch = self.sample(self.replay) if batch is None else batch
+        info: dict[str, float] = {}
+        if self.model_ready and self.total_updates % self.config.imagine_every == 0:
+            info.update(self.imagine(batch["obs"][: self.config.rollout_batch]))
+        info.update(super().update(self.training_batch(batch)))
+        return info
+
+    def training_batch(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """The batch the critics train on (real data only unless a method mixes in D')."""
+        return batch
+
+    def imagine(self, start_obs: torch.Tensor) -> dict[str, float]:
+        """One imagination round from `start_obs` into D'; returns logs."""
+        raise NotImplementedError
+
+    def policy_for_imagination(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.actor(obs)[0]
+
+    def mixed_states(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """States from D (the batch) and as many from D' (Eq. 25: s ~ D ∪ D')."""
+        if not self.model_ready or len(self.imagined) == 0:
+            return batch["obs"]
+        extra = self.sample(self.imagined, len(batch["obs"]))["obs"]
+        return torch.cat([batch["obs"], extra], dim=0)
+
+    # -- checkpoints -----------------------------------------------------------------------------------
+    def modules(self):
+        return {**super().modules(), "world_model": self.world_model}
+
+    def optimizers(self):
+        return {**super().optimizers(), "world_model": self.world_model.optimizer}
+
+    def buffers(self):
+        return {**super().buffers(), "imagined": self.imagined}
+
+    def extra_state(self) -> dict[str, Any]:
+        return {**super().extra_state(), "model_ready": self.model_ready, "episodes_seen": self.episodes_seen}
+
+    def load_extra_state(self, state):
+        super().load_extra_state(state)
+        self.model_ready = bool(state["model_ready"])
+        self.episodes_seen = int(state["episodes_seen"])
+
