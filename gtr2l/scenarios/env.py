@@ -104,8 +104,12 @@ class DrivingEnv(gym.Env):
         control = action_to_control(action, self.scenario)
         events: list[Event] = []
         frame = self.frame
-        for _ in range(self._sim_steps_per_decision):
-            frame = self.backend.step(control)
+        n = self._sim_steps_per_decision
+        partial = getattr(self.backend, "partial_frames", False)
+        for k in range(n):
+            # Frames inside the interval are read only for their events: a backend with `partial_frames` may
+            # then skip listing the road users far from the ego (see Backend in spec.py).
+            frame = self.backend.step(control, observe=False) if partial and k < n - 1 else self.backend.step(control)
             events.extend(frame.events)
             if frame.collided or frame.reached_goal:
                 break

@@ -12,6 +12,11 @@ class Backend(Protocol):
 
     It advances one simulation step (``dt`` seconds) per ``step`` call, so the gymnasium environment can hold
     an action over a decision interval and the app can drive it step by step in real time.
+
+    Optional: a backend whose class sets ``partial_frames = True`` also accepts ``step(control, observe=False)``,
+    after which the Frame may list only the road users near the ego (a Frame with an event stays complete).
+    DrivingEnv uses it for the steps inside a decision interval, whose Frames it reads only for their events, so
+    that the backend need not list every road user in range every simulation step.
     """
 
     dt: float

@@ -1,0 +1,177 @@
+"""`main.py draw-map`: a scenario's RoadMap with one Frame of traffic, drawn with matplotlib to a PNG.
+
+Draws from the RoadMap and the Frame only (as every view does): lanes at their widths, junction and walking-area
+polygons, crossings, the roundabout island, stop lines coloured by the ego's light state, the ego's route and
+goal, the ego (red) and the other vehicles and pedestrians as oriented rectangles. The frame is taken after
+`--steps` decision steps of seed `--seed` with a constant action (`--accel`, normalised, and no lane change).
+Large maps get an inset zoomed on the ego.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+
+from gtr2l.scenarios.frame import PEDESTRIAN, Frame, RoadMap
+from gtr2l.scenarios.geometry import rectangle_corners
+
+LANE_COLOURS = {"driving": "#5a5a5e", "internal": "#5a5a5e", "sidewalk": "#c9c4b8", "crossing": "#5a5a5e"}
+AREA_COLOURS = {"junction": "#5a5a5e", "walkingarea": "#c9c4b8", "roundabout": "#7fae6a"}
+LIGHT_COLOURS = {"r": "#e02020", "y": "#f0c020", "g": "#20c040"}
+INSET_ABOVE = 600.0  # metres of map extent above which an inset zooms on the ego
+INSET_HALF = 70.0
+
+
+def lane_polygon(shape, width: float) -> np.ndarray:
+    """The outline of a centre line widened to `width` (mitred joints), as an (n, 2) array."""
+    pts = np.asarray(shape, dtype=float)
+    if len(pts) < 2:
+        return pts
+    seg = np.diff(pts, axis=0)
+    seg /= np.maximum(np.linalg.norm(seg, axis=1, keepdims=True), 1e-9)
+    normals = np.stack([-seg[:, 1], seg[:, 0]], axis=1)
+    vertex_n = np.vstack([normals[:1], normals[:-1] + normals[1:], normals[-1:]])
+    vertex_n /= np.maximum(np.linalg.norm(vertex_n, axis=1, keepdims=True), 1e-9)
+    cos_half = np.ones(len(pts))
+    cos_half[1:-1] = np.clip(np.sum(vertex_n[1:-1] * normals[:-1], axis=1), 0.3, 1.0)
+    offset = vertex_n * (width / 2 / cos_half)[:, None]
+    return np.vstack([pts + offset, (pts - offset)[::-1]])
+
+
+def draw_scene(ax, road_map: RoadMap, frame: Frame | None, detail: bool = True) -> None:
+    """Draw the map (and the frame's traffic) into matplotlib axes `ax`."""
+    from matplotlib.patches import Polygon
+
+    for area in road_map.areas:
+        if area.kind != "roundabout":
+            ax.add_patch(Polygon(area.shape, closed=True, fc=AREA_COLOURS.get(area.kind, "#777"), ec="none", zorder=1))
+    for lane in road_map.lanes:
+        colour = LANE_COLOURS.get(lane.kind, "#5a5a5e")
+        z = 1.5 if lane.kind in ("internal", "crossing") else 1.2
+        ax.add_patch(Polygon(lane_polygon(lane.shape, lane.width), closed=True, fc=colour, ec="none", zorder=z))
+        if lane.kind == "driving" and detail:
+            edge = lane_polygon(lane.shape, lane.width)
+            half = len(edge) // 2
+            ax.plot(edge[:half, 0], edge[:half, 1], color="#d8d8d8", lw=0.4, ls=(0, (4, 4)), zorder=1.6)
+        if lane.kind == "crossing":
+            _zebra(ax, lane)
+    for area in road_map.areas:
+        if area.kind == "roundabout":
+            ax.add_patch(Polygon(area.shape, closed=True, fc=AREA_COLOURS["roundabout"], ec="#4d7040", zorder=2))
+    states = {lt.id: lt.state for lt in frame.lights} if frame else {}
+    for sl in road_map.stop_lines:
+        colour = LIGHT_COLOURS.get(states.get(sl.light_id, ""), "#f4f4f4")
+        ax.plot([sl.a[0], sl.b[0]], [sl.a[1], sl.b[1]], color=colour, lw=2.2 if sl.light_id in states else 1.2,
+                solid_capstyle="butt", zorder=3)
+    if road_map.route:
+        r = np.asarray(road_map.route)
+        ax.plot(r[:, 0], r[:, 1], color="#2a7fff", lw=1.3, ls="--", alpha=0.9, zorder=3.5)
+    if road_map.goal:
+        ax.plot(*road_map.goal, marker="*", ms=14, color="#ffd700", mec="k", zorder=6)
+    if frame is None:
+        return
+    for a in frame.actors:
+        fc = "#ff9a1f" if a.kind == PEDESTRIAN else "#9ec9ff"
+        ax.add_patch(Polygon(rectangle_corners(a.x, a.y, a.heading, a.length, a.width), closed=True, fc=fc,
+                             ec="k", lw=0.4, zorder=5))
+    e = frame.ego
+    ax.add_patch(Polygon(rectangle_corners(e.x, e.y, e.heading, e.length, e.width), closed=True, fc="#ff2020",
+                         ec="k", lw=0.8, zorder=5.5))
+
+
+def _zebra(ax, lane) -> None:
+    """White bars across a pedestrian crossing."""
+    pts = np.asarray(lane.shape, dtype=float)
+    (x0, y0), (x1, y1) = pts[0], pts[-1]
+    length = math.hypot(x1 - x0, y1 - y0)
+    if length < 1e-6:
+        return
+    ux, uy = (x1 - x0) / length, (y1 - y0) / length
+    nx, ny = -uy, ux
+    for d in np.arange(0.5, length, 1.0):
+        cx, cy = x0 + ux * d, y0 + uy * d
+        ax.plot([cx - nx * lane.width / 2, cx + nx * lane.width / 2], [cy - ny * lane.width / 2, cy + ny * lane.width / 2],
+                color="white", lw=1.2, solid_capstyle="butt", zorder=1.7)
+
+
+def render(road_map: RoadMap, frame: Frame | None, path: Path, title: str = "") -> Path:
+    """Write the scene to a PNG at `path`."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    xmin, ymin, xmax, ymax = road_map.bounds
+    pad = 10.0
+    span = max(xmax - xmin, ymax - ymin)
+    fig, ax = plt.subplots(figsize=(10, 10 * (ymax - ymin + 2 * pad) / (xmax - xmin + 2 * pad) + 0.6), dpi=130)
+    ax.set_facecolor("#dfe8d6")
+    draw_scene(ax, road_map, frame, detail=span <= INSET_ABOVE)
+    ax.set_xlim(xmin - pad, xmax + pad)
+    ax.set_ylim(ymin - pad, ymax + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    if frame is not None and span > INSET_ABOVE:
+        inset = ax.inset_axes([0.6, 0.6, 0.38, 0.38])
+        inset.set_facecolor("#dfe8d6")
+        draw_scene(inset, road_map, frame)
+        inset.set_xlim(frame.ego.x - INSET_HALF, frame.ego.x + INSET_HALF)
+        inset.set_ylim(frame.ego.y - INSET_HALF, frame.ego.y + INSET_HALF)
+        inset.set_aspect("equal")
+        inset.set_xticks([])
+        inset.set_yticks([])
+        ax.indicate_inset_zoom(inset, edgecolor="k")
+    if frame is not None:
+        light = frame.next_light()
+        text = f"t = {frame.time:.1f} s   ego {frame.ego.speed * 3.6:.0f} km/h   road users {len(frame.actors)}"
+        if light is not None:
+            text += f"   next light {light.state} in {light.distance:.0f} m"
+        title = f"{title}\n{text}" if title else text
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", nargs="+", default=["left-turn"], help="scenario name(s), see `main.py scenarios`")
+    parser.add_argument("--flow", default=None, help="flow option (default: the scenario's first)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--steps", type=int, default=12, help="decision steps to drive before drawing")
+    parser.add_argument("--accel", type=float, default=0.0, help="constant normalised acceleration in [-1, 1]")
+    parser.add_argument("--out", default=None, help="PNG path (default docs/scenarios/<scenario>.png)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from gtr2l.errors import UserError
+    from gtr2l.scenarios.registry import get_spec, make_env
+
+    names = [get_spec(name).name for name in args.scenario]
+    if not -1.0 <= args.accel <= 1.0:
+        raise UserError(f"--accel {args.accel} is outside [-1, 1]")
+    if args.steps < 0:
+        raise UserError(f"--steps must be >= 0, got {args.steps}")
+    for name in names:
+        env = make_env(name, flow=args.flow)
+        try:
+            _, info = env.reset(seed=args.seed)
+            frame = info["frame"]
+            action = np.zeros(env.action_space.shape, dtype=np.float32)
+            action[0] = args.accel
+            for _ in range(args.steps):
+                _, _, term, trunc, info = env.step(action)
+                frame = info["frame"]
+                if term or trunc:
+                    break
+            out = Path(args.out) if args.out and len(names) == 1 else Path("docs/scenarios") / f"{name}.png"
+            spec = env.scenario
+            render(env.road_map(), frame, out, f"Scenario {spec.paper_index}: {name} (flow {env.flow}, seed {args.seed})")
+            print(out)
+        finally:
+            env.close()
+    return 0

@@ -1,0 +1,413 @@
+"""The SUMO backend (libsumo): Scenarios 1-5 behind the backend-neutral Frame.
+
+Each episode starts libsumo with the episode's seed, lets background traffic run for `layout.warmup` seconds,
+then inserts the ego on its route. The ego is driven by acceleration (its speed integrated here and set with
+all of SUMO's safety checks off, speed mode 32) and, where the scenario has them, lane changes that SUMO
+executes without checking the gaps (lane-change mode 0), so collisions and red-light running are possible and
+are the driver's fault. Background traffic is SUMO's stochastic drivers.
+
+Events each step:
+- collision: reported by SUMO (`--collision.action warn`, junction checks on, physical overlap only) or found
+  by geometry (the ego's footprint overlapping any vehicle's or pedestrian's oriented rectangle);
+- red-light violation: the ego's front crosses the stop line of its signalised lane while its signal is red;
+- goal: the ego's front reaches the goal point on its route.
+
+Speed: the road users near the ego come from libsumo context subscriptions (vehicles and persons within
+`NEAR_RADIUS`), read every step for the geometric collision check. The full list of road users within
+`SENSOR_RANGE` is read with getters only for frames that are observed (`step(control, observe=True)`, the
+default): a 200 m context subscription costs about 1 µs per vehicle per step inside SUMO plus the Python
+conversion, more than SUMO's own stepping, while the environment only observes every fifth step.
+"""
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+import weakref
+from pathlib import Path
+
+import numpy as np
+
+from gtr2l.errors import UserError
+from gtr2l.scenarios.frame import (COLLISION, GOAL, PEDESTRIAN, RED_LIGHT, VEHICLE, Control, EgoState, Event, Frame,
+                                   LightState, RoadMap, RoadUser)
+from gtr2l.scenarios.geometry import rectangles_overlap
+from gtr2l.scenarios.observation import SENSOR_RANGE
+from gtr2l.scenarios.sumo.binaries import load_libsumo
+from gtr2l.scenarios.sumo.demand import EGO_ID, EGO_ROUTE_ID, route_xml
+from gtr2l.scenarios.sumo.layouts import LAYOUTS, SumoLayout
+from gtr2l.scenarios.sumo.netbuild import build_net
+from gtr2l.scenarios.sumo.roadmap import build_road_map, load_net, route_geometry
+
+DT = 0.1
+NEAR_RADIUS = 15.0  # metres around the ego read every step (collision check)
+EGO_LENGTH, EGO_WIDTH = 4.5, 1.8
+PEDESTRIAN_SIZE = 0.5  # footprint side used for pedestrians in the geometric check
+SPEED_MODE_NO_CHECKS = 32  # no safe speed, no accel/decel bounds, ignore right of way and red lights
+LANE_CHANGE_MODE_NONE = 0  # no lane changes of its own; ours are executed without regard to others
+LANE_CHANGE_TIMEOUT = 5.0  # s: give up waiting for a requested lane change to finish
+INSERT_TRIES = 300  # simulation steps to wait for the ego's start position to be free
+LIGHT_STATE = {"r": "r", "R": "r", "u": "r", "y": "y", "Y": "y", "g": "g", "G": "g", "s": "g", "o": "g", "O": "g"}
+SUMO_OPTIONS = (
+    "--step-length", str(DT), "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
+    "--xml-validation", "never", "--collision.action", "warn", "--collision.check-junctions", "true",
+    "--collision.mingap-factor", "0", "--time-to-teleport", "-1", "--max-depart-delay", "5",
+    "--lanechange.duration", "1.5",
+)
+
+
+def road_user(id: str, kind: str, x: float, y: float, speed: float, heading: float, length: float, width: float,
+              accel: float = 0.0) -> RoadUser:
+    """A RoadUser, built about five times faster than through its frozen-dataclass __init__ (which pays an
+    object.__setattr__ per field); the result is the identical object. An observed step builds one per road
+    user in range, which without this is the largest part of the backend's overhead."""
+    user = object.__new__(RoadUser)
+    user.__dict__.update(id=id, kind=kind, x=x, y=y, speed=speed, heading=heading, length=length, width=width,
+                         accel=accel)
+    return user
+
+
+class SumoCrashError(UserError, RuntimeError):
+    """libsumo failed mid-episode (or the simulation was closed under us); `reset()` starts a fresh one."""
+
+
+_owner: "SumoBackend | None" = None  # the backend whose simulation libsumo hosts now (one per process)
+
+
+def _sumo_errors(libsumo) -> tuple[type[BaseException], ...]:
+    return (libsumo.TraCIException, libsumo.FatalTraCIError)
+
+
+class SumoBackend:
+    """Scenario `scenario` ("left-turn", "crossing", "two-signals", "composite", "ped-left-turn") on SUMO."""
+
+    dt = DT
+    partial_frames = True  # step(control, observe=False) may leave out road users far from the ego
+
+    def __init__(self, scenario: str, flow: str = "1", **options):
+        if scenario not in LAYOUTS:
+            raise UserError(f"unknown SUMO scenario {scenario!r}; choose one of: {', '.join(LAYOUTS)}")
+        layout = LAYOUTS[scenario]
+        flow = str(flow)
+        if flow not in layout.flows:
+            raise UserError(f"unknown flow {flow!r} for scenario {scenario!r}; choose one of: {', '.join(layout.flows)}")
+        unknown = set(options) - {"warmup"}
+        if unknown:
+            raise UserError(f"unknown option(s) {', '.join(sorted(unknown))} for the SUMO backend; valid: warmup")
+        self.layout: SumoLayout = layout
+        self.flow = flow
+        self.warmup = float(options.get("warmup", layout.warmup))
+        self._sumo = load_libsumo()
+        self.net_path: Path = build_net(layout.name, layout.netconvert_options)
+        self._net = load_net(self.net_path)
+        self.route = route_geometry(self._net, layout)
+        self._road_map: RoadMap | None = None
+        self._workdir = Path(tempfile.mkdtemp(prefix=f"gtr2l-{layout.name}-"))
+        self._cleanup = weakref.finalize(self, shutil.rmtree, self._workdir, True)
+        self._running = False
+        self._lengths: dict[str, tuple[float, float]] = {}
+        self._bind_libsumo()
+
+    # -- Backend protocol ----------------------------------------------------------------------------------
+    def reset(self, seed: int) -> Frame:
+        """Start a fresh simulation for this seed, run the warm-up, insert the ego; the first Frame."""
+        self.launch(int(seed))
+        v, tc = self._sumo.vehicle, self._sumo.constants
+        v.setSpeedMode(EGO_ID, SPEED_MODE_NO_CHECKS)
+        v.setLaneChangeMode(EGO_ID, LANE_CHANGE_MODE_NONE)
+        v.subscribe(EGO_ID, [tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED, tc.VAR_LANE_ID, tc.VAR_LANE_INDEX,
+                             tc.VAR_LANEPOSITION, tc.VAR_ROUTE_INDEX, tc.VAR_DISTANCE, tc.VAR_LANEPOSITION_LAT])
+        near_vars = [tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED]
+        v.subscribeContext(EGO_ID, tc.CMD_GET_VEHICLE_VARIABLE, NEAR_RADIUS, near_vars)
+        if self.layout.walkers:
+            v.subscribeContext(EGO_ID, tc.CMD_GET_PERSON_VARIABLE, NEAR_RADIUS, near_vars)
+        self._t0 = self._sumo.simulation.getTime()
+        self._step = 0
+        self._speed = 0.0
+        self._lane_change = 0
+        self._lane_change_target = -1
+        self._lane_change_since = 0.0
+        self._goal_reached = False
+        self._light_states: dict[int, str] = {}
+        self._s = None
+        self._odometer = 0.0
+        self._lengths = {}
+        ego = self._read_ego()
+        self._s_start = self._s
+        return self._frame(ego, (), observe=True)
+
+    def step(self, control: Control, observe: bool = True) -> Frame:
+        """Apply the ego control for one simulation step. With observe=False the Frame lists only the road
+        users near the ego (unless an event happened): DrivingEnv passes it for the steps inside a decision
+        interval, whose Frames it reads only for their events."""
+        if not self._running:
+            raise SumoCrashError(self._not_running_reason())
+        target = max(0.0, self._speed + float(control.accel) * DT)
+        try:
+            self._set_speed(EGO_ID, target)
+            if control.lane_change and self.layout.lane_change:
+                self._request_lane_change(int(np.sign(control.lane_change)))
+            self._simulation_step()
+            self._step += 1
+            ego = self._read_ego()
+            events = self._events(ego)
+            frame = self._frame(ego, events, observe or bool(events))
+        except _sumo_errors(self._sumo) as err:
+            self._abandon()
+            raise SumoCrashError(f"SUMO failed at t={self._step * DT:.1f}s of the {self.layout.name!r} episode "
+                                 f"({err}); call reset() to start a new episode") from err
+        return frame
+
+    def road_map(self) -> RoadMap:
+        if self._road_map is None:
+            self._road_map = build_road_map(self._net, self.layout, self.route)
+        return self._road_map
+
+    def close(self) -> None:
+        global _owner
+        if _owner is self:
+            self._close_simulation()
+            _owner = None
+        self._running = False
+        self._cleanup()
+
+    # -- simulation lifecycle ------------------------------------------------------------------------------
+    def sumo_command(self, seed: int, route_file: Path) -> list[str]:
+        return ["sumo", "-n", str(self.net_path), "-r", str(route_file), "--seed", str(seed), *SUMO_OPTIONS]
+
+    def launch(self, seed: int) -> None:
+        """Start libsumo for this seed (closing whatever simulation the process hosts), set the lights' phases,
+        run the warm-up and insert the ego. Public so benchmarks can step the same episode raw."""
+        global _owner
+        if _owner is not None and _owner is not self:
+            _owner._running = False
+            _owner._taken_over = True
+        self._close_simulation()
+        _owner = self
+        self._running = False
+        self._taken_over = False
+        self._seed = seed
+        route_file = self._workdir / "episode.rou.xml"
+        route_file.write_text(route_xml(self.layout, self.flow, seed))
+        sumo = self._sumo
+        try:
+            sumo.start(self.sumo_command(seed, route_file))
+            if self.layout.random_light_phase:
+                self._randomise_lights(seed)
+            for _ in range(round(self.warmup / DT)):
+                sumo.simulationStep()
+            lay = self.layout
+            sumo.vehicle.add(EGO_ID, EGO_ROUTE_ID, typeID="ego", depart="now", departLane=str(lay.ego_lane),
+                             departPos=f"{lay.ego_depart_pos:g}", departSpeed=f"{lay.ego_depart_speed:g}")
+            for _ in range(INSERT_TRIES):
+                sumo.simulationStep()
+                if EGO_ID in sumo.vehicle.getIDList():
+                    break
+            else:
+                raise SumoCrashError(f"the ego could not enter {lay.name!r} (start position blocked for "
+                                     f"{INSERT_TRIES * DT:.0f}s, seed {seed})")
+        except _sumo_errors(sumo) as err:
+            self._close_simulation()
+            raise SumoCrashError(f"SUMO failed to start the {self.layout.name!r} episode (seed {seed}): {err}") from err
+        self._running = True
+
+    def _close_simulation(self) -> None:
+        try:
+            self._sumo.close()
+        except _sumo_errors(self._sumo):
+            pass  # nothing was running
+
+    def _abandon(self) -> None:
+        global _owner
+        self._running = False
+        self._close_simulation()
+        if _owner is self:
+            _owner = None
+
+    def _not_running_reason(self) -> str:
+        if getattr(self, "_taken_over", False):
+            return ("this episode's simulation was replaced by another SumoBackend in this process (libsumo hosts "
+                    "one simulation per process); call reset() to start a new episode")
+        return "no SUMO episode is running; call reset() first"
+
+    def _randomise_lights(self, seed: int) -> None:
+        """Start every light at a seed-chosen point of its cycle, so arrivals meet every phase."""
+        tls = self._sumo.trafficlight
+        rng = np.random.default_rng([seed, 3])
+        for tls_id in tls.getIDList():
+            phases = tls.getAllProgramLogics(tls_id)[0].phases
+            durations = [p.duration for p in phases]
+            t = float(rng.uniform(0.0, sum(durations)))
+            k = 0
+            while t >= durations[k]:
+                t -= durations[k]
+                k += 1
+            tls.setPhase(tls_id, k)
+            tls.setPhaseDuration(tls_id, durations[k] - t)
+
+    def _bind_libsumo(self) -> None:
+        s = self._sumo
+        self._simulation_step = s.simulationStep
+        self._set_speed = s.vehicle.setSpeed
+        self._ego_results = s.vehicle.getSubscriptionResults
+        self._near_results = s.vehicle.getContextSubscriptionResults
+        self._collisions = s.simulation.getCollisions
+        self._light_state = s.trafficlight.getRedYellowGreenState
+        # The SWIG functions behind libsumo's Python wrappers: the same calls without a Python frame each, which
+        # matters in the loop over every vehicle of an observed step.
+        native = getattr(s, "_libsumo", None)
+        self._vehicle_getters = tuple(
+            getattr(native, f"vehicle_{name}", getattr(s.vehicle, name))
+            for name in ("getPosition", "getAngle", "getSpeed", "getAcceleration", "getIDList")
+        )
+        tc = s.constants
+        self._v = (tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED, tc.VAR_LANE_ID, tc.VAR_LANE_INDEX,
+                   tc.VAR_LANEPOSITION, tc.VAR_ROUTE_INDEX, tc.VAR_DISTANCE, tc.VAR_LANEPOSITION_LAT)
+        self._person_domain = tc.CMD_GET_PERSON_VARIABLE
+
+    # -- per-step reading ----------------------------------------------------------------------------------
+    def _read_ego(self) -> dict:
+        r = self._ego_results(EGO_ID)
+        if not r:
+            if self._goal_reached:
+                raise SumoCrashError("the ego arrived at the end of its route after the goal; call reset()")
+            raise SumoCrashError(f"the ego vehicle left the {self.layout.name!r} simulation unexpectedly; "
+                                 "call reset() to start a new episode")
+        pos_k, ang_k, spd_k, lane_k, idx_k, lpos_k, ridx_k, dist_k, lat_k = self._v
+        angle = r[ang_k]
+        heading = math.radians(90.0 - angle)
+        fx, fy = r[pos_k]
+        c, s = math.cos(heading), math.sin(heading)
+        lane_id = r[lane_k]
+        odometer = r[dist_k]
+        if lane_id.startswith(":") and self._s is not None:  # inside a junction: continue by the odometer
+            self._s += odometer - self._odometer
+        else:
+            self._s = self.route.starts[r[ridx_k]] + r[lpos_k]
+        self._odometer = odometer
+        return {"front": (fx, fy), "x": fx - c * EGO_LENGTH / 2, "y": fy - s * EGO_LENGTH / 2, "heading": heading,
+                "speed": r[spd_k], "lane_id": lane_id, "lane_index": r[idx_k], "route_index": r[ridx_k],
+                "lat": r[lat_k]}
+
+    def _request_lane_change(self, direction: int) -> None:
+        if self._lane_change:
+            return
+        ego = self._last_ego
+        if ego["lane_id"].startswith(":"):
+            return  # no lane changes inside a junction
+        target = ego["lane_index"] + direction
+        if 0 <= target < self.route.lane_counts[ego["route_index"]]:
+            self._sumo.vehicle.changeLane(EGO_ID, target, 1.0)
+            self._lane_change, self._lane_change_target = direction, target
+            self._lane_change_since = self._step * DT
+
+    def _update_lane_change(self, ego: dict) -> None:
+        if not self._lane_change:
+            return
+        done = ego["lane_index"] == self._lane_change_target and abs(ego["lat"]) < 0.05
+        if done or self._step * DT - self._lane_change_since > LANE_CHANGE_TIMEOUT:
+            self._lane_change, self._lane_change_target = 0, -1
+
+    def _near_users(self) -> list[RoadUser]:
+        """Road users within NEAR_RADIUS of the ego, from the context subscriptions."""
+        pos_k, ang_k, spd_k = self._v[:3]
+        out = []
+        for vid, r in self._near_results(EGO_ID).items():
+            if vid != EGO_ID:
+                out.append(self._vehicle(vid, r[pos_k], r[ang_k], r[spd_k], 0.0))
+        if self.layout.walkers:
+            for pid, r in self._sumo.person.getContextSubscriptionResults(EGO_ID).items():
+                out.append(self._person(pid, r[pos_k], r[ang_k], r[spd_k]))
+        return out
+
+    def _all_users(self, ex: float, ey: float) -> list[RoadUser]:
+        """Every road user within SENSOR_RANGE of the ego's front (ex, ey), read with getters (observed frames
+        only). Written for speed: it runs over every vehicle of the simulation."""
+        get_pos, get_angle, get_speed, get_acc, get_ids = self._vehicle_getters
+        sizes, cos, sin, rad = self._lengths, math.cos, math.sin, math.radians
+        r2 = SENSOR_RANGE * SENSOR_RANGE
+        out = []
+        for vid in get_ids():
+            x, y = get_pos(vid)
+            if (x - ex) ** 2 + (y - ey) ** 2 > r2 or vid == EGO_ID:
+                continue
+            size = sizes.get(vid) or self._size(vid)
+            h = rad(90.0 - get_angle(vid))
+            half = 0.5 * size[0]
+            out.append(road_user(vid, VEHICLE, x - cos(h) * half, y - sin(h) * half, get_speed(vid), h, size[0],
+                                 size[1], get_acc(vid)))
+        if self.layout.walkers:
+            per = self._sumo.person
+            for pid in per.getIDList():
+                pos = per.getPosition(pid)
+                if (pos[0] - ex) ** 2 + (pos[1] - ey) ** 2 <= r2:
+                    out.append(self._person(pid, pos, per.getAngle(pid), per.getSpeed(pid)))
+        return out
+
+    def _size(self, vid: str) -> tuple[float, float]:
+        size = self._lengths[vid] = (self._sumo.vehicle.getLength(vid), self._sumo.vehicle.getWidth(vid))
+        return size
+
+    def _vehicle(self, vid: str, front, angle: float, speed: float, accel: float) -> RoadUser:
+        size = self._lengths.get(vid) or self._size(vid)
+        h = math.radians(90.0 - angle)
+        half = size[0] / 2
+        return road_user(vid, VEHICLE, front[0] - math.cos(h) * half, front[1] - math.sin(h) * half, speed, h,
+                        size[0], size[1], accel)
+
+    def _person(self, pid: str, pos, angle: float, speed: float) -> RoadUser:
+        return road_user(pid, PEDESTRIAN, pos[0], pos[1], speed, math.radians(90.0 - angle), PEDESTRIAN_SIZE,
+                        PEDESTRIAN_SIZE)
+
+    # -- events ----------------------------------------------------------------------------------------------
+    def _events(self, ego: dict) -> tuple[Event, ...]:
+        events: list[Event] = []
+        hit: set[str] = set()
+        for c in self._collisions():
+            if c.collider == EGO_ID or c.victim == EGO_ID:
+                other = c.victim if c.collider == EGO_ID else c.collider
+                hit.add(other)
+                events.append(Event(COLLISION, f"sumo:{c.type}", other))
+        self._near = self._near_users()
+        me = (ego["x"], ego["y"], ego["heading"], EGO_LENGTH, EGO_WIDTH)
+        for u in self._near:
+            if u.id not in hit and rectangles_overlap(me, (u.x, u.y, u.heading, u.length, u.width)):
+                hit.add(u.id)
+                events.append(Event(COLLISION, f"geometry:{u.kind}", u.id))
+        s_prev = self._s_prev
+        for k, stop in enumerate(self.route.stops):
+            if s_prev < stop.s <= self._s and self._light_states.get(k) == "r":
+                events.append(Event(RED_LIGHT, stop.tls_id, stop.light_id(self._stop_link(stop, self._last_ego))))
+        if not self._goal_reached and self._s >= self.route.goal_s:
+            self._goal_reached = True
+            events.append(Event(GOAL))
+        return tuple(events)
+
+    def _stop_link(self, stop, ego: dict) -> int:
+        on_approach = ego["route_index"] == stop.edge_index and not ego["lane_id"].startswith(":")
+        return stop.link_for_lane(ego["lane_index"]) if on_approach else stop.nominal_link
+
+    # -- the Frame -------------------------------------------------------------------------------------------
+    def _frame(self, ego: dict, events: tuple[Event, ...], observe: bool) -> Frame:
+        if observe:
+            actors = tuple(self._all_users(*ego["front"]))
+        else:
+            actors = tuple(self._near)
+        lights = []
+        for k, stop in enumerate(self.route.stops):
+            link = self._stop_link(stop, ego)
+            state = LIGHT_STATE.get(self._light_state(stop.tls_id)[link], "g")
+            self._light_states[k] = state
+            lights.append(LightState(stop.light_id(link), stop.point[0], stop.point[1], state, stop.s - self._s))
+        prev_speed = self._speed
+        self._speed = ego["speed"]
+        self._update_lane_change(ego)
+        self._last_ego = ego
+        self._s_prev = self._s
+        state = EgoState(
+            x=ego["x"], y=ego["y"], speed=ego["speed"], accel=(ego["speed"] - prev_speed) / DT if self._step else 0.0,
+            heading=ego["heading"], length=EGO_LENGTH, width=EGO_WIDTH, lane_id=ego["lane_id"],
+            lane_index=ego["lane_index"], lane_change=self._lane_change, route_progress=self._s - self._s_start,
+        )
+        return Frame(time=round(self._step * DT, 6), step=self._step, ego=state, actors=actors, lights=tuple(lights),
+                     goal_distance=max(self.route.goal_s - self._s, 0.0), events=events)

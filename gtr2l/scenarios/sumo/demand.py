@@ -1,0 +1,77 @@
+"""The SUMO route file of an episode, generated from the scenario layout, the flow option and the seed.
+
+Background vehicles are SUMO's stochastic Krauss drivers (sigma 0.5, speed factors spread around the limit).
+Probability flows (`probability` = chance of a vehicle per second) make arrivals random but determined by
+SUMO's `--seed`; what depends on our own seed (the "mixed" rates, Scenario 5's vehicles) is drawn here with
+numpy from the same seed, so one seed fixes the whole episode.
+"""
+from __future__ import annotations
+
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from gtr2l.scenarios.sumo.layouts import FLOW_RATES, SumoLayout
+
+EGO_ID = "ego"
+EGO_ROUTE_ID = "ego_route"
+EGO_TYPE = '<vType id="ego" vClass="passenger" length="4.5" width="1.8" minGap="2.0" maxSpeed="40" accel="3" ' \
+           'decel="4.5" emergencyDecel="9" sigma="0" color="1,0.1,0.1"/>'
+CAR_TYPE = '<vType id="car" vClass="passenger" length="4.5" width="1.8" minGap="2.5" accel="2.6" decel="4.5" ' \
+           'sigma="0.5" speedFactor="normc(1,0.1,0.2,2)" color="0.75,0.75,0.8"/>'
+PEDESTRIAN_TYPE = '<vType id="walker" vClass="pedestrian" desiredMaxSpeed="1.25" ' \
+                  'speedFactor="normc(1,0.1,0.8,1.2)" color="0.2,0.5,1"/>'
+FOREVER = 100000  # end time of flows, seconds
+
+
+def approach_rates(layout: SumoLayout, flow: str, seed: int) -> dict[str, float]:
+    """Vehicles per second entering at each approach for this flow option (and seed, for "mixed")."""
+    if flow == "mixed":
+        rng = np.random.default_rng([seed, 1])
+        base = {a.name: float(rng.choice([FLOW_RATES["1"], FLOW_RATES["2"]])) for a in layout.approaches}
+    else:
+        base = {a.name: FLOW_RATES[flow] for a in layout.approaches}
+    return {a.name: base[a.name] * a.rate_scale for a in layout.approaches}
+
+
+def route_xml(layout: SumoLayout, flow: str, seed: int) -> str:
+    """The route file's text (types, the ego's route, background flows or vehicles, pedestrians)."""
+    lines = ["<routes>", f"    {EGO_TYPE}", f"    {CAR_TYPE}"]
+    if layout.walkers:
+        lines.append(f"    {PEDESTRIAN_TYPE}")
+    lines.append(f'    <route id="{EGO_ROUTE_ID}" edges={quoteattr(" ".join(layout.ego_route))}/>')
+    for a in layout.approaches:
+        lines.append(f'    <routeDistribution id="{a.name}">')
+        for k, (edges, weight) in enumerate(a.routes):
+            lines.append(f'        <route id="{a.name}.{k}" edges={quoteattr(edges)} probability="{weight:g}"/>')
+        lines.append("    </routeDistribution>")
+    if layout.vehicle_count is None:
+        for a, rate in approach_rates(layout, flow, seed).items():
+            lines.append(f'    <flow id="{a}" type="car" route="{a}" begin="0" end="{FOREVER}" '
+                         f'probability="{min(rate, 1.0):g}" departLane="best" departSpeed="max"/>')
+    else:
+        lines += _episode_vehicles(layout, seed)
+    for w in layout.walkers:
+        lines.append(f'    <personFlow id="{w.name}" type="walker" begin="0" end="{FOREVER}" probability="{w.rate:g}" '
+                     f'departPos="{w.depart_pos:g}">')
+        lines.append(f'        <walk from="{w.from_edge}" to="{w.to_edge}" arrivalPos="{w.arrival_pos:g}"/>')
+        lines.append("    </personFlow>")
+    lines.append("</routes>")
+    return "\n".join(lines) + "\n"
+
+
+def _episode_vehicles(layout: SumoLayout, seed: int) -> list[str]:
+    """Scenario 5: N vehicles (N drawn from the seed) with desired speeds drawn from `layout.vehicle_speed`,
+    departing around the moment the ego enters so that they surround it at the junction."""
+    rng = np.random.default_rng([seed, 5])
+    lo, hi = layout.vehicle_count
+    n = int(rng.integers(lo, hi + 1))
+    departs = np.sort(rng.uniform(layout.warmup - 15.0, layout.warmup + 20.0, size=n))
+    limit = 13.89
+    out = []
+    for k, t in enumerate(departs):
+        a = layout.approaches[int(rng.integers(len(layout.approaches)))]
+        speed = float(rng.uniform(*layout.vehicle_speed))
+        out.append(f'    <vehicle id="v{k}" type="car" route="{a.name}" depart="{max(t, 0.0):.1f}" departLane="best" '
+                   f'departSpeed="{speed:.2f}" speedFactor="{speed / limit:.3f}"/>')
+    return out

@@ -1,0 +1,134 @@
+"""SUMO backend pieces: net cache, road map, collision geometry, bad input, crash recovery."""
+import dataclasses
+import math
+import shutil
+
+import pytest
+
+from gtr2l.errors import UserError
+from gtr2l.scenarios import ScenarioError, make_env
+from gtr2l.scenarios.frame import COLLISION, Control, RoadUser
+from gtr2l.scenarios.geometry import rectangles_overlap
+from gtr2l.scenarios.sumo import backend as backend_module
+from gtr2l.scenarios.sumo import binaries
+from gtr2l.scenarios.sumo.backend import SumoBackend, SumoCrashError, road_user
+from gtr2l.scenarios.sumo.netbuild import NETS_DIR, build_net
+
+
+# -- geometry -------------------------------------------------------------------------------------------------
+def test_rectangles_overlap_hand_cases():
+    car = (0.0, 0.0, 0.0, 4.0, 2.0)  # x in [-2, 2], y in [-1, 1]
+    assert rectangles_overlap(car, (3.9, 0.0, 0.0, 4.0, 2.0))  # bumpers overlap by 0.1 m
+    assert not rectangles_overlap(car, (4.1, 0.0, 0.0, 4.0, 2.0))
+    assert not rectangles_overlap(car, (0.0, 2.1, 0.0, 4.0, 2.0))  # side by side, 0.1 m apart
+    # A 2 x 2 square rotated 45 degrees reaches sqrt(2) = 1.414 m ahead of and behind its centre along x:
+    # centred 3.2 m ahead its corner is at x = 1.79 < 2 (overlap), centred 3.5 m ahead at 2.09 > 2 (clear).
+    assert rectangles_overlap(car, (3.2, 0.0, math.pi / 4, 2.0, 2.0))
+    assert not rectangles_overlap(car, (3.5, 0.0, math.pi / 4, 2.0, 2.0))
+    # A pedestrian square just beyond the front-left corner: separated on both axes.
+    assert not rectangles_overlap(car, (2.4, 1.4, 0.0, 0.5, 0.5))
+
+
+def test_fast_road_user_is_the_same_object():
+    values = dict(id="v", kind="vehicle", x=1.0, y=2.0, speed=3.0, heading=0.5, length=4.5, width=1.8, accel=0.2)
+    assert road_user(**values) == RoadUser(**values)
+    assert set(values) == {f.name for f in dataclasses.fields(RoadUser)}  # a new field must reach road_user too
+
+
+# -- net cache ------------------------------------------------------------------------------------------------
+def test_net_is_rebuilt_when_a_source_changes(tmp_path):
+    nets = tmp_path / "nets"
+    shutil.copytree(NETS_DIR / "left-turn", nets / "left-turn")
+    cache = tmp_path / "cache"
+    first = build_net("left-turn", nets_dir=nets, cache=cache)
+    built = first.stat().st_mtime_ns
+    assert build_net("left-turn", nets_dir=nets, cache=cache) == first and first.stat().st_mtime_ns == built
+    edges = nets / "left-turn" / "left-turn.edg.xml"
+    edges.write_text(edges.read_text().replace('id="S2C" from="S" to="C" priority="2" numLanes="2" speed="13.89"',
+                                               'id="S2C" from="S" to="C" priority="2" numLanes="2" speed="11.11"'))
+    second = build_net("left-turn", nets_dir=nets, cache=cache)
+    assert second != first and second.is_file()
+    assert 'speed="11.11"' in second.read_text() and 'speed="11.11"' not in first.read_text()
+
+
+# -- road map ---------------------------------------------------------------------------------------------------
+def test_left_turn_road_map():
+    b = SumoBackend("left-turn")
+    try:
+        m = b.road_map()
+        kinds = {lane.kind for lane in m.lanes}
+        assert {"driving", "internal"} <= kinds
+        assert any(a.kind == "junction" and a.id == "C" for a in m.areas)
+        assert m.stop_lines == ()  # unsignalised
+        assert m.route[0] == (1.6, -150.0) and m.goal == (-145.0, 1.6)  # left lane of the south arm -> west exit
+        assert m.bounds == (-150.0, -150.0, 150.0, 150.0)
+        assert type(m).from_dict(m.to_dict()) == m
+    finally:
+        b.close()
+
+
+# -- bad input ---------------------------------------------------------------------------------------------------
+def test_bad_scenario_flow_and_option():
+    with pytest.raises(ScenarioError, match="unknown scenario 'nope'.*left-turn"):
+        make_env("nope")
+    with pytest.raises(ScenarioError, match="unknown flow '3'.*1, 2"):
+        make_env("left-turn", flow="3")
+    with pytest.raises(UserError, match="unknown SUMO scenario"):
+        SumoBackend("highway")
+    with pytest.raises(UserError, match="unknown option.*colour"):
+        SumoBackend("left-turn", colour="red")
+
+
+def test_missing_sumo_binary_names_it_and_the_fix(monkeypatch, tmp_path):
+    monkeypatch.setattr(binaries, "sumo_home", lambda: tmp_path)
+    with pytest.raises(UserError, match="netconvert.*pip install eclipse-sumo"):
+        binaries.sumo_binary("netconvert")
+
+
+# -- crashes and one simulation per process -----------------------------------------------------------------
+def test_crash_mid_episode_raises_clearly_and_reset_recovers():
+    b = SumoBackend("left-turn")
+    try:
+        b.reset(3)
+        b.step(Control(0.0))
+        b._sumo.close()  # the simulation dies under the backend
+        with pytest.raises(SumoCrashError, match="SUMO failed.*reset"):
+            b.step(Control(0.0))
+        with pytest.raises(SumoCrashError, match="reset"):
+            b.step(Control(0.0))
+        frame = b.reset(3)
+        assert frame.step == 0 and b.step(Control(0.0)).step == 1
+    finally:
+        b.close()
+
+
+def test_a_second_backend_takes_over_the_process_simulation():
+    first, second = SumoBackend("left-turn"), SumoBackend("left-turn", flow="2")
+    try:
+        first.reset(1)
+        second.reset(2)  # first was never closed
+        with pytest.raises(SumoCrashError, match="replaced by another SumoBackend"):
+            first.step(Control(0.0))
+        assert second.step(Control(0.0)).step == 1
+        first.reset(1)
+        assert first.step(Control(0.0)).step == 1
+    finally:
+        first.close()
+        second.close()
+    assert backend_module._owner is None
+
+
+def test_geometric_detection_catches_what_sumo_misses(monkeypatch):
+    b = SumoBackend("left-turn", flow="2")
+    try:
+        b.reset(5)
+        monkeypatch.setattr(b, "_collisions", lambda: [])  # SUMO's own detector silenced
+        events = []
+        for _ in range(100):
+            frame = b.step(Control(3.0))
+            events += [e for e in frame.events if e.kind == COLLISION]
+            if events:
+                break
+        assert events and events[0].detail.startswith("geometry:")
+    finally:
+        b.close()
