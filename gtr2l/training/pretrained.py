@@ -1,0 +1,115 @@
+"""Ship a trained agent as package data: ``gtr2l/pretrained/<scenario>.pt`` plus ``<scenario>.json``.
+
+    python -m gtr2l.training.pretrained RUN_DIR [--episodes 20] [--compare idm sac:RUN_DIR2]
+
+The .pt is the run's final policy, world model and barrier without buffers or optimiser states (a few MB,
+loadable with `gtr2l.agents.load_agent`). The .json records the training command and budget (episodes,
+environment steps, wall time) and the evaluation metrics on fresh seeds (`gtr2l.training.evaluate`), next to
+the methods named in --compare evaluated on the very same episode seeds.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import torch
+
+from gtr2l.agents import load_agent, read_checkpoint
+from gtr2l.errors import UserError
+from gtr2l.scenarios import get_spec, make_env
+from gtr2l.training.evaluate import episode_seeds, evaluate_policy, make_policy
+from gtr2l.training.metrics import summarize
+from gtr2l.training.train import FINAL_NAME, read_progress
+
+PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
+
+
+def pretrained_path(scenario: str) -> Path:
+    return PRETRAINED_DIR / f"{scenario}.pt"
+
+
+def training_budget(run_dir: Path) -> dict:
+    cfg = json.loads((run_dir / "config.json").read_text())
+    rows = read_progress(run_dir / "progress.csv")
+    last = rows[-1] if rows else {}
+    return {
+        "command": f"python main.py train --method {cfg['method']} --scenario {cfg['scenario']} --flow {cfg['flow']} "
+                   f"--episodes {cfg['episodes']} --seed {cfg['seed']}"
+                   + "".join(f" --set {k}={json.dumps(v)}" for k, v in cfg["overrides"].items()),
+        "method": cfg["method"], "scenario": cfg["scenario"], "flow": cfg["flow"], "seed": cfg["seed"],
+        "episodes": int(float(last.get("episode", 0))), "env_steps": int(float(last.get("steps", 0))),
+        "wall_s": float(last.get("wall_s", 0.0)), "training_collisions_TNC": int(float(last.get("TNC", 0))),
+        "torch_threads": cfg.get("torch_threads"),
+    }
+
+
+def evaluate_methods(spec, flow, entries: list[tuple[str, str | None]], episodes: int) -> dict:
+    """Metrics of each (label/method, checkpoint) on the same evaluation seeds (run seed 0)."""
+    seeds = episode_seeds(0, episodes)
+    env = make_env(spec.name, flow=flow)
+    out = {}
+    try:
+        for label, ckpt in entries:
+            method = label.split(" ")[0]
+            shield = "no shield" not in label
+            policy = make_policy(method, env, ckpt, shield=shield)
+            records = evaluate_policy(env, policy, seeds, desc=label)
+            s = summarize(label, spec.name, {0: records}, spec.v_max)
+            out[label] = {"mean": s.mean, "std_over_windows": s.std, "episodes": s.episodes}
+    finally:
+        env.close()
+    return out
+
+
+def export(run_dir: Path, episodes: int, compare: list[str], note: str = "") -> Path:
+    run_dir = Path(run_dir)
+    final = run_dir / FINAL_NAME
+    state = read_checkpoint(final)
+    spec = get_spec(state["scenario"])
+    agent = load_agent(final, spec)
+    out = pretrained_path(spec.name)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    agent.save(out)  # policy + critics + world model + barrier, no buffers / optimisers
+    budget = training_budget(run_dir)
+    entries: list[tuple[str, str | None]] = [(f"{budget['method']} (shield)", str(out))]
+    if budget["method"] == "gtr2l":
+        entries.append(("gtr2l (no shield)", str(out)))
+    for item in compare:
+        if ":" in item:
+            method, other = item.split(":", 1)
+            entries.append((f"{method} (same budget)", str(Path(other) / FINAL_NAME)))
+        else:
+            entries.append((item, None))
+    metrics = evaluate_methods(spec, budget["flow"], entries, episodes)
+    info = {
+        "checkpoint": out.name, "size_bytes": out.stat().st_size, "training": budget,
+        "evaluation": {"episodes": episodes, "episode_seeds": f"evaluate.episode_seeds(0, {episodes})",
+                       "metrics": metrics},
+        "note": note,
+    }
+    out.with_suffix(".json").write_text(json.dumps(info, indent=2) + "\n")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("run_dir", type=Path)
+    p.add_argument("--episodes", type=int, default=20, help="evaluation episodes on fresh seeds")
+    p.add_argument("--compare", nargs="*", default=["idm"], help="idm and/or METHOD:RUN_DIR of a baseline run")
+    p.add_argument("--note", default="", help="free text stored in the json (e.g. 'briefly trained')")
+    args = p.parse_args(argv)
+    torch.set_num_threads(1)
+    try:
+        out = export(args.run_dir, args.episodes, args.compare, args.note)
+    except UserError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(json.dumps(json.loads(out.with_suffix(".json").read_text())["evaluation"]["metrics"], indent=1))
+    print(f"wrote {out} and {out.with_suffix('.json')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
