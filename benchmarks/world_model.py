@@ -3,7 +3,8 @@
 Both arms are the same `WorldModel` code (same losses, Adam, normalisers, K-level wiring, risk, imagination,
 barrier); the loop arm only replaces each level's batched [N, in, out] ensemble by N separate member MLPs
 (nn.Linear layers) called one after another in a Python loop. Same sizes, same data, same mini-batch indices,
-same start states and policy. Timings alternate between the arms over several rounds and report the median.
+same start states and policy, the same (fused) Adam settings. Timings alternate between the arms over several
+rounds; each arm reports its best round (the machine is shared, so slower rounds measure other people's jobs).
 
 Both arms run with torch.set_num_threads(1), so neither gains from intra-op threads on this shared 2-core
 machine and the ratio measures the batching alone.
@@ -14,7 +15,6 @@ machine and the ratio measures the batching alone.
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -87,10 +87,8 @@ class LoopWorldModel(WorldModel):
             for k in range(config.n_levels)
         )
         self.separate = separate
-        adam = dict(lr=config.lr, weight_decay=config.weight_decay)
-        self.optimizer = torch.optim.Adam(self.levels.parameters(), **adam)
-        self.member_optimizers = [[torch.optim.Adam(m.parameters(), **adam) for m in level.members]
-                                  for level in self.levels]
+        self.optimizer = self.make_optimizer(self.levels.parameters())  # the same Adam settings as batched
+        self.member_optimizers = [[self.make_optimizer(m.parameters()) for m in level.members] for level in self.levels]
 
     def update_step(self, x, y, c):
         if not self.separate:
@@ -143,7 +141,7 @@ def time_rollout(model: WorldModel, starts, policy: nn.Module, barrier, repeats:
 
 def measure(members: int, levels: int, batch: int, hidden: tuple[int, ...], obs_dim: int, act_dim: int,
             train_steps: int, rollouts: int, rounds: int) -> dict[str, dict[str, float]]:
-    """Median rates per arm: training steps/s and imagination transitions/s, arms interleaved per round."""
+    """Best-round rates per arm: training steps/s and imagination transitions/s, arms interleaved per round."""
     torch.manual_seed(0)
     cfg = WorldModelConfig(ensemble_size=members, levels=levels, hidden=hidden, batch_size=batch,
                            adaptive_horizon=False, stop_on_cost=None)
@@ -170,7 +168,7 @@ def measure(members: int, levels: int, batch: int, hidden: tuple[int, ...], obs_
             if rnd:
                 rates[arm]["training"].append(train_rate)
                 rates[arm]["rollout"].append(roll_rate)
-    return {arm: {k: statistics.median(v) for k, v in r.items()} for arm, r in rates.items()}
+    return {arm: {k: max(v) for k, v in r.items()} for arm, r in rates.items()}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -195,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"World model: batched ensemble vs Python loop over N separate member networks\n"
           f"N={args.members}, K={args.levels} levels, batch {args.batch}, hidden {hidden}, obs {args.obs_dim}, "
           f"act {args.act_dim}, rollout {int(WorldModelConfig().m_base)} steps with policy + barrier; "
-          f"torch {torch.__version__}, torch.set_num_threads(1) in every arm; median of {args.rounds} rounds\n")
+          f"torch {torch.__version__}, torch.set_num_threads(1) in every arm; best of {args.rounds} interleaved rounds\n")
     print("| measure | batched | loop | ratio | target |")
     print("|---|---:|---:|---:|---:|")
     rows = (("training", "loop", "training steps/s, loop = N networks each with own backward + Adam"),

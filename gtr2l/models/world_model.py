@@ -117,7 +117,11 @@ class WorldModel(nn.Module):
         )
         self.input_norm = Normaliser(base_in)
         self.target_norm = Normaliser(self.obs_dim)
-        self.optimizer = torch.optim.Adam(self.levels.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        self.optimizer = self.make_optimizer(self.levels.parameters())
+
+    def make_optimizer(self, params) -> torch.optim.Optimizer:
+        """Adam with the config's lr and weight decay; fused (one kernel over all tensors) on CPU too."""
+        return torch.optim.Adam(params, lr=self.config.lr, weight_decay=self.config.weight_decay, fused=True)
 
     @property
     def n_levels(self) -> int:
@@ -173,11 +177,14 @@ class WorldModel(nn.Module):
         if obs.shape != (n, self.obs_dim) or next_obs.shape != (n, self.obs_dim):
             raise ValueError(f"obs and next_obs must be [n, {self.obs_dim}], got {tuple(obs.shape)} and "
                              f"{tuple(next_obs.shape)}")
-        if act.reshape(n, -1).shape != (n, self.act_dim) or cost.shape != (n,):
-            raise ValueError(f"act must be [n, {self.act_dim}] and cost [n] for n = {n} transitions")
+        if act.dim() == 1 and self.act_dim == 1:
+            act = act.unsqueeze(1)
+        if act.shape != (n, self.act_dim) or cost.shape != (n,):
+            raise ValueError(f"act must be [n, {self.act_dim}] and cost [n] for n = {n} transitions, got "
+                             f"{tuple(act.shape)} and {tuple(cost.shape)}")
         if n < 2:
             raise ValueError("fit needs at least 2 transitions")
-        inputs = torch.cat([obs, act.reshape(n, -1)], dim=1)
+        inputs = torch.cat([obs, act], dim=1)
         targets = next_obs - obs
 
         perm = torch.randperm(n)
