@@ -17,13 +17,14 @@ import os
 import time
 from pathlib import Path
 
+import numpy as np
 import pygame
 
 from app import hud as hud_panels
 from app import session as cmd
 from app import theme
 from app.map_tiles import ZOOMS, MapTiles
-from gtr2l.scenarios.frame import PEDESTRIAN, Frame, RoadMap, RoadUser
+from gtr2l.scenarios.frame import PEDESTRIAN, Frame, RoadMap
 
 DEFAULT_ZOOM = ZOOMS.index(6.0)
 LOOK_AHEAD = 0.18  # the camera sits this fraction of the screen height ahead of the ego
@@ -57,6 +58,7 @@ class DesktopView:
         self.overlay = True
         self.show_help = False
         self.replay = False
+        self.show_fps = False  # F2
         self.zoom = DEFAULT_ZOOM
         self.tiles: MapTiles | None = None
         self.road_map: RoadMap | None = None
@@ -74,7 +76,7 @@ class DesktopView:
             self.tiles.warm(self.zoom, start, self.size)
         self.road_map = road_map
         if spec is not None and spec.v_max > 20 and self.zoom == DEFAULT_ZOOM:
-            self.zoom = ZOOMS.index(4.0)  # highway speeds: see further
+            self.zoom = ZOOMS.index(5.0)  # highway speeds: see further
 
     def handle_events(self) -> list:
         """Commands for the session / replay player, and raw events for the driver."""
@@ -103,6 +105,9 @@ class DesktopView:
             return []
         if k == pygame.K_o:
             self.overlay = not self.overlay
+            return []
+        if k == pygame.K_F2:
+            self.show_fps = not self.show_fps
             return []
         if k in (pygame.K_PLUS, pygame.K_EQUALS, pygame.K_KP_PLUS):
             self.zoom_by(1)
@@ -164,16 +169,11 @@ class DesktopView:
         overlay = self.overlay and risk is not None
         if overlay and len(risk.path) >= 2:
             self._draw_path(screen, risk, to_px, ppm, frame, ego)
-        actor_risk = risk.actor_risk if overlay else {}
-        prev_by_id = {a.id: a for a in prev.actors}
-        for a in frame.actors:
-            p = prev_by_id.get(a.id)
-            pose = _lerp_pose(p, a, alpha) if p is not None else (a.x, a.y, a.heading)
-            self._draw_user(screen, a, pose, to_px, ppm, actor_risk.get(a.id, 0.0))
+        self._draw_users(screen, prev, frame, alpha, ppm, ox, oy, risk.actor_risk if overlay else {})
         self._draw_ego(screen, frame.ego, ego, to_px, ppm)
 
         self.panels.draw_hud(screen, hud)
-        self.panels.draw_status(screen, hud, self.fps if self.window else None)
+        self.panels.draw_status(screen, hud, self.fps if self.show_fps else None)
         if self.overlay:
             self.panels.draw_risk_card(screen, hud, risk)
             self.panels.draw_series(screen, hud)
@@ -263,26 +263,51 @@ class DesktopView:
         end = centre[-1]
         pygame.draw.circle(screen, colour, end, max(3, int(0.5 * ppm)))
 
-    def _draw_user(self, screen, a: RoadUser, pose, to_px, ppm: float, risk_share: float) -> None:
-        x, y, hd = pose
-        if a.kind == PEDESTRIAN:
-            colour = theme.actor_colour(theme.PEDESTRIAN, risk_share)
-            r = max(3, int(0.45 * ppm))
-            px = to_px(x, y)
-            pygame.draw.circle(screen, colour, px, r)
-            hx, hy = to_px(x + 0.7 * math.cos(hd), y + 0.7 * math.sin(hd))
-            pygame.draw.line(screen, colour, px, (hx, hy), max(1, r // 2))
+    def _draw_users(self, screen, prev: Frame, frame: Frame, alpha: float, ppm: float, ox: int, oy: int,
+                    actor_risk: dict) -> None:
+        """Every other road user at its interpolated pose; corners for all of them in one numpy pass."""
+        actors = frame.actors
+        if not actors:
             return
-        colour = theme.actor_colour(theme.VEHICLE, risk_share)
-        body = _box(x, y, hd, a.length, a.width)
-        pygame.draw.polygon(screen, colour, [to_px(*p) for p in body])
+        prev_by_id = {a.id: a for a in prev.actors}
+        poses = np.array([_lerp_pose(prev_by_id.get(a.id), a, alpha) for a in actors])
+        px, py = poses[:, 0] * ppm + ox, -poses[:, 1] * ppm + oy
+        w, h = self.size
+        visible = (px > -60) & (px < w + 60) & (py > -60) & (py < h + 60)
+        if not visible.any():
+            return
+        idx = np.flatnonzero(visible)
+        poses = poses[idx]
+        dims = np.array([(actors[i].length, actors[i].width) for i in idx])
+        bodies = _boxes_px(poses, dims, ppm, ox, oy)
+        glass = None
         if ppm >= 3:
-            glass = _box(x + 0.18 * a.length * math.cos(hd), y + 0.18 * a.length * math.sin(hd), hd,
-                         0.22 * a.length, 0.8 * a.width)
-            pygame.draw.polygon(screen, theme.VEHICLE_DARK, [to_px(*p) for p in glass])
-        if risk_share >= 0.02:
-            pygame.draw.polygon(screen, theme.actor_colour(theme.VEHICLE, risk_share),
-                                [to_px(*p) for p in _box(x, y, hd, a.length + 1.2, a.width + 1.2)], 2)
+            c, s_ = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+            centre = poses.copy()
+            centre[:, 0] += 0.18 * dims[:, 0] * c
+            centre[:, 1] += 0.18 * dims[:, 0] * s_
+            glass = _boxes_px(centre, dims * (0.22, 0.8), ppm, ox, oy)
+        for k, i in enumerate(idx):
+            a = actors[i]
+            share = actor_risk.get(a.id, 0.0)
+            if a.kind == PEDESTRIAN:
+                colour = theme.actor_colour(theme.PEDESTRIAN, share)
+                r = max(3, int(0.45 * ppm))
+                x, y, hd = poses[k]
+                centre_px = (px[i], py[i])
+                pygame.draw.circle(screen, colour, centre_px, r)
+                tip = (centre_px[0] + 0.7 * ppm * math.cos(hd), centre_px[1] - 0.7 * ppm * math.sin(hd))
+                pygame.draw.line(screen, colour, centre_px, tip, max(1, r // 2))
+                if share >= 0.02:
+                    pygame.draw.circle(screen, colour, centre_px, r + 4, 2)
+                continue
+            colour = theme.actor_colour(theme.VEHICLE, share)
+            pygame.draw.polygon(screen, colour, bodies[k].tolist())
+            if glass is not None:
+                pygame.draw.polygon(screen, theme.VEHICLE_DARK, glass[k].tolist())
+            if share >= 0.02:
+                halo = _boxes_px(poses[k : k + 1], dims[k : k + 1] + 1.2, ppm, ox, oy)[0]
+                pygame.draw.polygon(screen, colour, halo.tolist(), 2)
 
     def _draw_ego(self, screen, state, pose, to_px, ppm: float) -> None:
         x, y, hd = pose
@@ -320,6 +345,20 @@ def _lerp_pose(a, b, alpha: float) -> tuple[float, float, float]:
         return b.x, b.y, b.heading
     dh = (b.heading - a.heading + math.pi) % (2 * math.pi) - math.pi
     return a.x + (b.x - a.x) * alpha, a.y + (b.y - a.y) * alpha, a.heading + dh * alpha
+
+
+# corners of a unit box (half-length 1, half-width 1), slightly pointed at the front, in drawing order
+_UNIT_BOX = np.array([(0.86, -1.0), (1.0, -0.82), (1.0, 0.82), (0.86, 1.0), (-1.0, 1.0), (-1.0, -1.0)])
+
+
+def _boxes_px(poses: np.ndarray, dims: np.ndarray, ppm: float, ox: int, oy: int) -> np.ndarray:
+    """Screen corners [N, 6, 2] of N oriented boxes: poses [N, 3] (x, y, heading), dims [N, 2] (length, width)."""
+    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    lx = _UNIT_BOX[None, :, 0] * dims[:, 0:1] / 2
+    ly = _UNIT_BOX[None, :, 1] * dims[:, 1:2] / 2
+    wx = poses[:, 0:1] + c * lx - s * ly
+    wy = poses[:, 1:2] + s * lx + c * ly
+    return np.stack([wx * ppm + ox, -wy * ppm + oy], axis=-1)
 
 
 def _box(x: float, y: float, hd: float, length: float, width: float):

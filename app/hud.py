@@ -29,7 +29,7 @@ HELP = [
     ("A D / Left Right", "lane change left / right"),
     ("O", "risk overlay on / off"),
     ("+ / - , wheel", "zoom"),
-    ("F1 / H", "this help"),
+    ("F1 / H  ·  F2", "this help  ·  frame rate"),
     ("Esc / Q", "quit"),
 ]
 REPLAY_HELP = [
@@ -45,11 +45,19 @@ REPLAY_HELP = [
 ]
 
 
+_CARDS: dict[tuple[int, int], pygame.Surface] = {}
+
+
 def card(screen: pygame.Surface, rect: pygame.Rect) -> None:
-    """A translucent rounded card."""
-    surf = pygame.Surface(rect.size, pygame.SRCALPHA)
-    pygame.draw.rect(surf, theme.PANEL, surf.get_rect(), border_radius=10)
-    pygame.draw.rect(surf, theme.PANEL_EDGE, surf.get_rect(), width=1, border_radius=10)
+    """A translucent rounded card (one pre-drawn surface per size)."""
+    surf = _CARDS.get(rect.size)
+    if surf is None:
+        if len(_CARDS) > 64:
+            _CARDS.clear()
+        surf = pygame.Surface(rect.size, pygame.SRCALPHA)
+        pygame.draw.rect(surf, theme.PANEL, surf.get_rect(), border_radius=10)
+        pygame.draw.rect(surf, theme.PANEL_EDGE, surf.get_rect(), width=1, border_radius=10)
+        _CARDS[rect.size] = surf
     screen.blit(surf, rect.topleft)
 
 
@@ -81,6 +89,7 @@ class Panels:
         self._gauge_track: pygame.Surface | None = None
         self._help: dict[bool, pygame.Surface] = {}
         self.timeline_rect: pygame.Rect | None = None
+        self._series_area: pygame.Surface | None = None
 
     # -- HUD (always on) ---------------------------------------------------------------------------------
     def draw_hud(self, screen: pygame.Surface, hud: dict) -> None:
@@ -215,7 +224,7 @@ class Panels:
         w, _ = screen.get_size()
         t = self.fonts.text
         human = hud.get("mode") == "human"
-        rect = pygame.Rect(w - MARGIN - CARD_W, MARGIN, CARD_W, 318 if human else 236)
+        rect = pygame.Rect(w - MARGIN - CARD_W, MARGIN, CARD_W, 336 if human else 250)
         card(screen, rect)
         x = rect.x + 16
         screen.blit(t("world-model risk", 15, theme.TEXT, True), (x, rect.y + 12))
@@ -240,16 +249,20 @@ class Panels:
             pygame.draw.rect(screen, theme.risk_colour(frac), (bar.x, bar.y, int(bar.w * min(max(frac, 0), 1)), 4),
                              border_radius=2)
             y += 30
-        screen.blit(t(f"m*  {risk.m_star} steps", 13, theme.TEXT_DIM), (gx, y))
+        steps = "step" if risk.m_star == 1 else "steps"
+        screen.blit(t(f"m*  {risk.m_star} {steps}", 13, theme.TEXT_DIM), (gx, y))
         y = rect.y + 160
-        screen.blit(t(f"aleatoric {risk.aleatoric:.2f} · epistemic {risk.epistemic:.2f}", 13, theme.TEXT_DIM), (x, y))
-        y += 22
+        screen.blit(t(f"variance: aleatoric {risk.aleatoric:.2f} · epistemic {risk.epistemic:.2f}", 13, theme.TEXT_DIM),
+                    (x, y))
+        y += 20
         horizon = risk.m_star * hud.get("decision_interval", 0.5)
-        screen.blit(t(f"path: next {horizon:.1f} s, band = ±1σ", 13, theme.TEXT_DIM), (x, y))
-        y += 22
-        screen.blit(t(f"model {risk.latency_ms:.1f} ms / step", 12, theme.TEXT_DIM), (x, y))
+        screen.blit(t(f"path: predicted {horizon:.1f} s ahead, band ±1σ", 13, theme.TEXT_DIM), (x, y))
+        y += 20
+        screen.blit(t("road users tinted by their share of f", 13, theme.TEXT_DIM), (x, y))
+        y += 20
+        screen.blit(t(f"world model {risk.latency_ms:.1f} ms per decision", 12, theme.TEXT_DIM), (x, y))
         if human:
-            self._shadow(screen, pygame.Rect(rect.x, rect.y + 228, rect.w, 90), hud, risk)
+            self._shadow(screen, pygame.Rect(rect.x, rect.y + 246, rect.w, 90), hud, risk)
 
     def _gauge(self, screen, centre: tuple[int, int], f: float) -> None:
         """A half-ring gauge of f in [0, 1] with the threshold f0 marked."""
@@ -310,24 +323,14 @@ class Panels:
     def draw_series(self, screen: pygame.Surface, hud: dict) -> None:
         """f over the last SERIES_WINDOW seconds, threshold f0 dashed, events as labelled vertical marks."""
         rect = self.series_rect(screen)
-        card(screen, rect)
         t = self.fonts.text
-        screen.blit(t("potential risk f over time", 13, theme.TEXT, True), (rect.x + 14, rect.y + 8))
-        hint = t("O overlay · F1 help", 12, theme.TEXT_DIM)
-        screen.blit(hint, (rect.right - 14 - hint.get_width(), rect.y + 8))
         plot = pygame.Rect(rect.x + 44, rect.y + 30, rect.w - 58, rect.h - 52)
+        sy = lambda v: plot.bottom - min(max(v, 0.0), 1.0) * plot.h  # noqa: E731
+        screen.blit(self._series_background(rect, plot, sy), rect.topleft)
         now = hud.get("time", 0.0)
         t1 = max(now, SERIES_WINDOW)
         t0 = t1 - SERIES_WINDOW
         sx = lambda tt: plot.x + (tt - t0) / SERIES_WINDOW * plot.w  # noqa: E731
-        sy = lambda v: plot.bottom - min(max(v, 0.0), 1.0) * plot.h  # noqa: E731
-        for v in (0.0, 0.5, 1.0):
-            screen.blit(t(f"{v:.1f}", 11, theme.TEXT_DIM), (rect.x + 14, sy(v) - 7))
-        pygame.draw.line(screen, theme.PANEL_EDGE, plot.bottomleft, plot.bottomright)
-        y0 = sy(F0)
-        for xx in range(plot.x, plot.right, 12):
-            pygame.draw.line(screen, theme.TEXT_DIM, (xx, y0), (min(xx + 6, plot.right), y0))
-        screen.blit(t("f0", 11, theme.TEXT_DIM), (plot.right - 14, y0 - 15))
         for k in range(int(math.ceil(t0 / 10.0)) * 10, int(t1) + 1, 10):
             xx = sx(k)
             pygame.draw.line(screen, theme.PANEL_EDGE, (xx, plot.bottom), (xx, plot.bottom + 4))
@@ -335,7 +338,10 @@ class Panels:
             screen.blit(lab, lab.get_rect(midtop=(xx, plot.bottom + 5)))
         pts = [(sx(tt), sy(f)) for tt, f in hud.get("risk_history", ()) if t0 <= tt <= now + 1e-6]
         if len(pts) >= 2:
-            area = pygame.Surface(plot.size, pygame.SRCALPHA)
+            area = self._series_area
+            if area is None or area.get_size() != plot.size:
+                area = self._series_area = pygame.Surface(plot.size, pygame.SRCALPHA)
+            area.fill((0, 0, 0, 0))
             local = [(px - plot.x, py - plot.y) for px, py in pts]
             pygame.draw.polygon(area, (*theme.WARN, 50), [(local[0][0], plot.h)] + local + [(local[-1][0], plot.h)])
             screen.blit(area, plot.topleft)
@@ -354,6 +360,27 @@ class Panels:
                 lab = t(theme.EVENT_LABEL.get(kind, kind), 11, col, True)
                 screen.blit(lab, (xx + 4, plot.y))
                 label_right = xx + lab.get_width() + 8
+
+    def _series_background(self, rect: pygame.Rect, plot: pygame.Rect, sy) -> pygame.Surface:
+        """The card, title, axis labels and dashed f0 line (static for a screen size), drawn once."""
+        key = (rect.size, plot.size)
+        if getattr(self, "_series_bg_key", None) != key:
+            t = self.fonts.text
+            surf = pygame.Surface(rect.size, pygame.SRCALPHA)
+            card(surf, surf.get_rect())
+            surf.blit(t("potential risk f over time", 13, theme.TEXT, True), (14, 8))
+            hint = t("O overlay · F1 help", 12, theme.TEXT_DIM)
+            surf.blit(hint, (rect.w - 14 - hint.get_width(), 8))
+            dx, dy = -rect.x, -rect.y
+            for v in (0.0, 0.5, 1.0):
+                surf.blit(t(f"{v:.1f}", 11, theme.TEXT_DIM), (14, sy(v) - 7 + dy))
+            pygame.draw.line(surf, theme.PANEL_EDGE, (plot.x + dx, plot.bottom + dy), (plot.right + dx, plot.bottom + dy))
+            y0 = sy(F0) + dy
+            for xx in range(plot.x, plot.right, 12):
+                pygame.draw.line(surf, theme.TEXT_DIM, (xx + dx, y0), (min(xx + 6, plot.right) + dx, y0))
+            surf.blit(t("f0", 11, theme.TEXT_DIM), (plot.right - 14 + dx, y0 - 15))
+            self._series_bg, self._series_bg_key = surf, key
+        return self._series_bg
 
     # -- replay timeline -------------------------------------------------------------------------------------
     def draw_timeline(self, screen: pygame.Surface, timeline: dict, overlay: bool) -> None:

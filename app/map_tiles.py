@@ -3,7 +3,7 @@
 The RoadMap (lanes with widths, junction / roundabout / walking-area polygons, crossings, stop lines, the
 ego's route) is turned once into world-space primitives; a tile of TILE x TILE pixels at one zoom level is
 drawn from the primitives whose bounding box touches it, the first time it is needed, and kept in an LRU
-cache. Lane markings follow SUMO's lane ids (<edge>_<index>, index 0 = rightmost): solid at a road's outer
+cache. Lane markings follow the lane ids (SUMO's <edge>_<index>, or <road><index>; index 0 = rightmost): solid at a road's outer
 borders, dashed between its lanes. Things that change (light states, vehicles) are drawn by the view on top.
 
 Pixel convention: a world point (x, y) in metres sits at global pixel (x * ppm, -y * ppm) of a zoom level
@@ -82,9 +82,13 @@ def _bbox(points, pad: float = 0.0):
 
 
 def _edge_and_index(lane_id: str) -> tuple[str, int | None]:
+    """("E1", 0) for SUMO's "E1_0"; ("lane", 2) for highway-style "lane2"; (id, None) otherwise."""
     head, _, tail = lane_id.rpartition("_")
     if head and tail.isdigit():
         return head, int(tail)
+    stem = lane_id.rstrip("0123456789")
+    if stem and stem != lane_id:
+        return stem, int(lane_id[len(stem):])
     return lane_id, None
 
 

@@ -16,6 +16,8 @@ Choices where the paper is silent:
 - actor_risk (occlusion): each road user that fills an observation sector is removed from the state (its sector
   set to the "far and still" value) and f re-scored; its contribution is max(0, f - f_without), clipped to
   [0, 1]. One batched model call scores the action, the shadow action and the six occlusions together.
+- Shadow suggestion: the agent's deterministic action; when its f exceeds the agent's shield threshold, the
+  shielded action (and its f) as the agent would drive it.
 """
 from __future__ import annotations
 
@@ -174,32 +176,41 @@ class RiskMonitor:
 
     # -- synchronous scoring --------------------------------------------------------------------------------
     def compute(self, frame: Frame, obs: np.ndarray, action: np.ndarray, shadow: bool = False) -> Risk:
-        """Score `action` in `frame` (and, with `shadow`, the agent's own suggestion) for one decision step."""
+        """Score `action` in `frame` (and, with `shadow`, the agent's own suggestion) for one decision step.
+
+        One batched prediction scores the action, the suggestion and the six occlusions; its first row is also
+        the first step of the predicted path.
+        """
         import torch
 
         start = time.perf_counter()
         obs = np.asarray(obs, dtype=np.float32).reshape(-1)
         action = np.clip(np.asarray(action, dtype=np.float32).reshape(-1), -1.0, 1.0)
-        with torch.no_grad():
-            shadow_action = self._suggest(obs) if shadow else None
+        with torch.inference_mode():
             sectors = nearest_by_sector(frame)
             occupied = [k for k, hit in enumerate(sectors) if hit is not None]
-            rows_obs = [obs]
-            rows_act = [action]
-            if shadow_action is not None:
+            rows_obs, rows_act = [obs], [action]
+            suggestion = None
+            if shadow:
+                suggestion = np.clip(_floats(self.agent.act(obs, deterministic=True)).astype(np.float32), -1.0, 1.0)
                 rows_obs.append(obs)
-                rows_act.append(shadow_action)
+                rows_act.append(suggestion)
             first_occ = len(rows_obs)
             for k in occupied:
                 o = obs.copy()
                 o[FEATURES_PER_USER * k : FEATURES_PER_USER * (k + 1)] = EMPTY_SECTOR
                 rows_obs.append(o)
                 rows_act.append(action)
-            est = self.model.risk(np.stack(rows_obs), np.stack(rows_act))
-            f = _floats(est.f)
+            pred = self.model.predict(np.stack(rows_obs), np.stack(rows_act))
+            f = _floats(pred.risk)
+            shadow_f = None if suggestion is None else float(f[1])
+            if suggestion is not None and shadow_f > self._shield_threshold():
+                suggestion, info = self.agent.shielded_act(obs)  # the agent's shield would replace its action
+                suggestion = np.clip(_floats(suggestion).astype(np.float32), -1.0, 1.0)
+                shadow_f = float(info.get("f_after", shadow_f)) if isinstance(info, dict) else shadow_f
+            m_star = int(_floats(self.model.horizon(pred.sigma_hat))[0])
             barrier = self._barrier(obs)
-            m_star = int(_floats(est.m_star)[0])
-            path, path_sigma = self._path(frame, obs, action, max(m_star, 1))
+            path, path_sigma = self._path(frame, action, max(m_star, 1), pred)
         actor_risk = {}
         for j, k in enumerate(occupied):
             actor_id = frame.actors[sectors[k][0]].id
@@ -207,14 +218,14 @@ class RiskMonitor:
         return Risk(
             time=frame.time,
             f=float(f[0]),
-            cost=float(_floats(est.cost)[0]),
-            sigma=float(_floats(est.sigma_hat)[0]),
-            aleatoric=float(_floats(est.aleatoric)[0]),
-            epistemic=float(_floats(est.epistemic)[0]),
+            cost=float(_floats(pred.cost)[0]),
+            sigma=float(_floats(pred.sigma_hat)[0]),
+            aleatoric=float(_floats(pred.aleatoric_var)[0]),
+            epistemic=float(_floats(pred.epistemic_var)[0]),
             m_star=m_star,
             barrier=barrier,
-            shadow_action=None if shadow_action is None else [float(v) for v in shadow_action],
-            shadow_f=None if shadow_action is None else float(f[1]),
+            shadow_action=None if suggestion is None else [float(v) for v in suggestion],
+            shadow_f=shadow_f,
             path=path,
             path_sigma=path_sigma,
             actor_risk=actor_risk,
@@ -222,13 +233,11 @@ class RiskMonitor:
             latency_ms=(time.perf_counter() - start) * 1e3,
         )
 
-    def _suggest(self, obs: np.ndarray) -> np.ndarray:
-        """The agent's own action for this state, through its risk shield when it has one."""
-        if hasattr(self.agent, "shielded_act"):
-            act, _info = self.agent.shielded_act(obs)
-        else:
-            act = self.agent.act(obs, deterministic=True)
-        return np.clip(_floats(act).astype(np.float32), -1.0, 1.0)
+    def _shield_threshold(self) -> float:
+        """Above this f the agent's test-time shield replaces its action (never, for an agent without one)."""
+        if not hasattr(self.agent, "shielded_act"):
+            return float("inf")
+        return float(getattr(getattr(self.agent, "config", None), "shield_threshold", 0.5))
 
     def _barrier(self, obs: np.ndarray) -> float:
         """b = B_ψ(s) of the agent's barrier policy (0 for an agent without one)."""
@@ -239,19 +248,23 @@ class RiskMonitor:
 
         return float(_floats(barrier(torch.as_tensor(obs[None], dtype=torch.float32)))[0])
 
-    def _path(self, frame: Frame, obs: np.ndarray, action: np.ndarray, m: int):
-        """Integrate the predicted v_ego / θ_ego over m decision steps with the action held (module docstring)."""
+    def _path(self, frame: Frame, action: np.ndarray, m: int, first):
+        """Integrate the predicted v_ego / θ_ego over m decision steps with the action held (module docstring).
+
+        `first` is the batched prediction whose row 0 is the first step from the current state.
+        """
         lay, dt = self.layout, self.spec.decision_interval
         x, y = float(frame.ego.x), float(frame.ego.y)
         v0, th0 = frame.ego.speed, frame.ego.heading
         path, sig = [(x, y)], [0.0]
         var_long, travelled, sth_prev = 0.0, 0.0, 0.0
-        o = obs[None]
         a = action[None]
-        for _ in range(m):
-            pred = self.model.predict(o, a)
-            nxt = _floats(pred.next_obs)
-            std = np.sqrt(_floats(pred.aleatoric_var_obs) + _floats(pred.epistemic_var_obs))
+        pred, row = first, 0
+        for step in range(m):
+            if step:
+                pred, row = self.model.predict(nxt[None].astype(np.float32), a), 0
+            nxt = _row(pred.next_obs, row)
+            std = np.sqrt(_row(pred.aleatoric_var_obs, row) + _row(pred.epistemic_var_obs, row))
             v1 = (float(nxt[lay.speed_index]) + 1.0) * lay.v_max
             th1 = float(nxt[lay.speed_index + 1]) * math.pi
             sv = float(std[lay.speed_index]) * lay.v_max
@@ -261,15 +274,21 @@ class RiskMonitor:
                 u = i / PATH_SUBSTEPS
                 v = max(0.0, v0 + (v1 - v0) * u)
                 th = th0 + dth * u
-                step = v * dt / PATH_SUBSTEPS
-                x += step * math.cos(th)
-                y += step * math.sin(th)
-                travelled += step
+                ds = v * dt / PATH_SUBSTEPS
+                x += ds * math.cos(th)
+                y += ds * math.sin(th)
+                travelled += ds
                 path.append((float(x), float(y)))
                 lon = var_long + (u * dt * sv) ** 2
                 lat = travelled * (sth_prev + (sth - sth_prev) * u)
                 sig.append(math.sqrt(lon + lat**2))
             var_long += (dt * sv) ** 2
             v0, th0, sth_prev = v1, th0 + dth, sth
-            o = nxt[None].astype(np.float32)
         return path, sig
+
+
+def _row(x, i: int) -> np.ndarray:
+    """Row i of a [B, D] model output as float64 numpy."""
+    if hasattr(x, "detach"):
+        x = x.detach().cpu().numpy()
+    return np.asarray(x, dtype=np.float64)[i]

@@ -52,10 +52,15 @@ class Prediction:
     next_obs: np.ndarray
     aleatoric_var_obs: np.ndarray
     epistemic_var_obs: np.ndarray
+    risk: np.ndarray
+    cost: np.ndarray
+    sigma_hat: np.ndarray
+    aleatoric_var: np.ndarray
+    epistemic_var: np.ndarray
 
 
 class FakeWorldModel:
-    """Risk grows as the front gap shrinks: f = 0.5 (1 - d_front) / 2 + 0.1 a; speed follows the action.
+    """Risk grows as the front gap shrinks: f = 0.5 (1 - d_front) / 2 + 0.1 a; speed follows the action; m* = 4.
 
     `gate` (a threading.Event) lets a test hold the model mid-call to prove the monitor never blocks.
     """
@@ -65,28 +70,33 @@ class FakeWorldModel:
         self.spec = spec
         self.gate = gate
         self.calls = 0
+        self.batch_sizes = []  # one entry per predict call: scoring batches have > 1 row, path steps 1
 
     def risk(self, obs, act):
-        if self.gate is not None:
-            self.gate.wait(5.0)
-        self.calls += 1
-        obs, act = np.atleast_2d(obs), np.atleast_2d(act)
-        f = np.clip(0.5 * (1.0 - obs[:, 0]) / 2.0 + 0.1 * act[:, 0], 0.0, 1.0)
-        n = len(obs)
-        return Estimate(f, 0.8 * f, np.full(n, 0.3), np.full(n, 0.2), np.full(n, 0.1), np.full(n, 4))
+        p = self.predict(obs, act)
+        return Estimate(p.risk, p.cost, p.sigma_hat, p.aleatoric_var, p.epistemic_var, self.horizon(p.sigma_hat))
+
+    def horizon(self, sigma_hat):
+        return np.full(len(sigma_hat), 4)
 
     def predict(self, obs, act):
-        obs, act = np.atleast_2d(obs).copy(), np.atleast_2d(act)
-        dv = act[:, 0] * self.spec.a_max * self.spec.decision_interval / self.lay.v_max / 2.0
-        obs[:, self.lay.speed_index] += dv
+        if self.gate is not None:
+            self.gate.wait(5.0)
+        obs, act = np.atleast_2d(obs), np.atleast_2d(act)
+        self.calls += 1
+        self.batch_sizes.append(len(obs))
+        f = np.clip(0.5 * (1.0 - obs[:, 0]) / 2.0 + 0.1 * act[:, 0], 0.0, 1.0)
+        n = len(obs)
+        nxt = obs.copy()
+        nxt[:, self.lay.speed_index] += act[:, 0] * self.spec.a_max * self.spec.decision_interval / self.lay.v_max / 2.0
         var = np.zeros_like(obs)
         var[:, self.lay.speed_index] = 0.02**2
         var[:, self.lay.speed_index + 1] = 0.005**2
-        return Prediction(obs, var / 2, var / 2)
+        return Prediction(nxt, var / 2, var / 2, f, 0.8 * f, np.full(n, 0.3), np.full(n, 0.2), np.full(n, 0.1))
 
 
 class FakeAgent:
-    """An agent with a world model, a barrier and a fixed suggestion (brake gently)."""
+    """An agent with a world model, a barrier and a fixed suggestion (brake gently); its shield never triggers."""
 
     def __init__(self, spec, gate=None):
         self.world_model = FakeWorldModel(spec, gate)

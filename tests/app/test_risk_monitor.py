@@ -61,7 +61,7 @@ def test_submit_never_blocks_and_latest_wins():
     gate.set()
     assert mon.wait_idle(5.0)
     assert mon.latest().time == frames[-1].time  # the newest submission was scored, the middle ones dropped
-    assert agent.world_model.calls == 2
+    assert sum(n > 1 for n in agent.world_model.batch_sizes) == 2  # scoring batches: the first job, the last
     mon.clear()
     assert mon.latest() is None
     mon.close()
@@ -70,7 +70,7 @@ def test_submit_never_blocks_and_latest_wins():
 def test_worker_failure_surfaces_on_latest():
     spec = fake_spec()
     agent = FakeAgent(spec)
-    agent.world_model.risk = lambda o, a: (_ for _ in ()).throw(RuntimeError("model broke"))
+    agent.world_model.predict = lambda o, a: (_ for _ in ()).throw(RuntimeError("model broke"))
     mon = RiskMonitor(None, spec, agent=agent)
     f = first_frame()
     mon.submit(f, build_observation(f, spec), np.array([0.0]))
