@@ -100,7 +100,8 @@ class GTR2LAgent(ModelBasedAgent):
         if not self.model_ready:
             self._actor_f = None
             return None
-        f = self.world_model.risk(obs, act).f
+        with torch.set_grad_enabled(self.lam > 0.0):  # at λ = 0 the term has no gradient: skip the backward
+            f = self.world_model.risk(obs, act).f
         self._actor_obs, self._actor_f = obs.detach(), f.detach()
         return self.lam * f
 
