@@ -151,3 +151,27 @@ def test_load_agent_rejects_bad_files(tmp_path):
     torch.save({"state_dict": {"w": torch.zeros(2)}}, foreign)
     with pytest.raises(UserError, match="foreign.pt is not an agent checkpoint"):
         load_agent(foreign)
+
+
+def test_ablation_switches_reach_the_world_model():
+    spec = fake_spec()
+    full = make_agent("gtr2l", spec, {**TINY, **TINY_MODEL})
+    assert full.world_model.n_levels == 2 and full.world_model.config.adaptive_horizon
+    ablated = make_agent("gtr2l", spec, {**TINY, **TINY_MODEL, "game_reasoning": False, "adaptive_horizon": False,
+                                         "reachability": False})
+    cfg = ablated.world_model.config
+    assert ablated.world_model.n_levels == 1 and not cfg.adaptive_horizon and not cfg.reachability
+    # without reachability the barrier is not trained
+    ablated._actor_obs, ablated._actor_f = torch.zeros(2, spec.obs_dim), torch.tensor([0.9, 0.9])
+    before = [p.clone() for p in ablated.barrier.parameters()]
+    assert "barrier_loss" not in ablated.after_update({})
+    assert all(torch.equal(a, b) for a, b in zip(before, ablated.barrier.parameters()))
+    full._actor_obs, full._actor_f = torch.zeros(2, spec.obs_dim), torch.tensor([0.9, 0.9])
+    assert "barrier_loss" in full.after_update({})
+
+
+def test_bad_config_is_a_user_error():
+    with pytest.raises(UserError, match="unknown GTR2LConfig field"):
+        make_agent("gtr2l", fake_spec(), {"no_such_field": 1})
+    with pytest.raises(UserError, match="unknown method"):
+        make_agent("ppo", fake_spec())

@@ -37,9 +37,9 @@ def make_agent(method: str, spec: ScenarioSpec, overrides: dict[str, Any] | None
     cls = agent_class(method)
     try:
         config = config_from_dict(cls.Config, {}, overrides)
-    except (KeyError, TypeError) as err:
-        raise UserError(f"bad config for method {method!r}: {err}") from None
-    return cls(spec.obs_dim, spec.act_dim, config, seed=seed, spec=spec)
+        return cls(spec.obs_dim, spec.act_dim, config, seed=seed, spec=spec)
+    except (KeyError, TypeError, ValueError) as err:
+        raise UserError(f"bad config for method {method!r}: {err.args[0] if err.args else err}") from None
 
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
