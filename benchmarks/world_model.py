@@ -3,21 +3,23 @@
 Both arms are the same `WorldModel` code (same losses, Adam, normalisers, K-level wiring, risk, imagination,
 barrier); the loop arm only replaces each level's batched [N, in, out] ensemble by N separate member MLPs
 (nn.Linear layers) called one after another in a Python loop. Same sizes, same data, same mini-batch indices,
-same start states and policy, the same (fused) Adam settings. Timings alternate between the arms over several
-rounds; each arm reports its best round (the machine is shared, so slower rounds measure other people's jobs).
+same start states and policy, the same (fused) Adam settings. The arms are timed call by call in a rotating
+order, so load from other jobs on this shared machine falls on every arm alike.
 
 Both arms run with torch.set_num_threads(1), so neither gains from intra-op threads on this shared 2-core
 machine and the ratio measures the batching alone.
 
     .venv/bin/python benchmarks/world_model.py            # N=5, K=2, batch 128, obs 29, act 2
-    .venv/bin/python benchmarks/world_model.py --hidden 200 200 --rounds 5
+    .venv/bin/python benchmarks/world_model.py --sweep     # + batch 16 and hidden 64 / 200
 """
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
+from typing import Callable
 
 import torch
 import torch.nn.functional as F
@@ -121,27 +123,29 @@ def synthetic_data(n: int, obs_dim: int, act_dim: int, seed: int = 0):
     return obs, act, nxt, cost
 
 
-def time_training(model: WorldModel, x, y, c, idx_batches) -> float:
-    """Training steps per second over the given pre-drawn per-member index batches."""
-    t0 = time.perf_counter()
-    for idx in idx_batches:
-        model.update_step(x[idx], y[idx], c[idx])
-    return len(idx_batches) / (time.perf_counter() - t0)
+def interleaved(calls: dict[str, Callable[[int], int]], n: int, warmup: int = 3) -> dict[str, float]:
+    """Rate (units/s) of each arm, timing one call per arm in turn, n times, in a rotating order.
 
-
-def time_rollout(model: WorldModel, starts, policy: nn.Module, barrier, repeats: int) -> float:
-    """Imagined transitions per second (every padded row is computed by both arms alike)."""
-    t0 = time.perf_counter()
-    transitions = 0
-    for _ in range(repeats):
-        img = model.imagine(starts, policy, barrier)
-        transitions += img.valid.numel()
-    return transitions / (time.perf_counter() - t0)
+    The machine is shared, so the arms are interleaved call by call: a burst of someone else's work slows
+    all arms alike instead of one whole block. Each call returns how many units (steps, transitions) it did.
+    """
+    names = list(calls)
+    seconds = dict.fromkeys(names, 0.0)
+    units = dict.fromkeys(names, 0)
+    for i in range(-warmup, n):
+        shift = i % len(names)
+        for name in names[shift:] + names[:shift]:
+            t0 = time.perf_counter()
+            done = calls[name](i)
+            if i >= 0:
+                seconds[name] += time.perf_counter() - t0
+                units[name] += done
+    return {name: units[name] / seconds[name] for name in names}
 
 
 def measure(members: int, levels: int, batch: int, hidden: tuple[int, ...], obs_dim: int, act_dim: int,
-            train_steps: int, rollouts: int, rounds: int) -> dict[str, dict[str, float]]:
-    """Best-round rates per arm: training steps/s and imagination transitions/s, arms interleaved per round."""
+            train_steps: int, rollouts: int) -> dict[str, dict[str, float]]:
+    """Training steps/s and imagination transitions/s of each arm on the same data, indices and states."""
     torch.manual_seed(0)
     cfg = WorldModelConfig(ensemble_size=members, levels=levels, hidden=hidden, batch_size=batch,
                            adaptive_horizon=False, stop_on_cost=None)
@@ -156,19 +160,24 @@ def measure(members: int, levels: int, batch: int, hidden: tuple[int, ...], obs_
     ref = arms["batched"]
     x = ref.input_norm(torch.cat([obs, act], 1))
     y, c = ref.target_norm(nxt - obs), cost
-    policy_net = nn.Sequential(nn.Linear(obs_dim, 64), nn.SiLU(), nn.Linear(64, act_dim), nn.Tanh())
+    idx = [torch.randint(len(obs), (members, batch)) for _ in range(train_steps)]
+    policy = nn.Sequential(nn.Linear(obs_dim, 64), nn.SiLU(), nn.Linear(64, act_dim), nn.Tanh())
     barrier = Barrier(obs_dim, sem, cfg)
     starts = obs[:batch]
-    rates: dict[str, dict[str, list[float]]] = {arm: {"training": [], "rollout": []} for arm in arms}
-    for rnd in range(rounds + 1):  # round 0 warms up and is discarded
-        idx_batches = [torch.randint(len(obs), (members, batch)) for _ in range(train_steps)]
-        for arm, model in arms.items():
-            train_rate = time_training(model, x, y, c, idx_batches)
-            roll_rate = time_rollout(model, starts, policy_net, barrier, rollouts) if arm != "loop_shared" else 0.0
-            if rnd:
-                rates[arm]["training"].append(train_rate)
-                rates[arm]["rollout"].append(roll_rate)
-    return {arm: {k: max(v) for k, v in r.items()} for arm, r in rates.items()}
+
+    def train_call(model):
+        def call(i):
+            j = idx[i % len(idx)]
+            model.update_step(x[j], y[j], c[j])
+            return 1
+        return call
+
+    def rollout_call(model):
+        return lambda i: model.imagine(starts, policy, barrier).valid.numel()  # every padded row is computed
+
+    training = interleaved({arm: train_call(m) for arm, m in arms.items()}, train_steps)
+    rollout = interleaved({arm: rollout_call(arms[arm]) for arm in ("batched", "loop")}, rollouts)
+    return {arm: {"training": training[arm], "rollout": rollout.get(arm, math.nan)} for arm in arms}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -179,21 +188,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--hidden", type=int, nargs="+", default=list(WorldModelConfig().hidden))
     p.add_argument("--obs-dim", type=int, default=29)
     p.add_argument("--act-dim", type=int, default=2)
-    p.add_argument("--train-steps", type=int, default=30, help="training steps per arm per round")
-    p.add_argument("--rollouts", type=int, default=8, help="imagination calls per arm per round")
-    p.add_argument("--rounds", type=int, default=5)
+    p.add_argument("--train-steps", type=int, default=150, help="timed training steps per arm")
+    p.add_argument("--rollouts", type=int, default=40, help="timed imagination calls per arm")
     p.add_argument("--sweep", action="store_true", help="also measure batch 16 and hidden 64 / 200")
     args = p.parse_args(argv)
 
     torch.set_num_threads(1)  # both arms alike: the ratio measures batching, not threads
     common = dict(members=args.members, levels=args.levels, obs_dim=args.obs_dim, act_dim=args.act_dim,
-                  train_steps=args.train_steps, rollouts=args.rollouts, rounds=args.rounds)
+                  train_steps=args.train_steps, rollouts=args.rollouts)
     hidden = tuple(args.hidden)
     r = measure(batch=args.batch, hidden=hidden, **common)
     print(f"World model: batched ensemble vs Python loop over N separate member networks\n"
           f"N={args.members}, K={args.levels} levels, batch {args.batch}, hidden {hidden}, obs {args.obs_dim}, "
           f"act {args.act_dim}, rollout {int(WorldModelConfig().m_base)} steps with policy + barrier; "
-          f"torch {torch.__version__}, torch.set_num_threads(1) in every arm; best of {args.rounds} interleaved rounds\n")
+          f"torch {torch.__version__}, torch.set_num_threads(1) in every arm; arms interleaved call by call "
+          f"({args.train_steps} training steps, {args.rollouts} rollouts each)\n")
     print("| measure | batched | loop | ratio | target |")
     print("|---|---:|---:|---:|---:|")
     rows = (("training", "loop", "training steps/s, loop = N networks each with own backward + Adam"),

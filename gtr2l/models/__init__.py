@@ -24,9 +24,21 @@ the distance and speed features live.
     barrier = Barrier(obs_dim, sem, cfg)
     b = barrier(obs)                                   # [B] in [0, 1]
     adjusted = barrier.adjust(next_obs, b, sigma_hat)  # Eq. 14-15 on present users' distances, >= 0 m
-    barrier.update(obs, act, wm)                       # one step of f·(1-b)² + w·(1-f)·b² (barrier.py)
+    barrier.update(obs, act, wm)                       # one Adam step of f·(1-b)² + w·(1-f)·b² (barrier.py),
+        # f = wm.risk(obs, act).f as a fixed target; barrier.loss(obs, f) gives the same loss for your own step
     wm.save(path); WorldModel.load(path)               # one file, torch.load(weights_only=True);
         # a missing/foreign/corrupt file raises gtr2l.errors.UserError
+
+Choices where the paper is silent (each documented where it lives):
+- cost head: a Bernoulli logit trained with BCE on min(c, 1), so ĉ is the probability of a collision or
+  violation (ensemble.py); the state change Δs is a diagonal Gaussian with PETS soft log-variance bounds.
+- level k member n reads member n of level k-1 (its mean Δs and 2ĉ-1), detached while training (world_model.py).
+- σ²_a, σ²_e: top level, standardised Δs units, averaged over dims; Eq. 13 read as the uniform mixture, whose
+  variance is exactly σ²_a + σ²_e (risk.py). κ uses users present in range only; Δv in units of
+  kappa_speed_ref m/s. σ̂ = tanh(κ·σ_tot / sigma_ref) maps to [0, 1).
+- m* is computed once per start state from σ̂(s⁰, π(s⁰)); an imagined step with ĉ > stop_on_cost ends it.
+- barrier objective f·(1-b)² + w·(1-f)·b² with optimum b* = f / (f + w(1-f)) (barrier.py).
+- `levels` counts levels: the paper's K = 2 is levels 0 and 1.
 
 Lower-level pieces: `gtr2l.models.risk` (Eq. 7-13 as tensor functions), `gtr2l.models.ensemble`
 (GaussianEnsemble with [N, in, out] weights, Normaliser), `WorldModel.update_step` (one batched step).

@@ -81,6 +81,22 @@ class WorldModelConfig:
     barrier_reach_weight: float = 1.0
     """w in the barrier loss f·(1-b)² + w·(1-f)·b² (see barrier.py); its optimum is b* = f / (f + w(1-f))."""
 
+    def __post_init__(self) -> None:
+        problems = []
+        if self.ensemble_size < 1 or self.levels < 1 or self.batch_size < 1:
+            problems.append("ensemble_size, levels and batch_size must be at least 1")
+        if not 0.0 <= self.beta <= 1.0:
+            problems.append(f"beta must be in [0, 1], got {self.beta}")
+        if not 1 <= self.m_min <= self.m_max:
+            problems.append(f"need 1 <= m_min <= m_max, got m_min={self.m_min}, m_max={self.m_max}")
+        if not 0.0 <= self.holdout_fraction < 1.0:
+            problems.append(f"holdout_fraction must be in [0, 1), got {self.holdout_fraction}")
+        if min(self.u1, self.u2, self.u3, self.kappa_speed_ref, self.sigma_ref) < 0 or self.kappa_speed_ref == 0 \
+                or self.sigma_ref == 0:
+            problems.append("u1, u2, u3 must be >= 0 and kappa_speed_ref, sigma_ref > 0")
+        if problems:
+            raise ValueError("WorldModelConfig: " + "; ".join(problems))
+
     @property
     def n_levels(self) -> int:
         """Levels actually built: 1 without game reasoning."""

@@ -200,12 +200,10 @@ class WorldModel(nn.Module):
         steps = max(1, math.ceil(n_tr / bs))
 
         best, best_state, since, updates, epochs = math.inf, None, 0, 0, 0
-        train_nll = [math.nan] * self.n_levels
         bar = None
         if progress:
             from tqdm import tqdm
             bar = tqdm(total=cfg.max_epochs, desc="world model", unit="epoch")
-        self.train()
         for epoch in range(cfg.max_epochs):
             order = torch.gather(boot, 1, torch.argsort(torch.rand(members, n_tr), dim=1))
             for s in range(steps):
@@ -216,8 +214,7 @@ class WorldModel(nn.Module):
                     break
             epochs = epoch + 1
             with torch.no_grad():
-                train_nll = self._nll(x_tr[: cfg.holdout_max], y_tr[: cfg.holdout_max], c_tr[: cfg.holdout_max])
-                score = sum(self._nll(x_all[hold], y_all[hold], cost[hold])) if n_hold else sum(train_nll)
+                score = sum(self._nll(x_all[hold], y_all[hold], cost[hold]) if n_hold else self._nll(x_tr, y_tr, c_tr))
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(holdout_nll=f"{score:.3f}")
@@ -232,8 +229,8 @@ class WorldModel(nn.Module):
             bar.close()
         if best_state is not None:
             self.levels.load_state_dict(best_state)
-        self.eval()
         with torch.no_grad():
+            train_nll = self._nll(x_tr[: cfg.holdout_max], y_tr[: cfg.holdout_max], c_tr[: cfg.holdout_max])
             hold_nll = self._nll(x_all[hold], y_all[hold], cost[hold]) if n_hold else [math.nan] * self.n_levels
             hold_mse = self._mse(inputs[hold], targets[hold]) if n_hold else [math.nan] * self.n_levels
         return {"epochs": epochs, "updates": updates, "n_train": n_tr, "n_holdout": n_hold,

@@ -4,9 +4,9 @@ import pytest
 import torch
 
 from gtr2l.errors import UserError
-from gtr2l.models import Barrier, StateSemantics, WorldModel, WorldModelConfig
+from gtr2l.models import Barrier, WorldModel, WorldModelConfig
 from gtr2l.models.world_model import Imagination
-from wm_helpers import ONE_USER, dist_feature, speed_feature, t
+from wm_helpers import ONE_USER, speed_feature, t
 
 torch.set_num_threads(1)
 
@@ -169,6 +169,20 @@ def test_normalisers_are_fitted_from_the_data():
     inputs = np.concatenate([obs, act], 1)
     assert wm.input_norm.mean.numpy() == pytest.approx(inputs.mean(0), abs=0.05)
     assert wm.target_norm.std.numpy() == pytest.approx((nxt - obs).std(0), rel=0.1)
+
+
+@pytest.mark.parametrize("bad", [dict(m_min=0), dict(m_min=4, m_max=3), dict(beta=1.5), dict(ensemble_size=0),
+                                 dict(holdout_fraction=1.0), dict(sigma_ref=0.0)])
+def test_config_rejects_impossible_values(bad):
+    with pytest.raises(ValueError, match="WorldModelConfig"):
+        WorldModelConfig(**bad)
+
+
+def test_config_round_trips_through_a_dict():
+    cfg = WorldModelConfig(hidden=(8, 4), u3=3.0, stop_on_cost=None)
+    assert WorldModelConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ValueError, match="unknown"):
+        WorldModelConfig.from_dict({"ensemble_sise": 3})
 
 
 def test_semantics_indices_are_checked():
