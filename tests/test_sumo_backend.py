@@ -7,11 +7,11 @@ import pytest
 
 from gtr2l.errors import UserError
 from gtr2l.scenarios import ScenarioError, make_env
-from gtr2l.scenarios.frame import COLLISION, Control, RoadUser
+from gtr2l.scenarios.frame import COLLISION, PEDESTRIAN, RED_LIGHT, Control, RoadUser
 from gtr2l.scenarios.geometry import rectangles_overlap
 from gtr2l.scenarios.sumo import backend as backend_module
 from gtr2l.scenarios.sumo import binaries
-from gtr2l.scenarios.sumo.backend import SumoBackend, SumoCrashError, road_user
+from gtr2l.scenarios.sumo.backend import EGO_LENGTH, SumoBackend, SumoCrashError, road_user
 from gtr2l.scenarios.sumo.netbuild import NETS_DIR, build_net
 
 
@@ -130,5 +130,94 @@ def test_geometric_detection_catches_what_sumo_misses(monkeypatch):
             if events:
                 break
         assert events and events[0].detail.startswith("geometry:")
+    finally:
+        b.close()
+
+
+# -- Scenario 3: lights, red-light violations, lane changes -------------------------------------------------------
+def test_red_light_violation_exactly_when_crossing_on_red():
+    """Driving at a constant 10 m/s through both signals: an event iff the front crossed a stop line on red."""
+    b = SumoBackend("two-signals", flow="1")
+    crossed = {"r": 0, "other": 0}
+    try:
+        for seed in range(4):
+            prev = b.reset(seed)
+            for _ in range(900):
+                frame = b.step(Control(0.0))
+                violations = [e for e in frame.events if e.kind == RED_LIGHT]
+                for before, now in zip(prev.lights, frame.lights):
+                    if before.distance > EGO_LENGTH / 2 >= now.distance:  # the front passed this stop line
+                        on_red = before.state == "r"
+                        crossed["r" if on_red else "other"] += 1
+                        assert bool([e for e in violations if e.actor_id == before.id]) == on_red
+                if frame.collided or frame.reached_goal:
+                    break
+                prev = frame
+        assert crossed["r"] >= 1 and crossed["other"] >= 1, crossed
+    finally:
+        b.close()
+
+
+def test_two_signals_lights_and_road_map():
+    b = SumoBackend("two-signals")
+    try:
+        frame = b.reset(0)
+        assert [lt.id.split(":")[0] for lt in frame.lights] == ["J1", "J2"]
+        assert frame.lights[1].distance - frame.lights[0].distance == pytest.approx(470.0, abs=25.0)
+        assert all(lt.state in ("r", "y", "g") for lt in frame.lights)
+        m = b.road_map()
+        ids = {sl.light_id for sl in m.stop_lines}
+        assert {lt.id for lt in frame.lights} <= ids  # the ego's signals have stop lines on the map
+        assert len(m.stop_lines) == 2 * (2 * 3 + 2 * 2)  # per junction: two 3-lane arterial and two 2-lane side approaches
+    finally:
+        b.close()
+
+
+def test_lane_change_is_executed_and_reported():
+    b = SumoBackend("two-signals", flow="1")
+    try:
+        frame = b.reset(2)
+        assert frame.ego.lane_index == 0 and frame.ego.lane_change == 0
+        frame = b.step(Control(0.0, lane_change=-1))  # no lane to the right: ignored
+        assert frame.ego.lane_change == 0
+        frame = b.step(Control(0.0, lane_change=1))
+        seen = [frame.ego.lane_change]
+        for _ in range(40):
+            frame = b.step(Control(0.0))
+            seen.append(frame.ego.lane_change)
+        assert frame.ego.lane_index == 1 and frame.ego.lane_change == 0 and 1 in seen
+    finally:
+        b.close()
+
+
+# -- Scenario 5: pedestrians ------------------------------------------------------------------------------------
+def test_pedestrians_are_road_users_and_crossings_are_mapped():
+    b = SumoBackend("ped-left-turn", flow="default")
+    try:
+        frame = b.reset(0)
+        walkers = [a for a in frame.actors if a.kind == PEDESTRIAN]
+        assert walkers and all(a.speed <= 1.5 for a in walkers)  # 1.25 m/s x speed factor in [0.8, 1.2]
+        assert any(1.0 <= a.speed for a in walkers)  # (others wait at a crossing or slow at a corner)
+        m = b.road_map()
+        kinds = {lane.kind for lane in m.lanes}
+        assert {"driving", "sidewalk", "crossing"} <= kinds
+        assert any(a.kind == "walkingarea" for a in m.areas)
+        # The ego starts in the left driving lane (the sidewalk is lane 0) and cannot change onto the sidewalk.
+        assert frame.ego.lane_index == 2
+        frame = b.step(Control(0.0, lane_change=-1))
+        for _ in range(30):
+            frame = b.step(Control(0.0, lane_change=-1))
+        assert frame.ego.lane_index == 1
+    finally:
+        b.close()
+
+
+def test_composite_has_a_roundabout_and_one_signal():
+    b = SumoBackend("composite", flow="mixed")
+    try:
+        m = b.road_map()
+        assert sum(a.kind == "roundabout" for a in m.areas) == 1
+        assert [stop.tls_id for stop in b.route.stops] == ["J3"]
+        assert b.route.goal_s > 2000.0
     finally:
         b.close()

@@ -4,7 +4,7 @@ Draws from the RoadMap and the Frame only (as every view does): lanes at their w
 polygons, crossings, the roundabout island, stop lines coloured by the ego's light state, the ego's route and
 goal, the ego (red) and the other vehicles and pedestrians as oriented rectangles. The frame is taken after
 `--steps` decision steps of seed `--seed` with a constant action (`--accel`, normalised, and no lane change).
-Large maps get an inset zoomed on the ego.
+A close-up of the ego goes below the whole map.
 """
 from __future__ import annotations
 
@@ -16,12 +16,13 @@ import numpy as np
 
 from gtr2l.scenarios.frame import PEDESTRIAN, Frame, RoadMap
 from gtr2l.scenarios.geometry import rectangle_corners
+from gtr2l.scenarios.observation import SENSOR_RANGE
 
 LANE_COLOURS = {"driving": "#5a5a5e", "internal": "#5a5a5e", "sidewalk": "#c9c4b8", "crossing": "#5a5a5e"}
 AREA_COLOURS = {"junction": "#5a5a5e", "walkingarea": "#c9c4b8", "roundabout": "#7fae6a"}
 LIGHT_COLOURS = {"r": "#e02020", "y": "#f0c020", "g": "#20c040"}
-INSET_ABOVE = 600.0  # metres of map extent above which an inset zooms on the ego
-INSET_HALF = 70.0
+INSET_ABOVE = 600.0  # metres of map extent above which the whole-map panel leaves out lane markings
+INSET_HALF = 60.0  # half side of the close-up, metres
 
 
 def lane_polygon(shape, width: float) -> np.ndarray:
@@ -73,8 +74,10 @@ def draw_scene(ax, road_map: RoadMap, frame: Frame | None, detail: bool = True) 
     if frame is None:
         return
     for a in frame.actors:
-        fc = "#ff9a1f" if a.kind == PEDESTRIAN else "#9ec9ff"
-        ax.add_patch(Polygon(rectangle_corners(a.x, a.y, a.heading, a.length, a.width), closed=True, fc=fc,
+        if a.kind == PEDESTRIAN:  # a dot of fixed screen size around the footprint, or walkers vanish
+            ax.plot(a.x, a.y, marker="o", ms=4 if detail else 2.5, mfc="#ff8c00", mec="#7a3d00", mew=0.5, zorder=5)
+            continue
+        ax.add_patch(Polygon(rectangle_corners(a.x, a.y, a.heading, a.length, a.width), closed=True, fc="#9ec9ff",
                              ec="k", lw=0.4, zorder=5))
     e = frame.ego
     ax.add_patch(Polygon(rectangle_corners(e.x, e.y, e.heading, e.length, e.width), closed=True, fc="#ff2020",
@@ -97,41 +100,49 @@ def _zebra(ax, lane) -> None:
 
 
 def render(road_map: RoadMap, frame: Frame | None, path: Path, title: str = "") -> Path:
-    """Write the scene to a PNG at `path`."""
+    """Write the scene to a PNG at `path`: the whole map, and below it (with a frame) a close-up of the ego.
+
+    The Frame lists the road users within the observation's sensor range (dashed circle) only.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle
 
     xmin, ymin, xmax, ymax = road_map.bounds
     pad = 10.0
-    span = max(xmax - xmin, ymax - ymin)
-    fig, ax = plt.subplots(figsize=(10, 10 * (ymax - ymin + 2 * pad) / (xmax - xmin + 2 * pad) + 0.6), dpi=130)
-    ax.set_facecolor("#dfe8d6")
-    draw_scene(ax, road_map, frame, detail=span <= INSET_ABOVE)
-    ax.set_xlim(xmin - pad, xmax + pad)
-    ax.set_ylim(ymin - pad, ymax + pad)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    if frame is not None and span > INSET_ABOVE:
-        inset = ax.inset_axes([0.6, 0.6, 0.38, 0.38])
-        inset.set_facecolor("#dfe8d6")
-        draw_scene(inset, road_map, frame)
-        inset.set_xlim(frame.ego.x - INSET_HALF, frame.ego.x + INSET_HALF)
-        inset.set_ylim(frame.ego.y - INSET_HALF, frame.ego.y + INSET_HALF)
-        inset.set_aspect("equal")
-        inset.set_xticks([])
-        inset.set_yticks([])
-        ax.indicate_inset_zoom(inset, edgecolor="k")
+    width, height = xmax - xmin + 2 * pad, ymax - ymin + 2 * pad
+    zoom = frame is not None
+    large = max(width, height) > INSET_ABOVE
+    map_h = 10.0 * height / width
+    fig_h = map_h + (5.0 if zoom else 0.0) + 0.8
+    fig = plt.figure(figsize=(10, fig_h), dpi=130)
+    ax = fig.add_axes([0.07, (5.3 if zoom else 0.4) / fig_h, 0.9, map_h * 0.9 / fig_h])
+    panels = [(ax, (xmin - pad, xmax + pad), (ymin - pad, ymax + pad), not large)]
+    if zoom:
+        close = fig.add_axes([0.3, 0.3 / fig_h, 0.44, 4.6 / fig_h])
+        e = frame.ego
+        panels.append((close, (e.x - INSET_HALF, e.x + INSET_HALF), (e.y - INSET_HALF, e.y + INSET_HALF), True))
+    for axes, xl, yl, detail in panels:
+        axes.set_facecolor("#dfe8d6")
+        draw_scene(axes, road_map, frame, detail=detail)
+        axes.set_xlim(*xl)
+        axes.set_ylim(*yl)
+        axes.set_aspect("equal", adjustable="box")
+        axes.tick_params(labelsize=8)
     if frame is not None:
+        ax.add_patch(Circle((frame.ego.x, frame.ego.y), SENSOR_RANGE, fill=False, ls="--", lw=0.8, ec="#2a7fff",
+                            zorder=4))
+        if zoom:
+            ax.add_patch(plt.Rectangle((frame.ego.x - INSET_HALF, frame.ego.y - INSET_HALF), 2 * INSET_HALF,
+                                       2 * INSET_HALF, fill=False, ec="k", lw=0.8, zorder=7))
         light = frame.next_light()
-        text = f"t = {frame.time:.1f} s   ego {frame.ego.speed * 3.6:.0f} km/h   road users {len(frame.actors)}"
+        text = f"t = {frame.time:.1f} s   ego {frame.ego.speed * 3.6:.0f} km/h   road users in range {len(frame.actors)}"
         if light is not None:
             text += f"   next light {light.state} in {light.distance:.0f} m"
         title = f"{title}\n{text}" if title else text
     ax.set_title(title, fontsize=10)
-    fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
     plt.close(fig)

@@ -55,7 +55,7 @@ SCENARIOS: dict[str, ScenarioSpec] = {
             name="composite", env_id="gtr2l/Composite-v0", paper_index=4,
             description="junction -> roundabout -> junction -> right turn at a signal -> on-ramp -> highway to goal",
             make_backend=_sumo_backend("composite"), flows=("mixed", "1", "2"), lane_change=True,
-            has_goal_feature=True, has_light_feature=True, goal_reward=True, d_max=2000.0, v_max=25.0,
+            has_goal_feature=True, has_light_feature=True, goal_reward=True, d_max=2600.0, v_max=25.0,
             time_limit=300.0,
         ),
         ScenarioSpec(

@@ -10,7 +10,7 @@ Events each step:
 - collision: reported by SUMO (`--collision.action warn`, junction checks on, physical overlap only) or found
   by geometry (the ego's footprint overlapping any vehicle's or pedestrian's oriented rectangle);
 - red-light violation: the ego's front crosses the stop line of its signalised lane while its signal is red;
-- goal: the ego's front reaches the goal point on its route.
+- goal: the ego's centre reaches the goal point on its route (Frame distances are from the ego's centre).
 
 Speed: the road users near the ego come from libsumo context subscriptions (vehicles and persons within
 `NEAR_RADIUS`), read every step for the geometric collision check. The full list of road users within
@@ -46,7 +46,8 @@ PEDESTRIAN_SIZE = 0.5  # footprint side used for pedestrians in the geometric ch
 SPEED_MODE_NO_CHECKS = 32  # no safe speed, no accel/decel bounds, ignore right of way and red lights
 LANE_CHANGE_MODE_NONE = 0  # no lane changes of its own; ours are executed without regard to others
 LANE_CHANGE_TIMEOUT = 5.0  # s: give up waiting for a requested lane change to finish
-INSERT_TRIES = 300  # simulation steps to wait for the ego's start position to be free
+INSERT_WAIT = 2.0  # s the ego waits for its start position before taking the nearest free one
+INSERT_TRIES = 300  # simulation steps to wait for any free start on its lane
 LIGHT_STATE = {"r": "r", "R": "r", "u": "r", "y": "y", "Y": "y", "g": "g", "G": "g", "s": "g", "o": "g", "O": "g"}
 SUMO_OPTIONS = (
     "--step-length", str(DT), "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
@@ -106,6 +107,7 @@ class SumoBackend:
         self._cleanup = weakref.finalize(self, shutil.rmtree, self._workdir, True)
         self._running = False
         self._lengths: dict[str, tuple[float, float]] = {}
+        self._walker_flows = frozenset(w.name for w in layout.walkers)
         self._bind_libsumo()
 
     # -- Backend protocol ----------------------------------------------------------------------------------
@@ -196,20 +198,28 @@ class SumoBackend:
                 self._randomise_lights(seed)
             for _ in range(round(self.warmup / DT)):
                 sumo.simulationStep()
-            lay = self.layout
-            sumo.vehicle.add(EGO_ID, EGO_ROUTE_ID, typeID="ego", depart="now", departLane=str(lay.ego_lane),
-                             departPos=f"{lay.ego_depart_pos:g}", departSpeed=f"{lay.ego_depart_speed:g}")
-            for _ in range(INSERT_TRIES):
-                sumo.simulationStep()
-                if EGO_ID in sumo.vehicle.getIDList():
-                    break
-            else:
-                raise SumoCrashError(f"the ego could not enter {lay.name!r} (start position blocked for "
-                                     f"{INSERT_TRIES * DT:.0f}s, seed {seed})")
+            self._insert_ego(seed)
         except _sumo_errors(sumo) as err:
             self._close_simulation()
             raise SumoCrashError(f"SUMO failed to start the {self.layout.name!r} episode (seed {seed}): {err}") from err
         self._running = True
+
+    def _insert_ego(self, seed: int) -> None:
+        """Insert the ego at its start; if a queue blocks that spot for INSERT_WAIT, at the nearest free spot
+        of its start lane instead (deterministic, like everything else of the episode)."""
+        sumo, lay = self._sumo, self.layout
+        sumo.vehicle.add(EGO_ID, EGO_ROUTE_ID, typeID="ego", depart="now", departLane=str(lay.ego_lane),
+                         departPos=f"{lay.ego_depart_pos:g}", departSpeed=f"{lay.ego_depart_speed:g}")
+        for k in range(INSERT_TRIES):
+            sumo.simulationStep()
+            if EGO_ID in sumo.vehicle.getIDList():
+                return
+            if k == round(INSERT_WAIT / DT):
+                sumo.vehicle.remove(EGO_ID)
+                sumo.vehicle.add(EGO_ID, EGO_ROUTE_ID, typeID="ego", depart="now", departLane=str(lay.ego_lane),
+                                 departPos="free", departSpeed="max")
+        raise SumoCrashError(f"the ego could not enter {lay.name!r} (its start lane stayed blocked for "
+                             f"{INSERT_TRIES * DT:.0f}s, seed {seed})")
 
     def _close_simulation(self) -> None:
         try:
@@ -296,7 +306,8 @@ class SumoBackend:
         if ego["lane_id"].startswith(":"):
             return  # no lane changes inside a junction
         target = ego["lane_index"] + direction
-        if 0 <= target < self.route.lane_counts[ego["route_index"]]:
+        lowest, highest = self.route.driving_lanes[ego["route_index"]]
+        if lowest <= target <= highest:
             self._sumo.vehicle.changeLane(EGO_ID, target, 1.0)
             self._lane_change, self._lane_change_target = direction, target
             self._lane_change_since = self._step * DT
@@ -309,15 +320,18 @@ class SumoBackend:
             self._lane_change, self._lane_change_target = 0, -1
 
     def _near_users(self) -> list[RoadUser]:
-        """Road users within NEAR_RADIUS of the ego, from the context subscriptions."""
+        """Road users within NEAR_RADIUS of the ego, from its context subscriptions. libsumo merges the vehicle
+        and person subscriptions of the ego into one dict; persons are told apart by their flow's name."""
         pos_k, ang_k, spd_k = self._v[:3]
+        walkers = self._walker_flows
         out = []
-        for vid, r in self._near_results(EGO_ID).items():
-            if vid != EGO_ID:
-                out.append(self._vehicle(vid, r[pos_k], r[ang_k], r[spd_k], 0.0))
-        if self.layout.walkers:
-            for pid, r in self._sumo.person.getContextSubscriptionResults(EGO_ID).items():
-                out.append(self._person(pid, r[pos_k], r[ang_k], r[spd_k]))
+        for uid, r in self._near_results(EGO_ID).items():
+            if uid == EGO_ID:
+                continue
+            if walkers and uid.partition(".")[0] in walkers:
+                out.append(self._person(uid, r[pos_k], r[ang_k], r[spd_k]))
+            else:
+                out.append(self._vehicle(uid, r[pos_k], r[ang_k], r[spd_k], 0.0))
         return out
 
     def _all_users(self, ex: float, ey: float) -> list[RoadUser]:
@@ -378,7 +392,7 @@ class SumoBackend:
         for k, stop in enumerate(self.route.stops):
             if s_prev < stop.s <= self._s and self._light_states.get(k) == "r":
                 events.append(Event(RED_LIGHT, stop.tls_id, stop.light_id(self._stop_link(stop, self._last_ego))))
-        if not self._goal_reached and self._s >= self.route.goal_s:
+        if not self._goal_reached and self._s - EGO_LENGTH / 2 >= self.route.goal_s:
             self._goal_reached = True
             events.append(Event(GOAL))
         return tuple(events)
@@ -393,12 +407,13 @@ class SumoBackend:
             actors = tuple(self._all_users(*ego["front"]))
         else:
             actors = tuple(self._near)
+        centre = self._s - EGO_LENGTH / 2  # distances in the Frame are from the ego's centre, like its x, y
         lights = []
         for k, stop in enumerate(self.route.stops):
             link = self._stop_link(stop, ego)
             state = LIGHT_STATE.get(self._light_state(stop.tls_id)[link], "g")
             self._light_states[k] = state
-            lights.append(LightState(stop.light_id(link), stop.point[0], stop.point[1], state, stop.s - self._s))
+            lights.append(LightState(stop.light_id(link), stop.point[0], stop.point[1], state, stop.s - centre))
         prev_speed = self._speed
         self._speed = ego["speed"]
         self._update_lane_change(ego)
@@ -410,4 +425,4 @@ class SumoBackend:
             lane_index=ego["lane_index"], lane_change=self._lane_change, route_progress=self._s - self._s_start,
         )
         return Frame(time=round(self._step * DT, 6), step=self._step, ego=state, actors=actors, lights=tuple(lights),
-                     goal_distance=max(self.route.goal_s - self._s, 0.0), events=events)
+                     goal_distance=max(self.route.goal_s - centre, 0.0), events=events)

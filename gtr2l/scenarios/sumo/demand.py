@@ -21,7 +21,10 @@ CAR_TYPE = '<vType id="car" vClass="passenger" length="4.5" width="1.8" minGap="
            'sigma="0.5" speedFactor="normc(1,0.1,0.2,2)" color="0.75,0.75,0.8"/>'
 PEDESTRIAN_TYPE = '<vType id="walker" vClass="pedestrian" desiredMaxSpeed="1.25" ' \
                   'speedFactor="normc(1,0.1,0.8,1.2)" color="0.2,0.5,1"/>'
-FOREVER = 100000  # end time of flows, seconds
+FOREVER = 100000  # end time of vehicle flows, seconds
+# SUMO expands person flows into single persons when it loads them (vehicle flows it expands lazily), so they
+# stop after the longest episode: a 100000 s person flow makes start-up take seconds.
+WALKERS_FOR = 600.0  # seconds after the ego enters
 
 
 def approach_rates(layout: SumoLayout, flow: str, seed: int) -> dict[str, float]:
@@ -35,7 +38,8 @@ def approach_rates(layout: SumoLayout, flow: str, seed: int) -> dict[str, float]
 
 
 def route_xml(layout: SumoLayout, flow: str, seed: int) -> str:
-    """The route file's text (types, the ego's route, background flows or vehicles, pedestrians)."""
+    """The route file's text: types, routes, then what departs, sorted by departure time as SUMO requires
+    (pedestrian and vehicle flows begin at 0, Scenario 5's single vehicles after)."""
     lines = ["<routes>", f"    {EGO_TYPE}", f"    {CAR_TYPE}"]
     if layout.walkers:
         lines.append(f"    {PEDESTRIAN_TYPE}")
@@ -45,17 +49,18 @@ def route_xml(layout: SumoLayout, flow: str, seed: int) -> str:
         for k, (edges, weight) in enumerate(a.routes):
             lines.append(f'        <route id="{a.name}.{k}" edges={quoteattr(edges)} probability="{weight:g}"/>')
         lines.append("    </routeDistribution>")
+    for w in layout.walkers:
+        lines.append(f'    <personFlow id="{w.name}" type="walker" begin="0" end="{layout.warmup + WALKERS_FOR:g}" '
+                     f'probability="{w.rate:g}" '
+                     f'departPos="{w.depart_pos:g}">')
+        lines.append(f'        <walk from="{w.from_edge}" to="{w.to_edge}" arrivalPos="{w.arrival_pos:g}"/>')
+        lines.append("    </personFlow>")
     if layout.vehicle_count is None:
         for a, rate in approach_rates(layout, flow, seed).items():
             lines.append(f'    <flow id="{a}" type="car" route="{a}" begin="0" end="{FOREVER}" '
                          f'probability="{min(rate, 1.0):g}" departLane="best" departSpeed="max"/>')
     else:
         lines += _episode_vehicles(layout, seed)
-    for w in layout.walkers:
-        lines.append(f'    <personFlow id="{w.name}" type="walker" begin="0" end="{FOREVER}" probability="{w.rate:g}" '
-                     f'departPos="{w.depart_pos:g}">')
-        lines.append(f'        <walk from="{w.from_edge}" to="{w.to_edge}" arrivalPos="{w.arrival_pos:g}"/>')
-        lines.append("    </personFlow>")
     lines.append("</routes>")
     return "\n".join(lines) + "\n"
 
@@ -66,7 +71,7 @@ def _episode_vehicles(layout: SumoLayout, seed: int) -> list[str]:
     rng = np.random.default_rng([seed, 5])
     lo, hi = layout.vehicle_count
     n = int(rng.integers(lo, hi + 1))
-    departs = np.sort(rng.uniform(layout.warmup - 15.0, layout.warmup + 20.0, size=n))
+    departs = np.sort(rng.uniform(layout.warmup - 10.0, layout.warmup + 10.0, size=n))
     limit = 13.89
     out = []
     for k, t in enumerate(departs):

@@ -42,7 +42,7 @@ class RouteGeometry:
 
     edges: tuple[str, ...]
     starts: tuple[float, ...]  # route coordinate of each edge's start
-    lane_counts: tuple[int, ...]
+    driving_lanes: tuple[tuple[int, int], ...]  # per edge, (lowest, highest) lane index cars may use
     points: tuple[Point, ...]  # route polyline
     points_s: tuple[float, ...]  # route coordinate of each polyline point
     stops: tuple[SignalStop, ...]
@@ -119,9 +119,15 @@ def route_geometry(net, layout: SumoLayout) -> RouteGeometry:
     goal_index = layout.ego_route.index(layout.goal_edge)
     goal_s = starts[goal_index] + edges[goal_index].getLength() - layout.goal_before_end
     return RouteGeometry(
-        edges=tuple(layout.ego_route), starts=tuple(starts), lane_counts=tuple(e.getLaneNumber() for e in edges),
+        edges=tuple(layout.ego_route), starts=tuple(starts), driving_lanes=tuple(_driving_lanes(e) for e in edges),
         points=tuple(points), points_s=tuple(points_s), stops=tuple(stops), goal_s=goal_s,
     )
+
+
+def _driving_lanes(edge) -> tuple[int, int]:
+    """The range of lane indices a car may use (sidewalks, where netconvert added them, are lane 0)."""
+    usable = [lane.getIndex() for lane in edge.getLanes() if lane.allows("passenger")]
+    return min(usable), max(usable)
 
 
 def _lane_kind(lane) -> str:
