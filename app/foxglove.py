@@ -22,7 +22,7 @@ from typing import Any
 
 import orjson
 
-from gtr2l.scenarios.frame import PEDESTRIAN, Frame, RoadMap
+from gtr2l.scenarios.frame import PEDESTRIAN
 
 MAP_FRAME = "map"
 EGO_FRAME = "ego"
@@ -190,23 +190,26 @@ class SceneWriter:
         return '{"timestamp":' + ts + "," + parts % (x, y, 0.5 * height, math.sin(0.5 * heading),
                                                     math.cos(0.5 * heading))
 
-    def frame_scene(self, frame: Frame, t: float) -> bytes:
+    def frame_scene(self, frame: dict[str, Any], t: float) -> bytes:
+        """The SceneUpdate for one frame, given as its JSON dict (Frame.to_dict(), as on the /frame channel)."""
         ts = orjson.dumps(stamp(t)).decode()
-        ego = frame.ego
-        parts = [self._cube(ts, "ego", {"kind": "ego"}, ego.x, ego.y, ego.heading, ego.length, ego.width,
-                            VEHICLE_HEIGHT, EGO_COLOR)]
+        ego = frame["ego"]
+        parts = [self._cube(ts, "ego", {"kind": "ego"}, ego["x"], ego["y"], ego["heading"], ego["length"],
+                            ego["width"], VEHICLE_HEIGHT, EGO_COLOR)]
         now = {"ego"}
-        for a in frame.actors:
-            eid = "actor/" + a.id
+        risk = self.actor_risk
+        for a in frame.get("actors", ()):
+            eid = "actor/" + a["id"]
             now.add(eid)
-            c, height = _user_style(a.kind, self.actor_risk.get(a.id))
-            parts.append(self._cube(ts, eid, {"kind": a.kind}, a.x, a.y, a.heading, a.length, a.width, height, c))
+            c, height = _user_style(a["kind"], risk.get(a["id"]))
+            parts.append(self._cube(ts, eid, {"kind": a["kind"]}, a["x"], a["y"], a["heading"], a["length"],
+                                    a["width"], height, c))
         lights = []
-        for lt in frame.lights:
-            eid = "light/" + lt.id
+        for lt in frame.get("lights", ()):
+            eid = "light/" + lt["id"]
             now.add(eid)
-            lights.append(entity(t, eid, {"state": lt.state},
-                                 spheres=[ball(lt.x, lt.y, 3.0, 1.0, LIGHT_COLOR.get(lt.state, (0.5, 0.5, 0.5, 1.0)))]))
+            lights.append(entity(t, eid, {"state": lt["state"]}, spheres=[
+                ball(lt["x"], lt["y"], 3.0, 1.0, LIGHT_COLOR.get(lt["state"], (0.5, 0.5, 0.5, 1.0)))]))
         if lights:
             parts.append(orjson.dumps(lights).decode()[1:-1])
         gone = sorted(self.shown - now)
@@ -217,24 +220,29 @@ class SceneWriter:
         return f'{{"deletions":{deletions},"entities":[{",".join(parts)}]}}'.encode()
 
 
-def map_scene(road_map: RoadMap) -> bytes:
-    """The static road network as one SceneUpdate: lanes as bands of their width, areas as outlines, the route."""
+def map_scene(road_map: dict[str, Any]) -> bytes:
+    """The static road network (RoadMap.to_dict()) as one SceneUpdate: lanes as bands of their width, areas as
+    outlines, stop lines, the route and the goal."""
     by_kind: dict[str, list] = {}
-    for lane in road_map.lanes:
-        if len(lane.shape) >= 2:
-            by_kind.setdefault(lane.kind, []).append(
-                line(lane.shape, lane.width, LANE_COLOR.get(lane.kind, LANE_COLOR["driving"])))
+    for lane in road_map.get("lanes", ()):
+        if len(lane["shape"]) >= 2:
+            kind = lane.get("kind", "driving")
+            by_kind.setdefault(kind, []).append(line(lane["shape"], lane["width"],
+                                                     LANE_COLOR.get(kind, LANE_COLOR["driving"])))
     entities = [entity(0.0, f"map/lanes/{kind}", lines=lines) for kind, lines in sorted(by_kind.items())]
-    areas = [line(a.shape, 0.3, (0.7, 0.7, 0.7, 1.0), loop=True) for a in road_map.areas if len(a.shape) >= 3]
+    areas = [line(a["shape"], 0.3, (0.7, 0.7, 0.7, 1.0), loop=True) for a in road_map.get("areas", ())
+             if len(a["shape"]) >= 3]
     if areas:
         entities.append(entity(0.0, "map/areas", lines=areas))
-    stops = [line((s.a, s.b), 0.5, (1.0, 1.0, 1.0, 1.0)) for s in road_map.stop_lines]
+    stops = [line((s["a"], s["b"]), 0.5, (1.0, 1.0, 1.0, 1.0)) for s in road_map.get("stop_lines", ())]
     if stops:
         entities.append(entity(0.0, "map/stop_lines", lines=stops))
-    if len(road_map.route) >= 2:
-        entities.append(entity(0.0, "map/route", lines=[line(road_map.route, 0.4, ROUTE_COLOR)]))
-    if road_map.goal is not None:
-        entities.append(entity(0.0, "map/goal", spheres=[ball(road_map.goal[0], road_map.goal[1], 0.5, 2.0, ROUTE_COLOR)]))
+    route = road_map.get("route") or ()
+    if len(route) >= 2:
+        entities.append(entity(0.0, "map/route", lines=[line(route, 0.4, ROUTE_COLOR)]))
+    goal = road_map.get("goal")
+    if goal is not None:
+        entities.append(entity(0.0, "map/goal", spheres=[ball(goal[0], goal[1], 0.5, 2.0, ROUTE_COLOR)]))
     return scene_update(entities)
 
 
@@ -246,9 +254,10 @@ def risk_scene(risk: dict[str, Any], t: float) -> bytes:
     return scene_update([entity(t, "risk/path", meta, lines=lines)])
 
 
-def frame_transform(frame: Frame, t: float) -> bytes:
-    ego = frame.ego
-    p = pose(ego.x, ego.y, 0.0, ego.heading)
+def frame_transform(frame: dict[str, Any], t: float) -> bytes:
+    """map -> ego for one frame (its JSON dict)."""
+    ego = frame["ego"]
+    p = pose(ego["x"], ego["y"], 0.0, ego["heading"])
     return orjson.dumps({"timestamp": stamp(t), "parent_frame_id": MAP_FRAME, "child_frame_id": EGO_FRAME,
                          "translation": p["position"], "rotation": p["orientation"]})
 

@@ -5,33 +5,52 @@ runs in simulated seconds whatever the wall-clock pace was. If a recorder is han
 goes backwards (the session restarted the episode into the same file) later log times are offset to stay
 increasing and a `/events` "episode_start" marks the seam.
 
-Crash safety: messages go into small zstd chunks; at least every `flush_interval` wall seconds (0.5 s) the
-open chunk is finished, written and fsync'ed. A process killed with SIGKILL therefore leaves a file whose
-complete chunks read back (`app.replay.load_recording` tolerates the missing summary and footer) and loses
-at most the last flush interval. The metadata record and the road map are written and synced first.
+Where the work happens: the session's thread only turns each Frame / action / input / risk into JSON bytes
+(orjson, ~15 us for a frame with 40 road users) and hands them over, ten times a second, to a recording
+process (one per app, started on first use). That process builds the Foxglove
+scene, writes the MCAP (`McapSink`) and compresses -- the bulk of the cost, a quarter of a bare SUMO step --
+on the other core, so recording stays within 5 % of a step. `Recorder(..., background=False)` writes in
+the calling thread instead.
+
+Crash safety: the sink writes small zstd chunks and, at least every `flush_interval` wall seconds (0.5 s),
+finishes the open chunk, writes it and fsyncs. If the app is killed with SIGKILL the recording process sees
+its pipe close, writes what it was sent and finishes the file properly, so at most the last hand-over
+interval (0.1 s) is lost; if both die (or the machine does), the complete chunks read back
+(`app.replay.load_recording` tolerates the missing summary and footer) and at most the last flush interval
+is lost. The metadata record and the road map are written and synced first.
 """
 from __future__ import annotations
 
+import atexit
 import hashlib
 import math
 import os
+import queue
+import signal
+import socket
+import subprocess
+import sys
 import threading
 import time
+import weakref
 from datetime import datetime
+from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import orjson
 from mcap.writer import CompressionType, Writer
 
 import gtr2l
 from app import foxglove
+from gtr2l.errors import UserError
 from gtr2l.scenarios.frame import Frame, RoadMap
 
 RECORDINGS_DIR = Path("recordings")
 PROFILE = "gtr2l"
 METADATA_NAME = "session"
+SEND_INTERVAL = 0.1  # wall seconds between hand-overs to the recording process
+REPLY_TIMEOUT = 60.0  # seconds to wait for the recording process to open / close a file
 
 # topic -> (schema name, JSON schema); the project's own channels (documented in recordings/README.md)
 _NUM, _STR, _INT = {"type": "number"}, {"type": "string"}, {"type": "integer"}
@@ -141,33 +160,283 @@ def recording_path(scenario: str, driver: str, seed: int, root: str | Path = REC
     return path
 
 
-class Recorder:
-    """Writes one session. Methods take simulation time `t` (seconds); call `close()` at the end."""
+class McapSink:
+    """Writes one MCAP file from messages already serialised to JSON bytes (the recording process runs these).
 
-    def __init__(self, path: str | Path, road_map: RoadMap, metadata: dict[str, Any],
+    `write(kind, t, payload)`: kind is "frame" | "action" | "input" | "risk" | "event", `t` the simulation
+    time, `payload` the message's JSON bytes (a frame, risk or event also becomes Foxglove messages).
+    """
+
+    def __init__(self, path: str, road_map_json: bytes, metadata: dict[str, str],
                  flush_interval: float = 0.5, chunk_size: int = 256 * 1024) -> None:
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         self.flush_interval = flush_interval
-        self._file = open(self.path, "wb")
+        self._file = open(path, "wb")
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile=PROFILE, library=f"gtr2l-driving-lab {gtr2l.__version__}")
-        self._lock = threading.Lock()
-        self.metadata = self._metadata(metadata)
-        self._writer.add_metadata(METADATA_NAME, self.metadata)
+        self._writer.add_metadata(METADATA_NAME, metadata)
         self._channels = {}
         for topic, (name, schema) in CHANNELS.items():
             schema_id = self._writer.register_schema(name, "jsonschema", dumps(schema))
             self._channels[topic] = self._writer.register_channel(topic, "json", schema_id)
         self._scene = foxglove.SceneWriter()
         self._offset = 0.0  # added to simulation time after an episode restart in the same file
-        self._last_t = -math.inf
+        self._last_t = 0.0
         self._last_frame_t = -math.inf
+        self._dirty = False
         self.closed = False
-        self.messages = 0
-        self._add("/road_map", 0.0, dumps(road_map))
-        self._add("/scene/map", 0.0, foxglove.map_scene(road_map))
+        self._add("/road_map", 0.0, road_map_json)
+        self._add("/scene/map", 0.0, foxglove.map_scene(orjson.loads(road_map_json)))
         self.flush()
+
+    def _add(self, topic: str, log_t: float, data: bytes) -> None:
+        ns = max(0, int(round(log_t * 1e9)))
+        self._writer.add_message(self._channels[topic], log_time=ns, data=data, publish_time=ns)
+        self._last_t = max(self._last_t, log_t)
+        self._dirty = True
+
+    def write(self, kind: str, t: float, payload: bytes) -> None:
+        if kind == "frame":
+            if t < self._last_frame_t - 1e-9:  # a new episode into the same file
+                self._offset = self._last_t + 0.1 - t
+                self._add("/events", self._offset + t,
+                          dumps({"time": t, "kind": "episode_start", "detail": "", "actor_id": ""}))
+            self._last_frame_t = t
+            lt = self._offset + t
+            frame = orjson.loads(payload)
+            self._add("/frame", lt, payload)
+            self._add("/scene", lt, self._scene.frame_scene(frame, lt))
+            self._add("/tf", lt, foxglove.frame_transform(frame, lt))
+        elif kind == "risk":
+            lt = self._offset + t
+            risk = orjson.loads(payload)
+            self._add("/risk", lt, payload)
+            self._add("/scene/risk", lt, foxglove.risk_scene(risk, lt))
+            self._scene.actor_risk = dict(risk.get("actor_risk") or {})
+        elif kind == "event":
+            lt = self._offset + t
+            self._add("/events", lt, payload)
+            self._add("/log", lt, foxglove.log_message(lt, orjson.loads(payload)))
+        else:  # "action" | "input"
+            self._add("/" + kind, self._offset + t, payload)
+
+    def maybe_flush(self) -> None:
+        if self._dirty and time.monotonic() - self._last_flush >= self.flush_interval:
+            self.flush()
+
+    def flush(self) -> None:
+        """Finish the open chunk, write it and fsync: everything so far survives a crash."""
+        self._writer.flush()
+        os.fsync(self._file.fileno())
+        self._last_flush = time.monotonic()
+        self._dirty = False
+
+    def close(self) -> None:
+        """Write the summary (indexes, statistics) and footer; the file is then complete."""
+        if self.closed:
+            return
+        self.closed = True
+        self._writer.finish()
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self._file.close()
+
+
+# -- the recording process ---------------------------------------------------------------------------------
+def _serve(conn) -> None:
+    """The recording process: open / write / close sinks as told; finish every file when the app goes away."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the app's to handle; it then closes us cleanly
+    try:
+        os.nice(5)  # background work: when cores are scarce the session (and its rendering) goes first
+    except (AttributeError, OSError):
+        pass
+    sinks: dict[int, McapSink] = {}
+    failed: dict[int, str] = {}
+    while True:
+        try:
+            if not conn.poll(0.1):
+                for sink in sinks.values():
+                    sink.maybe_flush()
+                continue
+            msg = conn.recv()
+        except (EOFError, OSError):  # the app died (SIGKILL...): keep everything it sent
+            break
+        op, rid = msg[0], msg[1]
+        if op == "stop":
+            break
+        try:
+            if op == "batch":
+                if rid in sinks:
+                    for kind, t, payload in msg[2]:
+                        sinks[rid].write(kind, t, payload)
+                    sinks[rid].maybe_flush()
+                continue
+            if op == "open":
+                sinks[rid] = McapSink(*msg[2:])
+            elif op == "flush" and rid in sinks:
+                sinks[rid].flush()
+            elif op == "close" and rid in sinks:
+                sinks.pop(rid).close()
+            conn.send(("error", rid, failed.pop(rid)) if rid in failed else ("ok", rid, ""))
+        except Exception as err:  # disk full, permission denied...: drop the file, tell the app when it asks
+            failed[rid] = f"{type(err).__name__}: {err}"
+            sinks.pop(rid, None)
+            if op != "batch":
+                conn.send(("error", rid, failed.pop(rid)))
+    for sink in sinks.values():
+        try:
+            sink.close()
+        except Exception:
+            pass
+
+
+class _RecordingService:
+    """The app's handle on its recording process (`python -m app.recorder FD`, talking over a socket pair).
+
+    A plain subprocess rather than multiprocessing: "spawn" re-imports the parent's main script, which breaks
+    any script without an `if __name__ == "__main__"` guard. Messages go out through a sender thread, so the
+    session's thread never waits on the socket while the recording process is busy compressing.
+    """
+
+    def __init__(self) -> None:
+        ours, theirs = socket.socketpair()
+        root = str(Path(__file__).resolve().parent.parent)
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")]))}
+        self.proc = subprocess.Popen([sys.executable, "-m", "app.recorder", str(theirs.fileno())],
+                                     pass_fds=(theirs.fileno(),), env=env, stdin=subprocess.DEVNULL)
+        theirs.close()
+        self.conn = Connection(ours.detach())
+        self.outbox: queue.SimpleQueue = queue.SimpleQueue()
+        self.broken = ""
+        self.sender = threading.Thread(target=self._send_loop, name="gtr2l-recorder-sender", daemon=True)
+        self.sender.start()
+        self.request_lock = threading.Lock()
+        self.next_id = 0
+        self.open: weakref.WeakSet = weakref.WeakSet()
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None and not self.broken
+
+    def _send_loop(self) -> None:
+        while (msg := self.outbox.get()) is not None:
+            try:
+                self.conn.send(msg)
+            except OSError as err:
+                self.broken = f"{type(err).__name__}: {err}"
+
+    def post(self, msg, path) -> None:
+        if self.broken:
+            raise UserError(f"recording {path}: the recording process has stopped ({self.broken})")
+        self.outbox.put(msg)
+
+    def request(self, msg, path) -> None:
+        """Send (after everything posted before) and wait for the answer; a failure is a UserError."""
+        with self.request_lock:
+            self.post(msg, path)
+            deadline = time.monotonic() + REPLY_TIMEOUT
+            try:
+                while True:
+                    if not self.conn.poll(max(0.0, deadline - time.monotonic())):
+                        raise UserError(f"recording {path}: the recording process did not answer")
+                    status, rid, text = self.conn.recv()
+                    if rid == msg[1]:
+                        break
+            except (EOFError, OSError):
+                raise UserError(f"recording {path}: the recording process has stopped") from None
+        if status == "error":
+            raise UserError(f"cannot record to {path} ({text}); check the folder is writable and has space")
+
+    def stop(self) -> None:
+        """Finish any file still open, then end the process (at exit)."""
+        for sink in list(self.open):
+            try:
+                sink.close()
+            except Exception:
+                pass
+        self.outbox.put(("stop", -1))
+        self.outbox.put(None)
+        self.sender.join(timeout=10)
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+
+
+_SERVICE: _RecordingService | None = None
+_SERVICE_LOCK = threading.Lock()
+
+
+def _service() -> _RecordingService:
+    global _SERVICE
+    with _SERVICE_LOCK:
+        if _SERVICE is None or not _SERVICE.alive():
+            _SERVICE = _RecordingService()
+            atexit.register(_SERVICE.stop)  # finish open files when the app exits
+        return _SERVICE
+
+
+class _RemoteSink:
+    """The app's side of one file in the recording process: batches messages and hands them over."""
+
+    def __init__(self, path: Path, *open_args) -> None:
+        self.service = _service()
+        self.path = path
+        with _SERVICE_LOCK:
+            self.id = self.service.next_id
+            self.service.next_id += 1
+        self.pending: list[tuple[str, float, bytes]] = []
+        self.lock = threading.Lock()
+        self.last_send = time.monotonic()
+        self.closed = False
+        self.service.request(("open", self.id, str(path), *open_args), path)
+        self.service.open.add(self)
+
+    def write(self, kind: str, t: float, payload: bytes) -> None:
+        with self.lock:
+            self.pending.append((kind, t, payload))
+            if kind == "frame" and time.monotonic() - self.last_send >= SEND_INTERVAL:
+                self._send()
+
+    def _send(self) -> None:
+        if self.pending:
+            batch, self.pending = self.pending, []
+            self.service.post(("batch", self.id, batch), self.path)
+        self.last_send = time.monotonic()
+
+    def flush(self) -> None:
+        with self.lock:
+            self._send()
+            self.service.request(("flush", self.id), self.path)
+
+    def close(self) -> None:
+        with self.lock:
+            if self.closed:
+                return
+            self.closed = True
+            self._send()
+            self.service.open.discard(self)
+            self.service.request(("close", self.id), self.path)
+
+
+class Recorder:
+    """Records one session to `path`. Methods take simulation time `t` (seconds); call `close()` at the end.
+
+    The file is complete (summary and footer written) when `close()` returns.
+    """
+
+    def __init__(self, path: str | Path, road_map: RoadMap, metadata: dict[str, Any], flush_interval: float = 0.5,
+                 chunk_size: int = 256 * 1024, background: bool = True) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.metadata = self._metadata(metadata)
+        args = (dumps(road_map), self.metadata, flush_interval, chunk_size)
+        if background:
+            self._sink = _RemoteSink(self.path, *args)
+        else:
+            try:
+                self._sink = McapSink(str(self.path), *args)
+            except OSError as err:
+                raise UserError(f"cannot record to {self.path} ({err}); check the folder is writable") from None
+        self.closed = False
 
     @staticmethod
     def _metadata(metadata: dict[str, Any]) -> dict[str, str]:
@@ -180,89 +449,43 @@ class Recorder:
             md["checkpoint_sha256"] = checkpoint_sha256(metadata["checkpoint"])
         return md
 
-    # -- writing ----------------------------------------------------------------------------------------
-    def _log_time(self, t: float) -> float:
-        return self._offset + float(t)
-
-    def _add(self, topic: str, log_t: float, data: bytes) -> None:
-        ns = max(0, int(round(log_t * 1e9)))
-        self._writer.add_message(self._channels[topic], log_time=ns, data=data, publish_time=ns)
-        self.messages += 1
-        self._last_t = max(self._last_t, log_t)
-
-    def _maybe_flush(self) -> None:
-        if time.monotonic() - self._last_flush >= self.flush_interval:
-            self.flush()
-
-    def flush(self) -> None:
-        """Finish the open chunk, write it and fsync: everything so far survives a crash."""
-        with self._lock:
-            if self.closed:
-                return
-            self._writer.flush()
-            os.fsync(self._file.fileno())
-            self._last_flush = time.monotonic()
-
     def write_frame(self, frame: Frame) -> None:
         """/frame, the Foxglove scene (/scene) and the ego transform (/tf) for one simulation step.
 
         The frame's events stay inside /frame; the session reports them through `write_event` (as the app
         contract has it), which puts them on /events and Foxglove's /log once.
         """
-        with self._lock:
-            if frame.time < self._last_frame_t - 1e-9:  # a new episode into the same file
-                self._offset = self._last_t + 0.1 - frame.time
-                self._add("/events", self._log_time(frame.time),
-                          dumps({"time": frame.time, "kind": "episode_start", "detail": "", "actor_id": ""}))
-            self._last_frame_t = frame.time
-            t = self._log_time(frame.time)
-            self._add("/frame", t, dumps(frame))  # == Frame.to_dict() as JSON (inf goal -> null)
-            self._add("/scene", t, self._scene.frame_scene(frame, t))
-            self._add("/tf", t, foxglove.frame_transform(frame, t))
-        self._maybe_flush()
+        self._sink.write("frame", frame.time, dumps(frame))  # == Frame.to_dict() as JSON (inf goal -> null)
 
     def write_action(self, t: float, action, driver: str) -> None:
-        with self._lock:
-            self._add("/action", self._log_time(t),
-                      dumps({"time": t, "action": np.asarray(action, dtype=float).reshape(-1).tolist(), "driver": driver}))
-        self._maybe_flush()
+        self._sink.write("action", t, dumps({"time": t, "action": action, "driver": driver}))
 
     def write_input(self, t: float, raw: dict[str, Any]) -> None:
-        with self._lock:
-            self._add("/input", self._log_time(t), dumps({"time": t, "raw": raw}))
-        self._maybe_flush()
+        self._sink.write("input", t, dumps({"time": t, "raw": raw}))
 
     def write_risk(self, t: float, risk: dict[str, Any]) -> None:
         """A Risk.to_dict(); also recolours road users by their risk share and draws the predicted path."""
-        with self._lock:
-            lt = self._log_time(t)
-            self._add("/risk", lt, dumps({**risk, "time": t}))
-            self._add("/scene/risk", lt, foxglove.risk_scene(risk, lt))
-            self._scene.actor_risk = dict(risk.get("actor_risk") or {})
-        self._maybe_flush()
+        self._sink.write("risk", t, dumps({**risk, "time": t}))
 
     def write_event(self, t: float, event: dict[str, Any]) -> None:
         """A session event (pause, driver switch, device lost/back, ...) on /events and Foxglove's /log."""
-        body = {"time": t, "kind": "event", "detail": "", "actor_id": "", **event}
-        with self._lock:
-            lt = self._log_time(t)
-            self._add("/events", lt, dumps(body))
-            self._add("/log", lt, foxglove.log_message(lt, body))
-        self._maybe_flush()
+        self._sink.write("event", t, dumps({"time": t, "kind": "event", "detail": "", "actor_id": "", **event}))
+
+    def flush(self) -> None:
+        """Make everything written so far durable now (it happens by itself every flush interval)."""
+        self._sink.flush()
 
     def close(self) -> None:
-        """Write the summary (indexes, statistics) and footer; the file is then complete."""
-        with self._lock:
-            if self.closed:
-                return
-            self._writer.finish()
-            self._file.flush()
-            os.fsync(self._file.fileno())
-            self._file.close()
+        if not self.closed:
             self.closed = True
+            self._sink.close()
 
     def __enter__(self) -> "Recorder":
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+if __name__ == "__main__":  # the recording process: python -m app.recorder FD
+    _serve(Connection(int(sys.argv[1])))

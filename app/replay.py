@@ -15,7 +15,6 @@ a click on the timeline seeks; the desktop view draws the recorded risk as it di
 from __future__ import annotations
 
 import bisect
-import math
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field

@@ -13,6 +13,7 @@ import pytest
 from mcap.reader import make_reader
 
 from app.recorder import CHANNELS, Recorder, checkpoint_sha256, recording_path
+from gtr2l.errors import UserError
 from app.replay import load_recording
 from recording_helpers import ROAD_MAP, make_frame, write_session
 
@@ -102,7 +103,7 @@ def test_fast_scene_text_matches_the_dict_route():
     from app import foxglove
 
     frame = make_frame(3)
-    fast = json.loads(foxglove.SceneWriter().frame_scene(frame, frame.time))
+    fast = json.loads(foxglove.SceneWriter().frame_scene(frame.to_dict(), frame.time))
     a = frame.actors[0]
     slow = foxglove.entity(frame.time, "actor/veh0", {"kind": "vehicle"},
                            cubes=[foxglove.box(a.x, a.y, a.heading, a.length, a.width, foxglove.VEHICLE_HEIGHT,
@@ -150,9 +151,9 @@ CHILD = textwrap.dedent("""
     sys.path[:0] = [{repo!r}, {tests!r}]
     from app.recorder import Recorder
     from recording_helpers import ROAD_MAP, make_frame
-    rec = Recorder({path!r}, ROAD_MAP, {{"scenario": "left-turn", "seed": 1}})
+    rec = Recorder({path!r}, ROAD_MAP, {{"scenario": "left-turn", "seed": 1}}, background={background})
     k = 0
-    while True:  # 10 simulated steps per wall second... faster: 40 per second, never closed
+    while True:  # 40 simulation steps per wall second, never closed
         rec.write_frame(make_frame(k))
         rec.write_action(k * 0.1, [0.1], "agent")
         print(k, repr(time.time()), flush=True)
@@ -161,14 +162,17 @@ CHILD = textwrap.dedent("""
 """)
 
 
-def test_sigkill_mid_session_leaves_a_readable_recording(tmp_path):
+@pytest.mark.parametrize("background, kill_group", [(True, False), (True, True), (False, False)],
+                         ids=["app-killed", "app-and-recorder-killed", "in-process-recorder"])
+def test_sigkill_mid_session_leaves_a_readable_recording(tmp_path, background, kill_group):
+    """kill -9 after ~2.5 s of recording: every frame handed over more than 1 s before the kill reads back."""
     path = tmp_path / "killed.mcap"
-    code = CHILD.format(repo=str(REPO), tests=str(REPO / "tests" / "app"), path=str(path))
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
+    code = CHILD.format(repo=str(REPO), tests=str(REPO / "tests" / "app"), path=str(path), background=background)
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, start_new_session=True,
                             env={**os.environ, "PYTHONHASHSEED": "0"})
     written = []  # (step, wall time it was handed to the recorder)
     try:
-        deadline = time.time() + 30
+        deadline = time.time() + 60
         while time.time() < deadline:
             line = proc.stdout.readline()
             if not line:
@@ -178,14 +182,44 @@ def test_sigkill_mid_session_leaves_a_readable_recording(tmp_path):
             if written[-1][1] - written[0][1] >= 2.5:
                 break
         killed_at = time.time()
-        os.kill(proc.pid, signal.SIGKILL)
+        if kill_group:
+            os.killpg(proc.pid, signal.SIGKILL)  # the recording process dies too
+        else:
+            os.kill(proc.pid, signal.SIGKILL)
     finally:
         proc.kill()
         proc.wait()
     assert len(written) > 20, "the child did not get going"
-    rec = load_recording(path)
-    assert rec.truncated  # no footer: it was killed
+    deadline = time.time() + 10
+    while True:  # a surviving recording process finishes the file on its own, give it a moment
+        rec = load_recording(path)
+        if kill_group or not background or rec.complete or time.time() > deadline:
+            break
+        time.sleep(0.2)
+    if background and not kill_group:
+        assert rec.complete  # the recording process saw the app die and finished the file
     kept = len(rec.frames)
-    assert list(rec.frames) == [make_frame(k) for k in range(kept)]  # everything kept is intact, in order
-    lost_since = min(t for k, t in written if k >= kept) if kept <= written[-1][0] else killed_at
-    assert killed_at - lost_since <= 1.0 + 0.2, f"lost {killed_at - lost_since:.2f} s of recording"
+    assert kept > 0 and list(rec.frames) == [make_frame(k) for k in range(kept)]  # intact, in order
+    lost = [t for k, t in written if k >= kept]
+    lost_span = killed_at - min(lost) if lost else 0.0
+    assert lost_span <= 1.0 + 0.2, f"lost the last {lost_span:.2f} s of the recording"
+
+
+@pytest.mark.parametrize("background", [True, False])
+def test_unwritable_path_is_a_user_error(tmp_path, background):
+    target = tmp_path / "taken.mcap"
+    target.mkdir()  # a folder where the file should go
+    with pytest.raises(UserError, match="cannot record to .*taken.mcap"):
+        Recorder(target, ROAD_MAP, {}, background=background)
+
+
+def test_a_dead_recording_process_is_replaced(tmp_path):
+    from app import recorder
+
+    write_session(tmp_path / "a.mcap", n_steps=3)
+    old = recorder._service()
+    old.proc.kill()
+    old.proc.wait()
+    frames = write_session(tmp_path / "b.mcap", n_steps=3)  # a fresh process takes over
+    assert recorder._service() is not old
+    assert list(load_recording(tmp_path / "b.mcap").frames) == frames

@@ -37,7 +37,7 @@ def test_file_cut_before_its_first_frame_is_a_user_error(recording, tmp_path, ca
 
 def test_truncated_file_replays_up_to_its_last_complete_chunk(tmp_path, capsys):
     path = tmp_path / "unclosed.mcap"
-    frames = write_session(path, n_steps=60, chunk_size=2048, close=False)  # as a crash leaves it: no summary
+    frames = write_session(path, n_steps=60, chunk_size=2048, close=False, background=False)  # a crash: no summary
     data = path.read_bytes()
     for fraction in (0.3, 0.55, 0.8):
         cut = tmp_path / f"cut{fraction}.mcap"

@@ -1,0 +1,231 @@
+"""Recording overhead on a session step, and replay seek time in a 30-minute recording, in one run.
+
+    .venv/bin/python benchmarks/recording.py [--scenario left-turn] [--steps 300] [--rounds 3] [--minutes 30]
+
+1. Overhead. One Session drives the same seeds with and without a Recorder, alternating the order every
+   round so both see the same traffic under the same machine load. Two configurations: the app's headless
+   step (the shipped GTR2L agent driving with its risk shield, RiskMonitor scoring every decision step, risk
+   recorded) and a bare step (IDM driving, no RiskMonitor: the cheapest step, so the recorder's largest
+   share). Reported: mean step time without / with recording, their difference, and the time spent inside
+   the recorder's calls measured directly (the difference is noisy on a shared machine; the direct time is
+   not). Target: recording <= 5 % of the step time.
+2. Seek. Frames of one recorded episode are re-timed into a `--minutes` long recording (10 Hz frames,
+   actions, inputs, a risk every decision step), written with the Recorder, loaded with `load_recording`,
+   then a ReplayPlayer seeks to `--seeks` random times; each seek = seek + the two frames and the Risk to
+   draw + the HUD dict. Target: <= 100 ms.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import random
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
+os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+
+class TimedRecorder:
+    """A Recorder whose write_* / close calls are timed (the direct measure of recording cost)."""
+
+    def __init__(self, recorder):
+        self.inner = recorder
+        self.path = recorder.path
+        self.seconds = 0.0
+
+    def __getattr__(self, name):
+        fn = getattr(self.inner, name)
+        if not callable(fn):
+            return fn
+
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.seconds += time.perf_counter() - t0
+
+        return timed
+
+
+def make_session(spec, config: str):
+    from app.cli import PRETRAINED
+    from app.risk_monitor import RiskMonitor
+    from app.session import Session
+    from drivers import make_driver
+
+    ckpt = PRETRAINED / f"{spec.name}.pt"
+    if config == "app" and ckpt.is_file():
+        driver, monitor = make_driver("agent", spec, checkpoint=ckpt), RiskMonitor(ckpt, spec)
+        label = f"agent ({ckpt.name}, shield) + RiskMonitor"
+    else:
+        driver, monitor = make_driver("idm", spec), None
+        label = "IDM, no RiskMonitor" + (" (no checkpoint shipped)" if config == "app" else "")
+    session = Session(spec, seed=0, driver=driver, risk_monitor=monitor)
+    session.sync_risk = True  # score on the stepping thread, as the headless app does
+    return session, label, ckpt if ckpt.is_file() else None
+
+
+def drive(session, seed: int, steps: int, factory, keep: dict | None = None):
+    """Run one episode (at most `steps`): (per-step seconds, seconds inside recorder writes, close seconds).
+
+    With `keep`, the episode's (frame, risk dict, action) per step and its road map are kept for the seek test.
+    """
+    session.recorder_factory = factory
+    session.reset(seed)
+    if keep is not None:
+        keep["map"] = session.road_map
+    rec = session.recorder
+    if rec is not None:
+        rec.seconds = 0.0  # the first frame, written by reset(), is outside the timed steps
+    times = []
+    while len(times) < steps and not session.done:
+        t0 = time.perf_counter()
+        session.step()
+        times.append(time.perf_counter() - t0)
+        if keep is not None:
+            keep["steps"].append((session.frame, None if session.risk is None else session.risk.to_dict(),
+                                  session.last_action.tolist()))
+    inside = close = 0.0
+    if rec is not None:
+        inside = rec.seconds
+        t0 = time.perf_counter()
+        session._close_recorder()  # waits until the recording process has finished the file
+        close = time.perf_counter() - t0
+    return times, inside, close
+
+
+def trimmed_mean(xs, drop: float = 0.01) -> float:
+    """Mean without the slowest 1 % of steps (preemption by other processes on a shared machine)."""
+    xs = np.sort(np.asarray(xs))
+    return float(xs[: max(1, int(len(xs) * (1 - drop)))].mean())
+
+
+def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep: dict):
+    from app.recorder import Recorder
+
+    session, label, ckpt = make_session(spec, config)
+    counter = [0]
+
+    def factory(spec_, flow, seed, driver, road_map):
+        counter[0] += 1
+        md = {"scenario": spec_.name, "flow": flow, "seed": seed, "driver": driver, "checkpoint": str(ckpt or "")}
+        return TimedRecorder(Recorder(tmp / f"{config}-{counter[0]}.mcap", road_map, md))
+
+    times = {"off": [], "on": []}
+    inside, closes = 0.0, []
+    try:
+        drive(session, seeds[0], 20, factory)  # warm-up: imports, the recording process, first model calls
+        for r in range(rounds):
+            for seed in seeds:
+                for mode in (("on", "off") if (r + seed) % 2 == 0 else ("off", "on")):
+                    want = keep if (mode == "on" and r == 0 and seed == seeds[0] and not keep["steps"]) else None
+                    t, ins, close = drive(session, seed, steps, factory if mode == "on" else None, want)
+                    times[mode] += t
+                    if mode == "on":
+                        inside += ins
+                        closes.append(close)
+    finally:
+        session.close()
+    off, on = trimmed_mean(times["off"]), trimmed_mean(times["on"])
+    per_step_inside = inside / len(times["on"])
+    return {"config": label, "steps": len(times["on"]), "off_ms": off * 1e3, "on_ms": on * 1e3,
+            "off_med": np.median(times["off"]) * 1e3, "on_med": np.median(times["on"]) * 1e3,
+            "diff_pct": 100.0 * (on - off) / off, "inside_us": per_step_inside * 1e6,
+            "inside_pct": 100.0 * per_step_inside / off, "close_ms": float(np.mean(closes)) * 1e3,
+            "episode_steps": len(times["on"]) / max(len(closes), 1)}
+
+
+def seek_benchmark(spec, sample: dict, minutes: float, n_seeks: int, tmp: Path):
+    from app.recorder import Recorder
+    from app.replay import ReplayPlayer, load_recording
+
+    dt = 0.1
+    n = int(round(minutes * 60 / dt))
+    spd = max(1, round(spec.decision_interval / dt))
+    path = tmp / "long.mcap"
+    episode, road_map = sample["steps"], sample["map"]
+    risks = [r for _, r, _ in episode if r is not None] or [None]
+    t0 = time.perf_counter()
+    rec = Recorder(path, road_map, {"scenario": spec.name, "seed": 0, "driver": "agent"})
+    for k in range(n):
+        frame, _, action = episode[k % len(episode)]
+        frame = dataclasses.replace(frame, time=round(k * dt, 6), step=k)
+        rec.write_frame(frame)
+        rec.write_action(frame.time, action, "agent")
+        rec.write_input(frame.time, {"decided": k % spd == 0, "shield": True})
+        if k % spd == 0 and risks[0] is not None:
+            rec.write_risk(frame.time, {**risks[(k // spd) % len(risks)], "time": frame.time})
+    rec.close()
+    write_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    loaded = load_recording(path)
+    load_s = time.perf_counter() - t0
+    player = ReplayPlayer(loaded)
+    player.playing = False
+    rng = random.Random(0)
+    times = []
+    for _ in range(n_seeks):
+        target = rng.uniform(loaded.start, loaded.end)
+        t0 = time.perf_counter()
+        player.seek(target)
+        player.view_state()
+        player.hud()
+        times.append(time.perf_counter() - t0)
+    ms = np.asarray(times) * 1e3
+    return {"frames": len(loaded.frames), "size_mb": path.stat().st_size / 1e6, "write_s": write_s,
+            "load_s": load_s, "median_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99)),
+            "max_ms": float(ms.max()), "actors": float(np.mean([len(f.actors) for f, _, _ in episode]))}
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--scenario", default="left-turn")
+    p.add_argument("--steps", type=int, default=300, help="simulation steps per episode run")
+    p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    p.add_argument("--minutes", type=float, default=30.0, help="length of the seek benchmark's recording")
+    p.add_argument("--seeks", type=int, default=200)
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    from gtr2l.scenarios.registry import get_spec
+
+    spec = get_spec(args.scenario)
+    sample: dict = {"steps": [], "map": None}
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        rows = [overhead(spec, config, args.steps, args.rounds, args.seeds, tmp, sample) for config in ("app", "bare")]
+        seek = seek_benchmark(spec, sample, args.minutes, args.seeks, tmp)
+    print(f"\n## Recording overhead on Session.step, {spec.name} (seeds {args.seeds}, {args.rounds} rounds, "
+          f"alternating)\n")
+    print("| step | steps | no recording ms (median) | recording ms (median) | difference | "
+          "in Recorder calls µs/step | share of step | close ms/episode |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['config']} | {r['steps']} | {r['off_ms']:.3f} ({r['off_med']:.3f}) | {r['on_ms']:.3f} "
+              f"({r['on_med']:.3f}) | {r['diff_pct']:+.1f} % | {r['inside_us']:.0f} | {r['inside_pct']:.1f} % | "
+              f"{r['close_ms']:.1f} |")
+    print("\nstep ms = mean without the slowest 1 % of steps; share of step = time in Recorder calls / step time "
+          "without recording (target <= 5 %); close = finishing the file at the episode's end (waits for the "
+          f"recording process), {rows[0]['episode_steps']:.0f} steps per episode here")
+    print(f"\n## Replay seek, {args.minutes:g}-minute recording ({seek['frames']} frames, "
+          f"{seek['actors']:.1f} road users per frame on average, {seek['size_mb']:.1f} MB)\n")
+    print("| write s | load s | seek median ms | seek p99 ms | seek max ms |")
+    print("|---|---|---|---|---|")
+    print(f"| {seek['write_s']:.2f} | {seek['load_s']:.2f} | {seek['median_ms']:.3f} | {seek['p99_ms']:.3f} | "
+          f"{seek['max_ms']:.3f} |")
+    print(f"\nseek = ReplayPlayer.seek + view_state (two frames + Risk) + hud, {args.seeks} random times "
+          f"(target <= 100 ms)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
