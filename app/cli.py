@@ -149,7 +149,7 @@ class AppSetup:
             "checkpoint": "" if path is None else str(path),
             "checkpoint_sha256": checkpoint_sha256(path),
         }
-        return Recorder(recording_path(spec.name, driver_name, seed), road_map, metadata)
+        return Recorder(recording_path(spec.name, driver_name, seed).resolve(), road_map, metadata)
 
 
 def run(args: argparse.Namespace) -> int:

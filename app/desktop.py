@@ -75,8 +75,6 @@ class DesktopView:
             start = road_map.route[0] if road_map.route else _centre(road_map.bounds)
             self.tiles.warm(self.zoom, start, self.size)
         self.road_map = road_map
-        if spec is not None and spec.v_max > 20 and self.zoom == DEFAULT_ZOOM:
-            self.zoom = ZOOMS.index(5.0)  # highway speeds: see further
 
     def handle_events(self) -> list:
         """Commands for the session / replay player, and raw events for the driver."""
@@ -171,6 +169,7 @@ class DesktopView:
             self._draw_path(screen, risk, to_px, ppm, frame, ego)
         self._draw_users(screen, prev, frame, alpha, ppm, ox, oy, risk.actor_risk if overlay else {})
         self._draw_ego(screen, frame.ego, ego, to_px, ppm)
+        self._draw_event_actors(screen, prev, frame, alpha, hud, to_px, ppm)
 
         self.panels.draw_hud(screen, hud)
         self.panels.draw_status(screen, hud, self.fps if self.show_fps else None)
@@ -324,6 +323,25 @@ class DesktopView:
             ay = y + side * math.cos(hd) * (state.width / 2 + 1.2)
             pygame.draw.circle(screen, theme.WARN, to_px(ax, ay), max(3, int(0.5 * ppm)))
 
+    def _draw_event_actors(self, screen, prev: Frame, frame: Frame, alpha: float, hud: dict, to_px, ppm: float):
+        """A labelled ring around the road user a recent event names (the emergency's actor, a collision partner)."""
+        by_id = {a.id: a for a in frame.actors}
+        prev_by_id = {a.id: a for a in prev.actors}
+        for ev in hud.get("recent_events", ()):
+            a = by_id.get(ev.get("actor_id"))
+            if a is None:
+                continue
+            x, y, _ = _lerp_pose(prev_by_id.get(a.id), a, alpha)
+            col = theme.EVENT_COLOUR.get(ev["kind"], theme.WARN)
+            cx, cy = to_px(x, y)
+            r = max(10, int(0.75 * max(a.length, 2.0) * ppm))
+            pygame.draw.circle(screen, col, (cx, cy), r, 2)
+            label = theme.EVENT_LABEL.get(ev["kind"], ev["kind"])
+            if ev.get("detail"):
+                label = f"{label}: {ev['detail'].replace('_', '-')}"
+            txt = self.fonts.text(label, 13, col, True)
+            screen.blit(txt, txt.get_rect(midbottom=(cx, cy - r - 3)))
+
     def _draw_banners(self, screen, hud: dict) -> None:
         if hud.get("status_message"):
             self.panels.draw_banner(screen, "Driver not ready - paused", [hud["status_message"]], theme.DANGER)
@@ -331,7 +349,8 @@ class DesktopView:
             outcome = hud["outcome"]
             title = {"collision": "Collision", "goal": "Goal reached", "time limit": "Time limit"}.get(outcome, outcome)
             colour = {"collision": theme.DANGER, "goal": theme.OK}.get(outcome, theme.WARN)
-            lines = [f"return {hud.get('return', 0.0):+.1f} · cost {hud.get('cost', 0.0):.0f}"]
+            lines = [f"cost {hud.get('cost', 0.0):.0f}" if "return" not in hud
+                     else f"return {hud['return']:+.1f} · cost {hud.get('cost', 0.0):.0f}"]
             if hud.get("mode") == "agent" and not hud.get("timeline"):
                 lines.append("next seed in a moment · R same seed · N next seed")
             elif not hud.get("timeline"):

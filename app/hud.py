@@ -139,7 +139,10 @@ class Panels:
         seed = t(f"seed {hud.get('seed', '')} · flow {hud.get('flow', '')}", 14, theme.TEXT_DIM)
         screen.blit(seed, (rect.right - 16 - seed.get_width(), y))
         y += 20
-        screen.blit(t(f"return {hud.get('return', 0.0):+.1f} · cost {hud.get('cost', 0.0):.0f}", 14, theme.TEXT_DIM), (x, y))
+        score = f"cost {hud.get('cost', 0.0):.0f}"
+        if "return" in hud:
+            score = f"return {hud['return']:+.1f} · {score}"
+        screen.blit(t(score, 14, theme.TEXT_DIM), (x, y))
 
     def _accel_bar(self, screen, rect: pygame.Rect, hud: dict) -> None:
         """Acceleration as a bar around zero (brake left, throttle right) with its value."""
@@ -225,6 +228,8 @@ class Panels:
         t = self.fonts.text
         human = hud.get("mode") == "human"
         rect = pygame.Rect(w - MARGIN - CARD_W, MARGIN, CARD_W, 336 if human else 250)
+        if risk is None:
+            rect.h = 74
         card(screen, rect)
         x = rect.x + 16
         screen.blit(t("world-model risk", 15, theme.TEXT, True), (x, rect.y + 12))
@@ -358,8 +363,9 @@ class Panels:
             pygame.draw.line(screen, col, (xx, plot.y), (xx, plot.bottom), 2)
             if xx > label_right:
                 lab = t(theme.EVENT_LABEL.get(kind, kind), 11, col, True)
-                screen.blit(lab, (xx + 4, plot.y))
-                label_right = xx + lab.get_width() + 8
+                lx = xx + 4 if xx + 4 + lab.get_width() <= rect.right - 6 else xx - 4 - lab.get_width()
+                screen.blit(lab, (lx, plot.y))
+                label_right = max(xx, lx + lab.get_width()) + 8
 
     def _series_background(self, rect: pygame.Rect, plot: pygame.Rect, sy) -> pygame.Surface:
         """The card, title, axis labels and dashed f0 line (static for a screen size), drawn once."""

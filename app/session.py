@@ -38,6 +38,7 @@ NEXT_SEED = "next-seed"
 SCENARIO = "scenario:"  # + scenario name, or paper index 1..6
 DRIVER = "driver:"  # + driver name, or "next"
 
+RECENT_EVENT_SECONDS = 4.0  # how long the view marks the road user an event names (an emergency's actor)
 AUTO_NEXT_AFTER = 3.0  # seconds an agent session shows an episode's outcome before the next seed
 
 
@@ -145,6 +146,7 @@ class Session:
         self.risk = None
         self.risk_history: list[tuple[float, float]] = []  # (t, f) per scored decision step
         self.event_marks: list[tuple[float, str]] = []
+        self.event_log: list[tuple[float, Event]] = []
         self.last_action = np.zeros(self.spec.act_dim, dtype=np.float32)
         self._done_at: float | None = None
         if self.risk_monitor is not None:
@@ -234,11 +236,12 @@ class Session:
         rec = self.recorder
         if rec is not None:
             rec.write_frame(new)
-            rec.write_action(new.time, action, self.driver.name)
+            rec.write_action(new.time, [float(v) for v in action], self.driver.name)  # exact, for re-simulation
             if out.raw:
                 rec.write_input(new.time, out.raw)
         for ev in new.events:
             self.event_marks.append((new.time, ev.kind))
+            self.event_log.append((new.time, ev))
             if rec is not None:
                 rec.write_event(new.time, {"kind": ev.kind, "detail": ev.detail, "actor_id": ev.actor_id, "time": new.time})
         self._interval_events.extend(new.events)
@@ -397,5 +400,9 @@ class Session:
             "risk_available": self.risk_monitor is not None,
             "risk_history": self.risk_history,
             "event_marks": self.event_marks,
+            "recent_events": [
+                {"time": t, "kind": e.kind, "detail": e.detail, "actor_id": e.actor_id}
+                for t, e in self.event_log if f.time - t <= RECENT_EVENT_SECONDS
+            ],
             "decision_interval": spec.decision_interval,
         }

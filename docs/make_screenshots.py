@@ -4,8 +4,9 @@
 
 agent-s1   the shipped GTR2L agent drives scenario 1 with the live risk overlay; the shot is taken at the
            episode's riskiest moment (found by a first, identical run: same seed, deterministic agent).
-human-s6   a scripted keyboard driver (injected key events, like a person holding the throttle) on scenario 6;
-           the shot is taken shortly after the emergency fires, with the shadow agent's suggestion.
+human-s6   a scripted person at the keyboard (injected key events: throttle to cruise, brake for the gap ahead,
+           react to the emergency after 0.9 s) on scenario 6; the shot is taken shortly after the emergency
+           fires, with the shadow agent's suggestion.
 replay     a recording of scenario 1 replayed through the desktop view with the timeline (app/replay.py).
 
 Each session steps the simulation itself (not paced in real time) and draws every step through the desktop
@@ -73,24 +74,69 @@ def agent_s1(view, seed: int) -> Path:
     return out
 
 
-def human_s6(view, seed: int, after: float = 1.5) -> Path:
-    """Keyboard driving on S6 (throttle held, one lane change), shot `after` seconds into the emergency."""
-    import pygame
+class ScriptedPerson:
+    """Presses and releases the arrow keys like a person on a keyboard: throttle up to a cruising speed, brake
+    when the gap ahead closes, and react to an emergency only after a human reaction time."""
 
+    def __init__(self, session, cruise: float = 22.0, reaction: float = 0.9):
+        self.session, self.cruise, self.reaction = session, cruise, reaction
+        self.held: set[int] = set()
+        self.alarm_at: float | None = None
+
+    def _key(self, k: int, down: bool) -> None:
+        import pygame
+
+        if down == (k in self.held):
+            return
+        (self.held.add if down else self.held.discard)(k)
+        self.session.handle(pygame.event.Event(pygame.KEYDOWN if down else pygame.KEYUP, key=k, mod=0, unicode=""))
+
+    def update(self) -> None:
+        import pygame
+
+        from gtr2l.agents.idm import leader
+
+        f = self.session.frame
+        if f.has_event("emergency") and self.alarm_at is None:
+            self.alarm_at = f.time + self.reaction
+        lead = leader(f, 120.0)
+        gap = lead[0] if lead is not None else 1e9
+        closing = (f.ego.speed - lead[1]) if lead is not None else 0.0
+        reacting = self.alarm_at is not None and f.time >= self.alarm_at
+        brake = gap < 12.0 + 1.2 * f.ego.speed * 0.5 or closing > 4.0 or (reacting and closing > 0.0)
+        throttle = not brake and f.ego.speed < self.cruise and gap > 30.0
+        self._key(pygame.K_DOWN, brake)
+        self._key(pygame.K_UP, throttle)
+
+
+def human_s6(view, seed: int, after: float = 1.6) -> Path:
+    """Keyboard driving on S6 by a scripted person, shot `after` seconds into the emergency (or just before a
+    crash, if one comes sooner): a first identical run finds both times."""
+
+    def drive(session, stop_at: float | None):
+        person = ScriptedPerson(session)
+        fired = None
+        while not session.done and session.frame.time < session.spec.time_limit - 1e-6:
+            if stop_at is not None and session.frame.time >= stop_at - 1e-6:
+                break
+            person.update()
+            session.step()
+            if fired is None and session.frame.has_event("emergency"):
+                fired = session.frame.time
+            if view is not None and stop_at is not None:
+                _draw(session, view)
+            if stop_at is None and fired is not None and session.frame.time >= fired + after:
+                break
+        return fired, session.frame.time, session.done
+
+    probe = _session("highway", "keyboard", seed, None)
+    fired, end, crashed = drive(probe, None)
+    probe.close()
+    if fired is None:
+        raise SystemExit(f"seed {seed}: no emergency fired in scenario 6 before the episode ended; try --seed-s6")
+    stop_at = min(fired + after, end - 0.3) if crashed else fired + after
     session = _session("highway", "keyboard", seed, view)
-    key = lambda kind, k: session.handle(pygame.event.Event(kind, key=k, mod=0, unicode=""))  # noqa: E731
-    key(pygame.KEYDOWN, pygame.K_UP)
-    fired = None
-    while not session.done and session.frame.time < session.spec.time_limit:
-        t = session.frame.time
-        if fired is None and t >= 4.0 and session.driver.pedal.value > 0.5:
-            key(pygame.KEYUP, pygame.K_UP)  # ease off: cruise on the pedal's spring-back
-        session.step()
-        if fired is None and session.frame.has_event("emergency"):
-            fired = session.frame.time
-        _draw(session, view)
-        if fired is not None and session.frame.time >= fired + after:
-            break
+    drive(session, stop_at)
     _draw(session, view, 0.5)
     out = view.screenshot(DOCS / "screenshot-human-s6-emergency.png")
     session.close()
@@ -98,21 +144,34 @@ def human_s6(view, seed: int, after: float = 1.5) -> Path:
 
 
 def replay(view, seed: int) -> Path:
-    """Record a short S1 agent session, then replay it through the view with the timeline, paused mid-way."""
-    from app import replay as rp
+    """Record an S1 agent episode, replay it through the view (app/replay.py), paused at its riskiest moment."""
+    from app.replay import ReplayPlayer, load_recording
 
     with tempfile.TemporaryDirectory() as tmp:
         cwd = os.getcwd()
         os.chdir(tmp)
         try:
             session = _session("left-turn", "agent", seed, None, record=True)
-            while not session.done and session.frame.time < 20.0:
+            while not session.done and session.frame.time < session.spec.time_limit - 1e-6:
                 session.step()
+            for _ in range(10):  # a second of the outcome, as the live app shows it
+                session.step() if not session.done else None
             session.close()
-            path = Path(tmp) / session.recording_paths[0]
-            out = rp.screenshot(path, view, DOCS / "screenshot-replay.png")
+            rec = load_recording(Path(tmp) / session.recording_paths[0])
         finally:
             os.chdir(cwd)
+    player = ReplayPlayer(rec, speed=2.0)
+    t_peak = max(rec.risks, key=lambda tr: tr[1]["f"])[0] if rec.risks else rec.duration / 2
+    view.replay = True
+    view.set_map(rec.road_map, player.spec)
+    player.seek(max(rec.start, t_peak - 2.0))
+    while player.t < t_peak - 1e-6:  # play up to the moment, so the camera settles as it would
+        player.advance(1 / 60)
+        view.draw(*player.view_state(), player.hud())
+    player.playing = False
+    view.draw(*player.view_state(), player.hud())
+    out = view.screenshot(DOCS / "screenshot-replay.png")
+    view.replay = False
     return out
 
 
