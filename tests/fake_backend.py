@@ -34,12 +34,12 @@ class FakeBackend:
 
     def step(self, control: Control) -> Frame:
         e = self.ego
-        e["a"] = control.accel
-        e["v"] = max(0.0, e["v"] + control.accel * self.dt)
+        e["a"] = float(control.accel)  # plain floats, as the Frame contract says (the recorder's JSON needs them)
+        e["v"] = max(0.0, e["v"] + e["a"] * self.dt)
         e["x"] += e["v"] * self.dt
         if control.lane_change:
             e["lane"] = int(np.clip(e["lane"] + control.lane_change, 0, 1))
-        e["y"] += np.clip(LANE_WIDTH * e["lane"] - e["y"], -0.35, 0.35)
+        e["y"] += float(np.clip(LANE_WIDTH * e["lane"] - e["y"], -0.35, 0.35))
         for c in self.cars:
             c["x"] += c["v"] * self.dt
         self.t += self.dt

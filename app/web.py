@@ -1,0 +1,601 @@
+"""The browser view (viser): the same Frames, Risk and HUD as the desktop view, drawn in 3-D in a web page.
+
+`WebView` implements the session's View protocol (app/session.py): `set_map(road_map, spec)` builds the static
+road network once per map (lanes, sidewalks and crossings as merged meshes, junction polygons, lane markings,
+the ego's route, the goal, one line per stop line so its colour can follow its light); `draw(frame_prev,
+frame, alpha, risk, hud)` moves the scene; `handle_events()` returns command strings and keyboard events.
+
+Design rules, each for a reason:
+- Stable handles. Each road user, traffic light and the ego is one oriented box created when it first
+  appears, moved in place (position / wxyz, colour only when it changes) and removed when it leaves; nothing is
+  re-created per frame (benchmarks/web_view.py measures the difference). Updates go out at most `max_fps`
+  times a second; the HUD text at `TEXT_HZ` and the f plot at `PLOT_HZ`.
+- Threads. viser runs GUI callbacks on its own threads. They only put command strings (and keyboard events)
+  on a queue that the session thread drains in `handle_events()`, and set view-only state (camera mode,
+  overlay switch) under `_lock`. No callback touches the session, its backend or its recorder.
+- Clients come and go. Closing the tab only ends that client's connection: its held keys are released
+  (KEYUP events), and the session, its recording and the other clients carry on.
+- Keyboard driving from the page: see app/web_keyboard.py (viser has no key-up events; a small script sends
+  the held keys through a per-client text field). Single-key commands use viser's hotkeys.
+- Bound to 127.0.0.1 unless `host` says otherwise (`main.py web --host 0.0.0.0` exposes it deliberately).
+"""
+from __future__ import annotations
+
+import math
+import queue
+import threading
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import viser
+from viser import _messages as viser_messages
+from viser import uplot
+
+from app import session as cmd
+from app import theme
+from app.web_geometry import (
+    dashes,
+    densify,
+    grid,
+    heading_wxyz,
+    interpolated_poses,
+    lane_borders,
+    merge,
+    polygon,
+    ribbon,
+    segments,
+)
+from app.web_keyboard import KEYS_LABEL, KeyBridge, page_script
+from gtr2l.scenarios.frame import PEDESTRIAN, Frame, RoadMap
+
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_PORT = 8080
+CAMERAS = ("chase", "top", "free")
+SPEEDS = ("0.25", "0.5", "1", "2", "4", "8")
+SEED = "seed:"  # + an integer: restart with this seed
+SPEED = "speed:"  # + a factor: replay speed
+SEEK_FRACTION = "seek-to-fraction:"  # + 0..1: replay seek (the desktop view's command)
+TEXT_HZ = 5.0
+PLOT_HZ = 4.0
+PLOT_WINDOW = 40.0  # seconds of f shown
+F0 = 0.5  # the paper's risk threshold
+VEHICLE_HEIGHT = 1.5
+PEDESTRIAN_HEIGHT = 1.8
+LIGHT_HEIGHT = 4.0
+
+# z layers (metres) so flat road parts never z-fight
+Z_GROUND, Z_AREA, Z_LANE, Z_SIDEWALK, Z_CROSSING, Z_MARK, Z_ROUTE, Z_STOP, Z_BAND, Z_PATH = (
+    -0.2, 0.0, 0.03, 0.06, 0.09, 0.12, 0.15, 0.18, 0.21, 0.24)
+PIECE = 5.0  # metres: the longest piece of road mesh or line sent (see web_geometry.densify)
+CAMERA_NEAR, CAMERA_FAR = 0.5, 5000.0  # a near plane well off zero keeps the depth precision the layers need
+
+
+class WebView:
+    """A viser server showing one session or replay in the browser (see the module docstring)."""
+
+    def __init__(
+        self,
+        *,
+        host: str = DEFAULT_HOST,
+        port: int = DEFAULT_PORT,
+        scenarios: Sequence[str] = (),
+        drivers: Sequence[str] = (),
+        max_fps: float = 30.0,
+        title: str = "GTR2L Driving Lab",
+    ):
+        self.replay = False  # the replay player sets this; the panel then shows the timeline
+        self.max_fps = max_fps
+        self._commands: queue.SimpleQueue = queue.SimpleQueue()
+        self._lock = threading.Lock()  # guards the view-only state below that viser's threads write
+        self._camera = "chase"
+        self._overlay = True
+        self._reframe = True  # the top camera must be placed again (new map or mode)
+        self._bridges: dict[int, KeyBridge] = {}  # client id -> its keyboard
+        self.key_fields: dict[int, Any] = {}  # client id -> its bridge text field
+        self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
+        self.host, self.port = host, self.server.get_port()
+        self.server.gui.configure_theme(dark_mode=True, control_width="large", show_share_button=False,
+                                        brand_color=theme.ACCENT)
+        self.server.scene.set_up_direction("+z")
+        self.server.initial_camera.near, self.server.initial_camera.far = CAMERA_NEAR, CAMERA_FAR
+        # Plain lights instead of viser's HDR environment map: a software-rendered page (no GPU) needs many
+        # seconds to prefilter the HDR and shows a black scene until then; shadows cost frame rate for nothing.
+        self.server.scene.configure_environment_map(None)
+        self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
+        self.server.scene.add_light_ambient("/lights_ambient", intensity=1.6)
+        self.server.scene.add_light_directional("/lights_sun", intensity=1.2, wxyz=(0.92, 0.2, -0.2, 0.27))
+        self.road_map: RoadMap | None = None
+        self._static: list = []
+        self._stop_lines: dict[str, list] = {}
+        self._lights: dict[str, Any] = {}
+        self._light_state: dict[str, str] = {}
+        self._actors: dict[str, Any] = {}
+        self._actor_sent: dict[str, tuple] = {}
+        self._names = 0
+        self._ego = None
+        self._path_line = None
+        self._path_band = None
+        self._risk_drawn = None
+        self._last_push = 0.0
+        self._last_text = 0.0
+        self._last_plot = 0.0
+        self._plot_key = None
+        self.updates = 0  # pushed scene frames (tests and the benchmark read it)
+        self._build_gui(list(scenarios), list(drivers))
+        # The keyboard script rides the persistent broadcast buffer, so every client (also later ones) runs it.
+        self.server.scene._websock_interface.queue_message(viser_messages.RunJavascriptMessage(source=page_script()))
+        self.server.on_client_connect(self._on_connect)
+        self.server.on_client_disconnect(self._on_disconnect)
+
+    @property
+    def url(self) -> str:
+        host = "127.0.0.1" if self.host in ("0.0.0.0", "::", "") else self.host
+        return f"http://{host}:{self.port}"
+
+    # -- GUI (callbacks run on viser's threads: they only enqueue) -------------------------------------------
+    def _build_gui(self, scenarios: list[str], drivers: list[str]) -> None:
+        gui = self.server.gui
+        self.clock = gui.add_markdown("**sim time** 0.0 s", order=0)
+        with gui.add_folder("Session", order=1):
+            self.scenario = gui.add_dropdown("scenario", scenarios or ["-"], initial_value=(scenarios or ["-"])[0])
+            self.seed = gui.add_number("seed", 0, min=0, step=1)
+            self.driver = gui.add_dropdown("driver", drivers or ["-"], initial_value=(drivers or ["-"])[0])
+            self.pause = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE)
+            self.restart = gui.add_button("Restart (same seed)", icon=viser.Icon.REFRESH)
+            self.next_seed = gui.add_button("Next seed", icon=viser.Icon.PLAYER_TRACK_NEXT)
+        with gui.add_folder("Replay", order=2, visible=False) as self.replay_folder:
+            self.timeline = gui.add_slider("time (s)", min=0.0, max=1.0, step=0.1, initial_value=0.0)
+            self.speed = gui.add_dropdown("speed ×", SPEEDS, initial_value="1")
+        with gui.add_folder("Risk", order=3):
+            self.risk_text = gui.add_markdown("waiting for the world model…")
+            self.plot = gui.add_uplot(
+                data=(np.array([-PLOT_WINDOW, 0.0]), np.zeros(2), np.full(2, F0)),
+                series=(uplot.Series(label="s ago"),
+                        uplot.Series(label="f", stroke=_hex(theme.DANGER), width=2),
+                        uplot.Series(label="f0", stroke=_hex(theme.TEXT_DIM), dash=(4.0, 4.0), width=1)),
+                # a fixed window of seconds before now (x = t - now): viser keeps an auto x scale at its
+                # first range, so the series scrolls through a fixed axis instead
+                scales={"x": uplot.Scale(time=False, auto=False, range=(-PLOT_WINDOW, 0.0)),
+                        "y": uplot.Scale(auto=False, range=(0.0, 1.0))},
+                legend=uplot.Legend(show=False), aspect=2.2)
+        with gui.add_folder("HUD", order=4):
+            self.hud_text = gui.add_markdown("")
+        with gui.add_folder("View", order=5):
+            self.camera = gui.add_dropdown("camera", CAMERAS, initial_value="chase")
+            self.overlay = gui.add_checkbox("risk overlay", True)
+            gui.add_markdown(
+                "Drive (keyboard driver): **↑/W** accelerate · **↓/S** brake · **←/A →/D** lane change. "
+                "**P** pause · **R** restart · **N** next seed · **K** keyboard takes over · **G** agent · "
+                "**Tab** next driver · **C** camera.")
+
+        self.scenario.on_update(self._from_client(lambda v: cmd.SCENARIO + v))
+        self.seed.on_update(self._from_client(lambda v: f"{SEED}{int(v)}"))
+        self.driver.on_update(self._from_client(lambda v: cmd.DRIVER + v))
+        self.timeline.on_update(self._from_client(
+            lambda v: f"{SEEK_FRACTION}{float(v) / max(self.timeline.max, 1e-9):.5f}"))
+        self.speed.on_update(self._from_client(lambda v: SPEED + v))
+        for button, command in ((self.pause, cmd.PAUSE), (self.restart, cmd.RESTART), (self.next_seed, cmd.NEXT_SEED)):
+            button.on_click(lambda _event, c=command: self._commands.put(c))
+        self.camera.on_update(lambda event: self._set_view(camera=event.target.value))
+        self.overlay.on_update(lambda event: self._set_view(overlay=event.target.value))
+        hotkeys = (("Pause / resume", "P", cmd.PAUSE), ("Restart (same seed)", "R", cmd.RESTART),
+                   ("Next seed", "N", cmd.NEXT_SEED), ("Keyboard takes over", "K", cmd.DRIVER + "keyboard"),
+                   ("GTR2L agent drives", "G", cmd.DRIVER + "agent"), ("Next driver", "tab", cmd.DRIVER + "next"))
+        for label, key, command in hotkeys:
+            gui.add_command(label, hotkey=key).on_trigger(lambda _event, c=command: self._commands.put(c))
+        gui.add_command("Next camera", hotkey="C").on_trigger(lambda _event: self._set_view(camera="next"))
+
+    def _from_client(self, make_command):
+        """An on_update callback that enqueues a command only for changes made in a browser.
+
+        The view itself sets these inputs to mirror the session (the scenario after a switch, the replay
+        time); viser runs callbacks for those too, with no client, and they must not echo back as commands.
+        """
+        def callback(event) -> None:
+            if event.client is not None:
+                self._commands.put(make_command(event.target.value))
+        return callback
+
+    def _set_view(self, camera: str | None = None, overlay: bool | None = None) -> None:
+        with self._lock:
+            if camera == "next":
+                camera = CAMERAS[(CAMERAS.index(self._camera) + 1) % len(CAMERAS)]
+            if camera is not None and camera != self._camera:
+                self._camera, self._reframe = camera, True
+            if overlay is not None:
+                self._overlay = bool(overlay)
+
+    def _on_connect(self, client) -> None:
+        bridge = KeyBridge()
+        with client.gui.add_folder("Keyboard", order=6):
+            keys = client.gui.add_text(KEYS_LABEL, "", hint="filled in by the page while you hold driving keys")
+
+        @keys.on_update
+        def _(event) -> None:
+            for ev in bridge.update(event.target.value):
+                self._commands.put(ev)
+
+        with self._lock:
+            self._bridges[client.client_id] = bridge
+            self.key_fields[client.client_id] = keys
+            self._reframe = True
+
+    def _on_disconnect(self, client) -> None:
+        with self._lock:
+            bridge = self._bridges.pop(client.client_id, None)
+            self.key_fields.pop(client.client_id, None)
+        if bridge is not None:
+            for ev in bridge.release_all():
+                self._commands.put(ev)
+
+    # -- View protocol (session thread) ----------------------------------------------------------------------
+    def handle_events(self) -> list:
+        """Everything the browser asked for since the last call: command strings and keyboard events."""
+        out = []
+        while True:
+            try:
+                out.append(self._commands.get_nowait())
+            except queue.Empty:
+                return out
+
+    def set_map(self, road_map: RoadMap, spec=None) -> None:
+        """Build the static road network, unless this map is already shown."""
+        if self.road_map is road_map or (self.road_map is not None and self.road_map == road_map):
+            return
+        with self.server.atomic():
+            for handle in self._static + [h for hs in self._stop_lines.values() for h in hs] + list(self._lights.values()):
+                handle.remove()
+            for handle in self._actors.values():
+                handle.remove()
+            self._static, self._stop_lines, self._lights, self._actors, self._actor_sent = [], {}, {}, {}, {}
+            self._light_state = {}
+            self.road_map = road_map
+            self._build_map(road_map)
+        cx, cy, size = _map_view(road_map)
+        self.server.initial_camera.position = (cx, cy - 0.3 * size, size)
+        self.server.initial_camera.look_at = (cx, cy, 0.0)
+        with self._lock:
+            self._reframe = True
+
+    def draw(self, frame_prev: Frame | None, frame: Frame, alpha: float, risk, hud: dict) -> None:
+        """Move the scene to `alpha` of a step past `frame_prev` and refresh the panel (rate-limited)."""
+        now = time.monotonic()
+        if now - self._last_push < 1.0 / self.max_fps:
+            return
+        self._last_push = now
+        with self._lock:
+            camera, overlay, reframe = self._camera, self._overlay, self._reframe
+            self._reframe = False
+        ego, actors = interpolated_poses(frame_prev or frame, frame, alpha)
+        shares = risk.actor_risk if (risk is not None and overlay) else {}
+        with self.server.atomic():
+            self._draw_ego(frame, ego)
+            self._draw_actors(actors, shares)
+            self._draw_lights(frame)
+            self._draw_risk(risk if overlay else None)
+            self._move_cameras(camera, reframe, ego)
+        if now - self._last_text >= 1.0 / TEXT_HZ:
+            self._last_text = now
+            self._draw_panel(frame, risk, hud)
+        if now - self._last_plot >= 1.0 / PLOT_HZ:
+            self._last_plot = now
+            self._draw_plot(hud, frame.time)
+        self.updates += 1
+
+    def close(self) -> None:
+        """Stop the server (frees the port); the session is not affected."""
+        self.server.stop()
+
+    # -- the static map -----------------------------------------------------------------------------------
+    def _add(self, handle):
+        self._static.append(handle)
+        return handle
+
+    def _build_map(self, rm: RoadMap) -> None:
+        scene = self.server.scene
+        x0, y0, x1, y1 = rm.bounds
+        m = 60.0
+        ground = grid((x0 - m, y0 - m, x1 + m, y1 + m), 25.0, Z_GROUND)
+        self._add(scene.add_mesh_simple("/map/ground", *ground, color=theme.GRASS, flat_shading=True,
+                                        cast_shadow=False, receive_shadow=False))
+        by_kind: dict[str, list] = {}
+        for lane in rm.lanes:
+            by_kind.setdefault(lane.kind, []).append(lane)
+        layers = (("driving", Z_LANE, theme.ASPHALT), ("internal", Z_LANE, theme.ASPHALT),
+                  ("sidewalk", Z_SIDEWALK, theme.SIDEWALK), ("walkingarea", Z_SIDEWALK, theme.SIDEWALK),
+                  ("crossing", Z_SIDEWALK, theme.ASPHALT))
+        for kind, z, colour in layers:
+            mesh = merge([ribbon(densify(lane.shape, PIECE), lane.width, z) for lane in by_kind.get(kind, ())])
+            if len(mesh[1]):
+                self._add(scene.add_mesh_simple(f"/map/{kind}", *mesh, color=colour, side="double",
+                                                flat_shading=True, cast_shadow=False, receive_shadow=False))
+        for area in rm.areas:
+            colour = theme.SIDEWALK if area.kind == "walkingarea" else (
+                theme.GRASS if area.kind == "roundabout" else theme.JUNCTION)
+            z = Z_AREA + (0.045 if area.kind != "junction" else 0.0)
+            mesh = polygon(area.shape, z)
+            if len(mesh[1]):
+                self._add(scene.add_mesh_simple(f"/map/area_{len(self._static)}", *mesh, color=colour,
+                                                side="double", flat_shading=True, cast_shadow=False,
+                                                receive_shadow=False))
+        zebra = merge([ribbon(piece, lane.width, Z_CROSSING) for lane in by_kind.get("crossing", ())
+                       for piece in dashes(lane.shape, 0.5, 0.5)])
+        if len(zebra[1]):
+            self._add(scene.add_mesh_simple("/map/zebra", *zebra, color=theme.MARKING, side="double",
+                                            flat_shading=True, cast_shadow=False, receive_shadow=False))
+        marks = [segments(densify(edge, PIECE), Z_MARK) for lane in by_kind.get("driving", ())
+                 for edge in lane_borders(lane.shape, lane.width)]
+        marks = [m_ for m_ in marks if len(m_)]
+        if marks:
+            self._add(scene.add_line_segments("/map/markings", np.concatenate(marks), theme.MARKING_DIM,
+                                              thickness=0.12))
+        route = segments(densify(rm.route, PIECE), Z_ROUTE)
+        if len(route):
+            self._add(scene.add_line_segments("/map/route", route, theme.ROUTE, thickness=0.4))
+        if rm.goal is not None:
+            self._add(scene.add_cylinder("/map/goal", radius=1.5, height=0.2, color=theme.OK,
+                                         position=(rm.goal[0], rm.goal[1], 0.1), wxyz=(1.0, 0.0, 0.0, 0.0)))
+        for k, sl in enumerate(rm.stop_lines):
+            pts = np.array([[[sl.a[0], sl.a[1], Z_STOP], [sl.b[0], sl.b[1], Z_STOP]]], dtype=np.float32)
+            handle = scene.add_line_segments(f"/map/stop_{k}", pts, theme.STOP_LINE, thickness=0.5)
+            self._stop_lines.setdefault(sl.light_id, []).append(handle)
+
+    # -- moving things --------------------------------------------------------------------------------------
+    def _box(self, prefix: str, colour, dims):
+        self._names += 1
+        return self.server.scene.add_box(f"/{prefix}/{self._names}", color=colour, dimensions=dims,
+                                         cast_shadow=False, receive_shadow=False)
+
+    def _draw_ego(self, frame: Frame, pose) -> None:
+        e = frame.ego
+        if self._ego is None:
+            self._ego = self._box("ego", theme.EGO, (e.length, e.width, VEHICLE_HEIGHT))
+        self._ego.position = (pose.x, pose.y, VEHICLE_HEIGHT / 2)
+        self._ego.wxyz = heading_wxyz(pose.heading)
+
+    def _draw_actors(self, actors: dict, shares: dict[str, float]) -> None:
+        for gone in set(self._actors) - set(actors):
+            self._actors.pop(gone).remove()
+            self._actor_sent.pop(gone, None)
+        for aid, (user, pose) in actors.items():
+            ped = user.kind == PEDESTRIAN
+            base = theme.PEDESTRIAN if ped else theme.VEHICLE
+            colour = theme.actor_colour(base, float(shares.get(aid, 0.0)))
+            height = PEDESTRIAN_HEIGHT if ped else VEHICLE_HEIGHT
+            handle = self._actors.get(aid)
+            if handle is None:
+                handle = self._actors[aid] = self._box("actors", colour, (user.length, user.width, height))
+                self._actor_sent[aid] = (None, None, colour)
+            last_pose, last_heading, last_colour = self._actor_sent[aid]
+            xyz = (pose.x, pose.y, height / 2)
+            if xyz != last_pose:
+                handle.position = xyz
+            if pose.heading != last_heading:
+                handle.wxyz = heading_wxyz(pose.heading)
+            if colour != last_colour:
+                handle.color = colour
+            self._actor_sent[aid] = (xyz, pose.heading, colour)
+
+    def _draw_lights(self, frame: Frame) -> None:
+        """A lamp per traffic light near the ego, and its stop lines, in the light's live colour."""
+        seen = set()
+        for lt in frame.lights:
+            seen.add(lt.id)
+            colour = theme.LIGHT.get(lt.state, theme.TEXT_DIM)
+            handle = self._lights.get(lt.id)
+            if handle is None:
+                handle = self._lights[lt.id] = self.server.scene.add_box(
+                    f"/lights/{len(self._lights)}", color=colour, dimensions=(0.6, 0.6, 1.2),
+                    position=(lt.x, lt.y, LIGHT_HEIGHT), cast_shadow=False, receive_shadow=False)
+            handle.visible = True
+            if self._light_state.get(lt.id) != lt.state:
+                self._light_state[lt.id] = lt.state
+                handle.color = colour
+                for line in self._stop_lines.get(lt.id, ()):
+                    line.colors = np.asarray(colour, dtype=np.uint8)
+        for lid, handle in self._lights.items():
+            if lid not in seen:
+                handle.visible = False
+
+    def _draw_risk(self, risk) -> None:
+        """The predicted ego path and its uncertainty band, redrawn only when a new Risk arrives."""
+        path = list(risk.path) if risk is not None else []
+        if risk is self._risk_drawn and (risk is None or self._path_line is not None):
+            return
+        self._risk_drawn = risk
+        if len(path) < 2:
+            for handle in (self._path_line, self._path_band):
+                if handle is not None:
+                    handle.visible = False
+            return
+        sigma = list(risk.path_sigma) + [0.0] * (len(path) - len(risk.path_sigma))
+        line = segments(path, Z_PATH)
+        band = ribbon(path, [2.0 * max(float(s), 0.3) for s in sigma[: len(path)]], Z_BAND)
+        colour = theme.risk_colour(float(risk.f))
+        if self._path_line is None:
+            self._path_line = self.server.scene.add_line_segments("/risk/path", line, colour, thickness=0.35)
+            self._path_band = self.server.scene.add_mesh_simple("/risk/band", *band, color=colour, opacity=0.3,
+                                                                side="double", cast_shadow=False,
+                                                                receive_shadow=False)
+        else:
+            self._path_line.points, self._path_line.colors = line, np.asarray(colour, dtype=np.uint8)
+            self._path_band.vertices, self._path_band.faces, self._path_band.color = band[0], band[1], colour
+        self._path_line.visible = self._path_band.visible = True
+
+    def _move_cameras(self, mode: str, reframe: bool, ego) -> None:
+        """Chase: every pushed frame; top: once per map or mode switch (then the user may orbit); free: never."""
+        if mode == "free" or (mode == "top" and not reframe):
+            return
+        if mode == "top" and self.road_map is not None:
+            cx, cy, size = _map_view(self.road_map)
+            position, look_at = (cx, cy - 0.01 * size, size), (cx, cy, 0.0)
+        else:
+            c, s = math.cos(ego.heading), math.sin(ego.heading)
+            position = (ego.x - 16.0 * c, ego.y - 16.0 * s, 8.0)
+            look_at = (ego.x + 8.0 * c, ego.y + 8.0 * s, 0.0)
+        clients = self.server.get_clients()  # a copy: clients connecting or leaving meanwhile are fine
+        for client in clients.values():
+            with client.atomic():
+                client.camera.position = position
+                client.camera.look_at = look_at
+        if mode == "top" and not clients:
+            with self._lock:
+                self._reframe = True  # try again when a client is there
+
+    # -- panel ----------------------------------------------------------------------------------------------
+    def _draw_panel(self, frame: Frame, risk, hud: dict) -> None:
+        timeline = hud.get("timeline")
+        self.clock.content = f"**sim time** {frame.time:.1f} s" + ("  ·  ⏸ paused" if hud.get("paused") else "")
+        paused = bool(hud.get("paused")) or (timeline is not None and not timeline.get("playing", True))
+        self.pause.label = "Resume" if paused else "Pause"
+        self.pause.icon = viser.Icon.PLAYER_PLAY if paused else viser.Icon.PLAYER_PAUSE
+        _mirror(self.scenario, hud.get("scenario"))
+        _mirror(self.driver, hud.get("driver"))
+        if hud.get("seed") is not None and int(self.seed.value) != int(hud["seed"]):
+            self.seed.value = int(hud["seed"])
+        self.replay_folder.visible = timeline is not None
+        if timeline is not None:
+            duration = max(float(timeline.get("duration", 0.0)), 0.1)
+            if abs(self.timeline.max - duration) > 1e-6:
+                self.timeline.max = duration
+            self.timeline.value = min(round(float(timeline.get("time", 0.0)), 1), duration)
+            _mirror(self.speed, f"{float(timeline.get('speed', 1.0)):g}")
+        self.hud_text.content = _hud_markdown(hud)
+        self.risk_text.content = _risk_markdown(risk, hud)
+
+    def _draw_plot(self, hud: dict, now: float) -> None:
+        """f over the last PLOT_WINDOW seconds, scrolling left as simulated time goes on."""
+        history = [(t, f) for t, f in hud.get("risk_history", ()) if now - PLOT_WINDOW <= t <= now + 1e-9]
+        key = (len(history), history[-1] if history else None, round(now, 1))
+        if key == self._plot_key:
+            return
+        self._plot_key = key
+        t = np.array([p[0] - now for p in history] or [-PLOT_WINDOW], dtype=np.float64)
+        f = np.array([p[1] for p in history] or [np.nan], dtype=np.float64)
+        self.plot.data = (t, f, np.full(len(t), F0))
+
+
+def _mirror(dropdown, value) -> None:
+    """Show the session's current value in a dropdown (adding it to the options if it is new)."""
+    if value is None:
+        return
+    value = str(value)
+    if value not in dropdown.options:
+        dropdown.options = tuple(o for o in dropdown.options if o != "-") + (value,)
+    if dropdown.value != value:
+        dropdown.value = value
+
+
+def _map_view(rm: RoadMap) -> tuple[float, float, float]:
+    x0, y0, x1, y1 = rm.bounds
+    return (x0 + x1) / 2, (y0 + y1) / 2, max(x1 - x0, y1 - y0, 40.0) * 0.9
+
+
+def _hex(rgb) -> str:
+    return "#%02x%02x%02x" % tuple(rgb)
+
+
+def _hud_markdown(hud: dict) -> str:
+    rows = []
+    idx = hud.get("paper_index")
+    rows.append(f"**S{idx} · {hud.get('scenario', '')}** — {hud.get('mode', '')}, driver **{hud.get('driver', '')}**"
+                if idx else f"**{hud.get('scenario', '')}** — driver **{hud.get('driver', '')}**")
+    rows.append(f"speed **{hud.get('speed', 0.0) * 3.6:.0f} km/h** · accel {hud.get('accel', 0.0):+.1f} m/s²")
+    if hud.get("has_lane_change"):
+        lc = {1: "changing left", -1: "changing right"}.get(hud.get("lane_change", 0), "keeping lane")
+        rows.append(f"lane {hud.get('lane_index', 0) + 1} · {lc}")
+    gd = hud.get("goal_distance")
+    if gd is not None and math.isfinite(gd):
+        rows.append(f"goal in {gd:.0f} m")
+    light = hud.get("light")
+    if light:
+        rows.append(f"next light **{ {'r': 'red', 'y': 'yellow', 'g': 'green'}.get(light['state'], light['state']) }**"
+                    f" in {light['distance']:.0f} m")
+    rows.append(f"seed {hud.get('seed', '-')} · flow {hud.get('flow', '-')} · "
+                f"t {hud.get('time', 0.0):.1f} / {hud.get('time_limit', 0.0):.0f} s")
+    rows.append("● recording" if hud.get("recording") else "not recording")
+    if hud.get("outcome"):
+        rows.append(f"**{hud['outcome']}** · return {hud.get('return', 0.0):+.1f} · cost {hud.get('cost', 0.0):.0f}")
+    for key in ("status_message", "notice"):
+        if hud.get(key):
+            rows.append(f"_{hud[key]}_")
+    events = hud.get("event_marks") or []
+    if events:
+        rows.append("events: " + ", ".join(f"{kind} @ {t:.1f} s" for t, kind in events[-4:]))
+    return "  \n".join(rows)
+
+
+def _risk_markdown(risk, hud: dict) -> str:
+    if risk is None:
+        return "waiting for the world model…" if hud.get("risk_available", True) else "no world model loaded"
+    rows = [f"f **{risk.f:.2f}** (f0 {F0}) · ĉ {risk.cost:.2f} · σ̂ {risk.sigma:.2f} "
+            f"(al {risk.aleatoric:.2f}, ep {risk.epistemic:.2f})",
+            f"m* {risk.m_star} · b {risk.barrier:.2f}"]
+    if risk.shadow_action is not None:
+        acts = ", ".join(f"{a:+.2f}" for a in risk.shadow_action)
+        shadow_f = "" if risk.shadow_f is None else f" (f {risk.shadow_f:.2f})"
+        rows.append(f"agent would do [{acts}]{shadow_f}")
+    return "  \n".join(rows)
+
+
+# -- main.py web ------------------------------------------------------------------------------------------------
+def add_arguments(parser) -> None:
+    parser.add_argument("-s", "--scenario", default="left-turn", help="scenario name or gymnasium id (default: left-turn)")
+    parser.add_argument("--flow", default=None, help="traffic flow option of the scenario (default: its first)")
+    parser.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
+    parser.add_argument("--driver", default="agent", choices=("agent", "keyboard", "wheel", "can", "idm"),
+                        help="who drives first (default: agent); the page's driver menu / K / G switch")
+    parser.add_argument("--checkpoint", type=Path, default=None,
+                        help="agent checkpoint for the first scenario (default: gtr2l/pretrained/<scenario>.pt)")
+    parser.add_argument("--seconds", type=float, default=None, help="stop after this many simulated seconds")
+    parser.add_argument("--no-record", action="store_true", help="do not write recordings/*.mcap")
+    parser.add_argument("--participant", default="", help="participant pseudonym stored in the recording's metadata")
+    parser.add_argument("--host", default=DEFAULT_HOST,
+                        help="address to bind (default 127.0.0.1, this machine only; 0.0.0.0 exposes the page "
+                             "to the network on purpose)")
+    parser.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"port (default {DEFAULT_PORT}; the next "
+                                                                        "free one if taken)")
+    parser.add_argument("--fps", type=float, default=30.0, help="scene updates per second sent to the page")
+    # the device options of `main.py app` (a wheel or CAN rig plugged into this machine), at their defaults
+    parser.set_defaults(wheel_calibration=None, can_interface=None, can_channel=None, dbc=None)
+
+
+def run(args) -> int:
+    from app.cli import AppSetup
+    from gtr2l.errors import UserError
+    from gtr2l.scenarios.registry import check_flow, get_spec
+
+    spec = get_spec(args.scenario)
+    flow = check_flow(spec, args.flow)
+    if args.seconds is not None and args.seconds <= 0:
+        raise UserError(f"--seconds must be positive, got {args.seconds:g}")
+    if not 0 <= args.port <= 65535:
+        raise UserError(f"--port {args.port} is not a TCP port (0-65535; 0 picks a free one)")
+    return run_session(spec, flow, args, AppSetup(args, spec.name), host=args.host, port=args.port)
+
+
+def run_session(spec, flow, args, setup, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT) -> int:
+    """A live session (app/cli.py's setup: drivers, RiskMonitor, recorder) shown in the browser until Ctrl+C."""
+    from app.cli import _session
+    from app.session import AUTO_NEXT_AFTER
+    from gtr2l.errors import UserError
+    from gtr2l.scenarios.registry import SCENARIOS
+
+    try:
+        view = WebView(host=host, port=port, scenarios=list(SCENARIOS), drivers=list(setup.driver_names),
+                       max_fps=getattr(args, "fps", 30.0))
+    except OSError as err:
+        raise UserError(f"cannot serve the browser view on {host}:{port} ({err}); pick another --host/--port") from None
+    print(f"browser view: open {view.url}" + (" (listening on all interfaces)" if host in ("0.0.0.0", "::") else "")
+          + " - Ctrl+C stops the session", flush=True)
+    session = _session(spec, flow, args, setup, views=[view], auto_next=AUTO_NEXT_AFTER)
+    try:
+        session.run(seconds=args.seconds)
+    finally:
+        session.close()  # also stops the server
+    for p in session.recording_paths:
+        if p:
+            print(f"recorded {p}")
+    return 0
