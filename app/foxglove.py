@@ -169,41 +169,43 @@ class SceneWriter:
     def __init__(self) -> None:
         self.shown: set[str] = set()
         self.actor_risk: dict[str, float] = {}
-        self._parts: dict[tuple, str] = {}  # entity key -> its JSON with %-slots for the pose
+        self._parts: dict[tuple, str] = {}  # entity key -> its JSON with %-slots for timestamp and pose
 
-    def _cube(self, ts: str, eid: str, meta: dict[str, str], x, y, heading, length, width, height, c) -> str:
-        """One cube entity as JSON text: the cached fixed parts around this frame's timestamp and pose.
-
-        The pose is printed at fixed precision (mm, 1e-5 for the quaternion): shortest-repr floats cost
-        7x more and a viewer needs no more (the /frame channel keeps full precision).
-        """
-        key = (eid, length, width, height, c)
-        parts = self._parts.get(key)
-        if parts is None:
-            e = entity(0.0, eid, meta, cubes=[{"pose": None, "size": {"x": length, "y": width, "z": height},
-                                               "color": color(c)}])
-            del e["timestamp"]
-            head, tail = orjson.dumps(e).decode().split('"pose":null', 1)
-            parts = self._parts[key] = (
-                head[1:].replace("%", "%%") + '"pose":{"position":{"x":%.3f,"y":%.3f,"z":%.3f},'
-                '"orientation":{"x":0.0,"y":0.0,"z":%.5f,"w":%.5f}}' + tail.replace("%", "%%"))
-        return '{"timestamp":' + ts + "," + parts % (x, y, 0.5 * height, math.sin(0.5 * heading),
-                                                    math.cos(0.5 * heading))
+    def _template(self, key: tuple, eid: str, kind: str, length, width, height, c) -> str:
+        """A cube entity's JSON with %-slots for the timestamp and the pose (built once per road user)."""
+        e = entity(0.0, eid, {"kind": kind}, cubes=[{"pose": None, "size": {"x": length, "y": width, "z": height},
+                                                     "color": color(c)}])
+        del e["timestamp"]
+        head, tail = orjson.dumps(e).decode().replace("%", "%%").split('"pose":null', 1)
+        template = ('{"timestamp":%s,' + head[1:] + '"pose":{"position":{"x":%.3f,"y":%.3f,"z":' + f"{0.5 * height}"
+                    + '},"orientation":{"x":0.0,"y":0.0,"z":%.5f,"w":%.5f}}' + tail)
+        if len(self._parts) > 4096:  # road users come and go over a long session
+            self._parts.clear()
+        self._parts[key] = template
+        return template
 
     def frame_scene(self, frame: dict[str, Any], t: float) -> bytes:
-        """The SceneUpdate for one frame, given as its JSON dict (Frame.to_dict(), as on the /frame channel)."""
+        """The SceneUpdate for one frame, given as its JSON dict (Frame.to_dict(), as on the /frame channel).
+
+        Each entity's fixed JSON is cached (`_template`); per frame only the timestamp and the pose are
+        printed, at fixed precision (mm, 1e-5 for the quaternion): shortest-repr floats cost 7x more and a
+        viewer needs no more (the /frame channel keeps full precision).
+        """
         ts = orjson.dumps(stamp(t)).decode()
+        parts, now, cache, risk = [], set(), self._parts, self.actor_risk
+        sin, cos = math.sin, math.cos
         ego = frame["ego"]
-        parts = [self._cube(ts, "ego", {"kind": "ego"}, ego["x"], ego["y"], ego["heading"], ego["length"],
-                            ego["width"], VEHICLE_HEIGHT, EGO_COLOR)]
-        now = {"ego"}
-        risk = self.actor_risk
-        for a in frame.get("actors", ()):
-            eid = "actor/" + a["id"]
+        users = [("ego", "ego", ego)] + [("actor/" + a["id"], a["kind"], a) for a in frame.get("actors", ())]
+        for eid, kind, a in users:
+            if kind == "ego":
+                c, height = EGO_COLOR, VEHICLE_HEIGHT
+            else:
+                c, height = _user_style(kind, risk.get(a["id"]))
+            key = (eid, a["length"], a["width"], c)
+            template = cache.get(key) or self._template(key, eid, kind, a["length"], a["width"], height, c)
+            h = 0.5 * a["heading"]
+            parts.append(template % (ts, a["x"], a["y"], sin(h), cos(h)))
             now.add(eid)
-            c, height = _user_style(a["kind"], risk.get(a["id"]))
-            parts.append(self._cube(ts, eid, {"kind": a["kind"]}, a["x"], a["y"], a["heading"], a["length"],
-                                    a["width"], height, c))
         lights = []
         for lt in frame.get("lights", ()):
             eid = "light/" + lt["id"]
@@ -215,8 +217,6 @@ class SceneWriter:
         gone = sorted(self.shown - now)
         self.shown = now
         deletions = orjson.dumps([{"timestamp": stamp(t), "type": 0, "id": eid} for eid in gone]).decode()
-        if len(self._parts) > 4096:  # road users come and go over a long session
-            self._parts.clear()
         return f'{{"deletions":{deletions},"entities":[{",".join(parts)}]}}'.encode()
 
 

@@ -218,6 +218,7 @@ class McapSink:
             self._add("/log", lt, foxglove.log_message(lt, orjson.loads(payload)))
         else:  # "action" | "input"
             self._add("/" + kind, self._offset + t, payload)
+        self.maybe_flush()
 
     def maybe_flush(self) -> None:
         if self._dirty and time.monotonic() - self._last_flush >= self.flush_interval:
@@ -268,7 +269,6 @@ def _serve(conn) -> None:
                 if rid in sinks:
                     for kind, t, payload in msg[2]:
                         sinks[rid].write(kind, t, payload)
-                    sinks[rid].maybe_flush()
                 continue
             if op == "open":
                 sinks[rid] = McapSink(*msg[2:])

@@ -165,7 +165,7 @@ CHILD = textwrap.dedent("""
 @pytest.mark.parametrize("background, kill_group", [(True, False), (True, True), (False, False)],
                          ids=["app-killed", "app-and-recorder-killed", "in-process-recorder"])
 def test_sigkill_mid_session_leaves_a_readable_recording(tmp_path, background, kill_group):
-    """kill -9 after ~2.5 s of recording: every frame handed over more than 1 s before the kill reads back."""
+    """kill -9 after ~1.8 s of recording: every frame handed over more than 1 s before the kill reads back."""
     path = tmp_path / "killed.mcap"
     code = CHILD.format(repo=str(REPO), tests=str(REPO / "tests" / "app"), path=str(path), background=background)
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, start_new_session=True,
@@ -179,7 +179,7 @@ def test_sigkill_mid_session_leaves_a_readable_recording(tmp_path, background, k
                 break
             k, t = line.split()
             written.append((int(k), float(t)))
-            if written[-1][1] - written[0][1] >= 2.5:
+            if written[-1][1] - written[0][1] >= 1.8:
                 break
         killed_at = time.time()
         if kill_group:
