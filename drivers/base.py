@@ -17,6 +17,7 @@ from gtr2l.scenarios.spec import ScenarioSpec
 
 LANE_ACTION = 0.67  # the value of the action's L dimension that requests a lane change (|a1| > 1/3)
 SIM_DT = 0.1  # simulation step assumed before a driver has seen two frames
+TIME_EPS = 1e-3  # seconds: simulation clocks sum 0.1 s steps in floating point (0.49999...)
 
 
 @dataclass
@@ -77,7 +78,7 @@ class LaneRequest:
     def value(self, now: float, hold: float) -> int:
         if self._pending:
             self.direction, self._until, self._pending = self._pending, now + hold, 0
-        if self.direction and now >= self._until - 1e-9:
+        if self.direction and now >= self._until - TIME_EPS:
             self.direction = 0
         return self.direction
 
@@ -93,7 +94,7 @@ class DecisionHold:
         self.action, self._next = None, 0.0
 
     def due(self, now: float) -> bool:
-        return self.action is None or now >= self._next - 1e-9
+        return self.action is None or now >= self._next - TIME_EPS
 
     def hold(self, action: np.ndarray, now: float, interval: float) -> np.ndarray:
         self.action = np.asarray(action, dtype=np.float32).reshape(-1)

@@ -82,3 +82,36 @@ def test_unknown_driver_and_option():
         make_driver("keyboard", fake_spec(), wheel="yes")
     with pytest.raises(UserError, match="no option"):
         make_driver("idm", fake_spec(), speed=3)
+
+
+def test_shipped_checkpoint_drives_with_the_shield():
+    from pathlib import Path
+
+    import torch
+
+    from gtr2l.scenarios.registry import get_spec
+
+    torch.set_num_threads(1)
+    ckpt = Path(__file__).resolve().parents[2] / "gtr2l" / "pretrained" / "left-turn.pt"
+    if not ckpt.is_file():
+        pytest.skip("no shipped left-turn checkpoint")
+    spec = get_spec("left-turn")
+    driver = make_driver("agent", spec, checkpoint=ckpt)
+    assert driver.shield  # a GTR2L checkpoint has the risk shield
+    frame = FakeBackend().reset(0)
+    obs = build_observation(frame, spec)
+    out = driver.act(frame, obs)
+    assert out.action.shape == (spec.act_dim,) and np.all(np.abs(out.action) <= 1.0)
+    assert set(out.raw["shield_info"]) >= {"f_before", "f_after", "shield_used"}
+
+
+def test_decision_boundaries_survive_floating_point_clocks():
+    from drivers.base import DecisionHold
+
+    hold, t, decided = DecisionHold(), 0.0, []
+    for k in range(11):
+        if hold.due(t):
+            hold.hold(np.zeros(1), t, 0.5)
+            decided.append(k)
+        t += 0.1  # 0.1 summed: 0.49999999999999994 at k = 5
+    assert decided == [0, 5, 10]
