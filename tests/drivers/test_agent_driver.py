@@ -108,10 +108,10 @@ def test_shipped_checkpoint_drives_with_the_shield():
 def test_decision_boundaries_survive_floating_point_clocks():
     from drivers.base import DecisionHold
 
-    hold, t, decided = DecisionHold(), 0.0, []
+    hold, decided = DecisionHold(), []
     for k in range(11):
+        t = float(np.float32(k * 0.1)) - 2e-5  # a clock that reads a hair early (float32, summed steps)
         if hold.due(t):
             hold.hold(np.zeros(1), t, 0.5)
             decided.append(k)
-        t += 0.1  # 0.1 summed: 0.49999999999999994 at k = 5
     assert decided == [0, 5, 10]
