@@ -72,8 +72,7 @@ class DesktopView:
         """Use this road network (pre-renders the tiles around the start when it is new)."""
         if self.road_map is not road_map and (self.road_map is None or self.road_map != road_map):
             self.tiles = MapTiles(road_map)
-            start = road_map.route[0] if road_map.route else _centre(road_map.bounds)
-            self.tiles.warm(self.zoom, start, self.size)
+            self.tiles.warm(self.zoom, road_map.route, self.size)
         self.road_map = road_map
 
     def handle_events(self) -> list:
@@ -387,7 +386,3 @@ def _box(x: float, y: float, hd: float, length: float, width: float):
     corners = ((hl, hw * 0.82), (hl * 1.0, -hw * 0.82), (hl * 0.86, -hw), (-hl, -hw), (-hl, hw), (hl * 0.86, hw))
     order = (2, 1, 0, 5, 4, 3)
     return [(x + c * corners[k][0] - s * corners[k][1], y + s * corners[k][0] + c * corners[k][1]) for k in order]
-
-
-def _centre(bounds) -> tuple[float, float]:
-    return (bounds[0] + bounds[2]) / 2, (bounds[1] + bounds[3]) / 2

@@ -165,12 +165,12 @@ class Panels:
         t = self.fonts.text
         pills = []
         if hud.get("recording"):
-            pills.append(("REC", theme.REC, True))
+            pills.append(("REC  " + str(hud["recording"]).replace("\\", "/").rsplit("/", 1)[-1], theme.REC, True))
         if hud.get("paused"):
             pills.append(("PAUSED", theme.WARN, False))
         x = w // 2 - sum(t(p[0], 13, theme.TEXT, True).get_width() + 36 for p in pills) // 2
         for label, colour, dot in pills:
-            txt = t(label, 13, theme.TEXT, True)
+            txt = t(label, 13, theme.TEXT, not dot)
             r = pygame.Rect(x, MARGIN, txt.get_width() + 28 + (10 if dot else 0), 26)
             card(screen, r)
             cx = r.x + 14
@@ -187,10 +187,6 @@ class Panels:
         if hud.get("flash"):
             self._pill(screen, hud["flash"], theme.TEXT, y)
             y += 32
-        if hud.get("recording"):
-            path = str(hud["recording"]).rsplit("/", 1)[-1]
-            label = t(path, 12, theme.TEXT_DIM)
-            screen.blit(label, label.get_rect(midtop=(w // 2, y)))
         if fps:
             s = t(f"{fps:.0f} fps", 12, theme.TEXT_DIM)
             screen.blit(s, (MARGIN, screen.get_height() - SERIES_H - MARGIN - 20))

@@ -209,15 +209,21 @@ class MapTiles:
             xmin, ymin = min(xmin, p.bbox[0]), min(ymin, p.bbox[1])
             xmax, ymax = max(xmax, p.bbox[2]), max(ymax, p.bbox[3])
         self.bounds = (xmin, ymin, xmax, ymax)
-        self._cache: OrderedDict[tuple[int, int, int], pygame.Surface | None] = OrderedDict()
+        self._cache: OrderedDict[tuple[int, int, int], pygame.Surface] = OrderedDict()  # LRU of drawn tiles
+        self._empty: set[tuple[int, int, int]] = set()  # tiles with nothing on them
 
     def tile(self, zoom: int, i: int, j: int) -> pygame.Surface | None:
         """Tile (i, j) at zoom index `zoom`; None where the map has nothing (the view's background shows)."""
         key = (zoom, i, j)
+        if key in self._empty:
+            return None
         if key in self._cache:
             self._cache.move_to_end(key)
             return self._cache[key]
         surf = self._render(zoom, i, j)
+        if surf is None:
+            self._empty.add(key)
+            return None
         self._cache[key] = surf
         if len(self._cache) > MAX_TILES:
             self._cache.popitem(last=False)
@@ -265,10 +271,23 @@ class MapTiles:
                 if surf is not None:
                     screen.blit(surf, (i * TILE + ox, j * TILE + oy))
 
-    def warm(self, zoom: int, centre: tuple[float, float], size: tuple[int, int]) -> None:
-        """Render the tiles around `centre` ahead of time (no first-frame hitch)."""
+    def warm(self, zoom: int, route, size: tuple[int, int]) -> int:
+        """Render ahead of time every tile a screen of `size` can show while its centre follows `route` (a polyline
+        in metres), so driving the route never waits for a tile. Returns the number of tiles rendered."""
         ppm = ZOOMS[zoom]
         w, h = size
-        ox, oy = int(w / 2 - centre[0] * ppm), int(h / 2 + centre[1] * ppm)
-        scratch = pygame.Surface((w + TILE, h + TILE))
-        self.blit(scratch, zoom, ox + TILE // 2, oy + TILE // 2)
+        pts = list(route) or [((self.bounds[0] + self.bounds[2]) / 2, (self.bounds[1] + self.bounds[3]) / 2)]
+        step = TILE / 2 / ppm  # metres between samples
+        samples = [pts[0]]
+        for (x0, y0), (x1, y1) in zip(pts, pts[1:]):
+            n = max(1, int(math.hypot(x1 - x0, y1 - y0) / step))
+            samples += [(x0 + (x1 - x0) * k / n, y0 + (y1 - y0) * k / n) for k in range(1, n + 1)]
+        keys = set()
+        for x, y in samples:
+            gx, gy = x * ppm, -y * ppm
+            for i in range(math.floor((gx - w) / TILE), math.floor((gx + w) / TILE) + 1):
+                for j in range(math.floor((gy - h) / TILE), math.floor((gy + h) / TILE) + 1):
+                    keys.add((zoom, i, j))
+        for key in sorted(keys):
+            self.tile(*key)
+        return len(self._cache)

@@ -19,6 +19,7 @@ runs through the same views from app/replay.py.
 from __future__ import annotations
 
 import time
+import traceback
 from dataclasses import dataclass
 from typing import Any, Callable, Protocol, Sequence
 
@@ -164,14 +165,31 @@ class Session:
         return self.reset(self.seed + 1 if next_seed else self.seed)
 
     def switch_scenario(self, spec: ScenarioSpec, flow: str | None = None) -> None:
-        """Close this scenario's simulator (libsumo hosts one per process) and start `spec` with the same driver kind."""
+        """Close this scenario's simulator (libsumo hosts one per process) and start `spec` with the same driver kind.
+
+        If `spec` cannot start (its backend fails), the message is shown and the previous scenario comes back.
+        """
+        old_spec, old_flow = self.spec, self.flow
         self._close_recorder()
+        self.backend.close()
+        new_flow = spec.flows[0] if flow is None or str(flow) not in spec.flows else str(flow)
+        try:
+            self.backend = spec.make_backend(flow=new_flow, **spec.options)
+            self.backend.reset(self.seed)
+        except Exception as err:  # a scenario that cannot start must not end the session
+            traceback.print_exc()
+            self.flash(f"could not start {spec.name}: {err}")
+            try:
+                self.backend.close()
+            except Exception:
+                pass
+            self.backend = old_spec.make_backend(flow=old_flow, **old_spec.options)
+            self.reset(self.seed)
+            return
+        self.spec, self.flow = spec, new_flow
         if self.risk_monitor is not None:
             self.risk_monitor.close()
-        self.backend.close()
-        self.spec = spec
-        self.flow = spec.flows[0] if flow is None or str(flow) not in spec.flows else str(flow)
-        self.backend = spec.make_backend(flow=self.flow, **spec.options)
+            self.risk_monitor = None
         if self.setup is not None:
             self.driver.close()
             try:

@@ -143,3 +143,20 @@ def test_risk_is_scored_each_decision_step_with_shadow_for_humans():
     assert s.risk.shadow_action == pytest.approx([-0.2]) and s.risk.shadow_f is not None
     assert len(recs[0].risks) == 2 and recs[0].inputs  # human input recorded each step
     monitor.close()
+
+
+def test_scenario_switch_that_fails_keeps_the_old_scenario():
+    from gtr2l.errors import UserError
+
+    def broken(**_):
+        raise UserError("net not built")
+
+    s = make(seed=4)
+    good = s.spec
+    s.step()
+    s.switch_scenario(fake_spec(name="broken", make_backend=broken))
+    assert s.spec is good and s.frame.step == 0 and "could not start broken: net not built" in s.hud()["flash"]
+    s.step()  # and it still drives
+    other = fake_spec(name="other")
+    s.switch_scenario(other)
+    assert s.spec is other and s.seed == 4 and s.frame.step == 0
