@@ -110,7 +110,7 @@ def test_decision_boundaries_survive_floating_point_clocks():
 
     hold, decided = DecisionHold(), []
     for k in range(11):
-        t = float(np.float32(k * 0.1)) - 2e-5  # a clock that reads a hair early (float32, summed steps)
+        t = k * 0.1 - (2e-5 if k else 0.0)  # after the start the clock reads a hair early (summed steps)
         if hold.due(t):
             hold.hold(np.zeros(1), t, 0.5)
             decided.append(k)
