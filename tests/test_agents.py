@@ -77,8 +77,13 @@ def test_c_star_matches_hand_computation():
     assert c_star(1.389, -1.0, 0.99, 5, 0.0) == pytest.approx(2.389 / 0.009509900499 - 138.9, rel=1e-9)
     assert c_star(1.389, -1.0, 0.99, 5, 0.0) == pytest.approx(112.31188, abs=1e-4)
     assert c_star(1.389, -1.0, 0.99, 5, 2.0) == pytest.approx(112.31188 + 2.10307, abs=1e-4)
-    # S1: v_max 13.89 / ω1 10; collision cost 1, no light, no goal term
-    assert reward_bounds(fake_spec(omega1=10.0, v_max=13.89, goal_reward=False)) == pytest.approx((1.389, -1.0))
+    # S1: task reward r = v/ω1 in [0, 13.89/10]; goal scenarios add −log(1 + d/d_max) >= −log 2
+    assert reward_bounds(fake_spec(omega1=10.0, v_max=13.89, goal_reward=False)) == pytest.approx((1.389, 0.0))
+    assert reward_bounds(fake_spec(omega1=5.0, v_max=13.89)) == pytest.approx((2.778, -math.log(2.0)))
+    # with those bounds, crashing after H steps at top speed is exactly as good as standing still forever
+    r_max, h, g = 1.389, 5, 0.99
+    crash = r_max * (1 - g ** h) / (1 - g) - g ** h * c_star(r_max, 0.0, g, h)
+    assert crash == pytest.approx(0.0, abs=1e-9)
 
 
 def test_dual_step_is_projected_gradient_descent_on_eq26():

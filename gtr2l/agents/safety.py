@@ -8,10 +8,12 @@ c* (paper Eq. 21, after SMBPO's horizon-limited safety condition):
 With y = −c* as the target of an unsafe transition, any policy that reaches an unsafe state within H steps
 scores below one that never does, whatever the rewards in between.
 
-Reward bounds of a scenario (per decision step, from the paper's §IV-B reward): r̄ = v_max / ω1 (driving at
-the speed limit); r̲ = −(cost of a collision + of a violation) − log 2 (the goal-distance term at d_max).
-The one-off +100 goal bonus is left out of r̄: it is paid once per episode, not per step, and counting it
-would make c* ~10⁴ and swamp the critics.
+Reward bounds of a scenario are those of the task reward r (paper §IV-B, before the cost is subtracted:
+unsafe transitions get −c* in place of their cost): r̄ = v_max / ω1 (driving at the speed limit) and
+r̲ = −log 2 in goal scenarios (the goal-distance term at d_max), 0 otherwise (speed is never negative).
+With these bounds c* is exactly SMBPO's condition: crashing within H steps scores below standing still
+forever. The one-off +100 goal bonus is left out of r̄: it is paid once per episode, not per step, and
+counting it would make c* ~10⁴ and swamp the critics.
 """
 from __future__ import annotations
 
@@ -30,11 +32,11 @@ def c_star(r_max: float, r_min: float, gamma: float, horizon: int, lam: float = 
 
 
 def reward_bounds(spec: ScenarioSpec | None) -> tuple[float, float]:
-    """(r̄, r̲) per decision step for `spec` (see the module docstring); (1, -1) without a scenario."""
+    """(r̄, r̲) of the task reward per decision step for `spec` (module docstring); (1, 0) without a scenario."""
     if spec is None:
-        return 1.0, -1.0
+        return 1.0, 0.0
     r_max = spec.v_max / spec.omega1
-    r_min = -(1.0 + (1.0 if spec.has_light_feature else 0.0)) - (math.log(2.0) if spec.goal_reward else 0.0)
+    r_min = -math.log(2.0) if spec.goal_reward else 0.0
     return r_max, r_min
 
 
