@@ -167,8 +167,8 @@ def run(args: argparse.Namespace) -> int:
         if not has_display():
             seconds = args.seconds or DEFAULT_HEADLESS_SECONDS
             print(f"no display found (DISPLAY is not set): running headless for {seconds:g} simulated seconds instead. "
-                  f"Run on a desktop session (or under xvfb-run) for the window; --headless skips this message.",
-                  file=sys.stderr)
+                  f"For a live view open the browser view (`main.py web`), or run on a desktop session / under "
+                  f"xvfb-run for the window; --headless skips this message.", file=sys.stderr)
             headless = True
     if headless and args.driver not in ("agent", "idm"):
         raise UserError(f"--headless runs an agent session; --driver {args.driver} needs the window (drop --headless)")

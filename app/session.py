@@ -107,6 +107,7 @@ class Session:
         self.driver = driver if driver is not None else setup.make_driver(setup.driver_names[0], spec)
         self.driver_choice = self.driver.name  # what the user asked for (the agent may fall back to IDM)
         self.flash_message, self._flash_until = "", 0.0
+        self._driver_ok = True
         self.views = list(views)
         self.recorder_factory = recorder
         self.risk_monitor = risk_monitor
@@ -227,8 +228,7 @@ class Session:
         self.driver = new
         self.driver_choice = name
         self.notice = self.setup.notice(self.spec, new)
-        if self.recorder is not None:
-            self.recorder.write_event(self.frame.time, {"kind": "driver_switch", "detail": name, "time": self.frame.time})
+        self._record_event("driver_switch", name)
 
     def flash(self, message: str, seconds: float = 5.0) -> None:
         """Show a short message on screen (a failed driver switch, ...)."""
@@ -236,7 +236,16 @@ class Session:
 
     # -- one simulation step -----------------------------------------------------------------------------
     def driver_ready(self) -> bool:
-        return self.driver.status().ok
+        """Whether the driver can drive now; a change (device lost / back) goes into the recording."""
+        status = self.driver.status()
+        if status.ok != self._driver_ok:
+            self._driver_ok = status.ok
+            self._record_event("device_back" if status.ok else "device_lost", status.message)
+        return status.ok
+
+    def _record_event(self, kind: str, detail: str = "") -> None:
+        if self.recorder is not None:
+            self.recorder.write_event(self.frame.time, {"kind": kind, "detail": detail, "time": self.frame.time})
 
     def step(self) -> Frame:
         """Advance one simulation step with the driver's action; score and record it."""
@@ -308,6 +317,7 @@ class Session:
             self.quit = True
         elif item == PAUSE:
             self.paused = not self.paused
+            self._record_event("pause" if self.paused else "resume")
         elif item == RESTART:
             self.restart(next_seed=False)
         elif item == NEXT_SEED:

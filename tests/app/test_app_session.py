@@ -120,7 +120,8 @@ def test_driver_not_ready_pauses_until_keyboard_takes_over():
     unplugged = ScriptedDriver([[0.5]], name="wheel", human=True)
     unplugged.ok = False
     view = ScriptedView([[]] * 3 + [[cmd.DRIVER + "keyboard"]] + [[]] * 3)
-    s = make(views=[view], setup=Setup())
+    recs = []
+    s = make(views=[view], setup=Setup(), recorder=lambda *a: recs.append(FakeRecorder(0)) or recs[-1])
     s.driver = unplugged
     s.driver_choice = "wheel"
     hud = s.hud()
@@ -128,6 +129,8 @@ def test_driver_not_ready_pauses_until_keyboard_takes_over():
     s.run(seconds=0.3)
     assert s.driver.name == "keyboard" and s.driver_choice == "keyboard"
     assert view.draws[0][0] == 0  # nothing simulated while the wheel was missing
+    kinds = [e["kind"] for _, e in recs[0].events]
+    assert kinds[:3] == ["device_lost", "driver_switch", "device_back"]
 
 
 def test_risk_is_scored_each_decision_step_with_shadow_for_humans():
