@@ -103,6 +103,22 @@ def drive(session, seed: int, steps: int, factory, keep: dict | None = None):
     return times, inside, close
 
 
+def process_cpu(pid: int) -> float:
+    """CPU seconds (user + system) a process has used so far (Linux /proc; nan elsewhere)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return float("nan")
+
+
+def recording_process_cpu() -> float:
+    from app import recorder
+
+    service = recorder._SERVICE
+    return process_cpu(service.proc.pid) if service is not None else float("nan")
+
+
 def trimmed_mean(xs, drop: float = 0.01) -> float:
     """Mean without the slowest 1 % of steps (preemption by other processes on a shared machine)."""
     xs = np.sort(np.asarray(xs))
@@ -124,6 +140,7 @@ def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep:
     inside, closes = 0.0, []
     try:
         drive(session, seeds[0], 20, factory)  # warm-up: imports, the recording process, first model calls
+        cpu0 = recording_process_cpu()
         for r in range(rounds):
             for seed in seeds:
                 for mode in (("on", "off") if (r + seed) % 2 == 0 else ("off", "on")):
@@ -133,6 +150,7 @@ def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep:
                     if mode == "on":
                         inside += ins
                         closes.append(close)
+        child_cpu = recording_process_cpu() - cpu0
     finally:
         session.close()
     off, on = trimmed_mean(times["off"]), trimmed_mean(times["on"])
@@ -141,7 +159,8 @@ def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep:
             "off_med": np.median(times["off"]) * 1e3, "on_med": np.median(times["on"]) * 1e3,
             "diff_pct": 100.0 * (on - off) / off, "inside_us": per_step_inside * 1e6,
             "inside_pct": 100.0 * per_step_inside / off, "close_ms": float(np.mean(closes)) * 1e3,
-            "episode_steps": len(times["on"]) / max(len(closes), 1)}
+            "episode_steps": len(times["on"]) / max(len(closes), 1),
+            "child_us": child_cpu / len(times["on"]) * 1e6}
 
 
 def seek_benchmark(spec, sample: dict, minutes: float, n_seeks: int, tmp: Path):
@@ -207,15 +226,17 @@ def main() -> int:
     print(f"\n## Recording overhead on Session.step, {spec.name} (seeds {args.seeds}, {args.rounds} rounds, "
           f"alternating)\n")
     print("| step | steps | no recording ms (median) | recording ms (median) | difference | "
-          "in Recorder calls µs/step | share of step | close ms/episode |")
-    print("|---|---|---|---|---|---|---|---|")
+          "in Recorder calls µs/step | share of step | close ms/episode | recording process CPU µs/step |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['config']} | {r['steps']} | {r['off_ms']:.3f} ({r['off_med']:.3f}) | {r['on_ms']:.3f} "
               f"({r['on_med']:.3f}) | {r['diff_pct']:+.1f} % | {r['inside_us']:.0f} | {r['inside_pct']:.1f} % | "
-              f"{r['close_ms']:.1f} |")
+              f"{r['close_ms']:.1f} | {r['child_us']:.0f} |")
     print("\nstep ms = mean without the slowest 1 % of steps; share of step = time in Recorder calls / step time "
           "without recording (target <= 5 %); close = finishing the file at the episode's end (waits for the "
-          f"recording process), {rows[0]['episode_steps']:.0f} steps per episode here")
+          f"recording process), {rows[0]['episode_steps']:.0f} steps per episode here; recording process CPU = "
+          "what the other process spent per recorded step (building the Foxglove scene, compressing, writing), "
+          f"off the session's thread; this machine has {os.cpu_count()} cores")
     print(f"\n## Replay seek, {args.minutes:g}-minute recording ({seek['frames']} frames, "
           f"{seek['actors']:.1f} road users per frame on average, {seek['size_mb']:.1f} MB)\n")
     print("| write s | load s | seek median ms | seek p99 ms | seek max ms |")
