@@ -335,8 +335,13 @@ class _RecordingService:
             deadline = time.monotonic() + REPLY_TIMEOUT
             try:
                 while True:
-                    if not self.conn.poll(max(0.0, deadline - time.monotonic())):
-                        raise UserError(f"recording {path}: the recording process did not answer")
+                    if not self.conn.poll(0.2):
+                        if self.proc.poll() is not None:
+                            raise UserError(f"recording {path}: the recording process has stopped "
+                                            f"(exit code {self.proc.returncode})")
+                        if time.monotonic() > deadline:
+                            raise UserError(f"recording {path}: the recording process did not answer")
+                        continue
                     status, rid, text = self.conn.recv()
                     if rid == msg[1]:
                         break
@@ -429,7 +434,7 @@ class Recorder:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.metadata = self._metadata(metadata)
         args = (dumps(road_map), self.metadata, flush_interval, chunk_size)
-        if background:
+        if background and os.name != "nt":  # the recording process inherits a socket: POSIX only
             self._sink = _RemoteSink(self.path, *args)
         else:
             try:
