@@ -93,7 +93,13 @@ def joystick_sampler(joystick, settle: float, window: float, out=print) -> Calla
 def run(args) -> int:
     import pygame
 
-    pygame.display.init()  # the event pump needs it; no window is opened
+    try:
+        pygame.display.init()  # the event pump needs it; no window is opened
+    except pygame.error:  # no video device (a headless box): joysticks work without one
+        import os
+
+        os.environ["SDL_VIDEODRIVER"] = "offscreen"
+        pygame.display.init()
     pygame.joystick.init()
     count = pygame.joystick.get_count()
     if count == 0:
