@@ -165,11 +165,12 @@ def run(args: argparse.Namespace) -> int:
         from app.desktop import has_display
 
         if not has_display():
-            seconds = args.seconds or DEFAULT_HEADLESS_SECONDS
-            print(f"no display found (DISPLAY is not set): running headless for {seconds:g} simulated seconds instead. "
-                  f"For a live view open the browser view (`main.py web`), or run on a desktop session / under "
-                  f"xvfb-run for the window; --headless skips this message.", file=sys.stderr)
-            headless = True
+            from app import web
+
+            print("no display found (DISPLAY is not set): serving the browser view instead (open the URL below); "
+                  "run on a desktop session / under xvfb-run for the window, or --headless for no view at all.",
+                  file=sys.stderr)
+            return web.run_session(spec, flow, args, AppSetup(args, spec.name))
     if headless and args.driver not in ("agent", "idm"):
         raise UserError(f"--headless runs an agent session; --driver {args.driver} needs the window (drop --headless)")
     setup = AppSetup(args, spec.name)

@@ -250,6 +250,9 @@ class ReplayPlayer:
             self.faster()
         elif item == "speed:down":
             self.slower()
+        elif item.startswith("speed:"):  # an absolute factor (the browser view's speed menu)
+            factor = float(item.split(":", 1)[1])
+            self.speed_index = min(range(len(SPEEDS)), key=lambda i: abs(SPEEDS[i] - factor))
 
     # -- what to draw ---------------------------------------------------------------------------------------
     def view_state(self) -> tuple[Frame, Frame, float, Any]:
@@ -368,6 +371,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--info", action="store_true", help="print what the recording holds and exit (no window)")
     parser.add_argument("--screenshot", type=Path, help="draw the frame at --start into this PNG and exit")
     parser.add_argument("--size", default="1280x720", help="window size WxH")
+    parser.add_argument("--web", action="store_true", help="replay in the browser view (app/web.py) instead of a window")
+    parser.add_argument("--host", default="127.0.0.1", help="--web: address to bind (0.0.0.0 exposes it deliberately)")
+    parser.add_argument("--port", type=int, default=8080, help="--web: port (the next free one if taken)")
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -400,9 +406,19 @@ def run(args) -> int:
         view.render(prev, frame, alpha, risk, player.hud())
         print(f"wrote {view.screenshot(args.screenshot)}")
         return 0
+    if args.web:
+        from app.web import WebView
+
+        view = WebView(host=args.host, port=args.port, title=f"GTR2L replay - {rec.path.name}")
+        print(f"replay in the browser: open {view.url} - Ctrl+C stops", flush=True)
+        try:
+            play(player, view)
+        finally:
+            view.close()
+        return 0
     if not has_display():
-        raise UserError("no display for the replay window; use --info or --screenshot PNG, run under Xvfb, "
-                        "or open the file in Foxglove")
+        raise UserError("no display for the replay window; use --web (browser), --info or --screenshot PNG, "
+                        "run under Xvfb, or open the file in Foxglove")
     view = DesktopView(_size(args.size), title=f"GTR2L replay - {rec.path.name}")
     try:
         play(player, view)

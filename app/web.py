@@ -278,7 +278,9 @@ class WebView:
             self._move_cameras(camera, reframe, ego)
         if now - self._last_text >= 1.0 / TEXT_HZ:
             self._last_text = now
-            self._draw_panel(frame, risk, hud)
+            before = frame_prev or frame
+            shown_time = before.time + min(max(alpha, 0.0), 1.0) * (frame.time - before.time)  # as the poses
+            self._draw_panel(shown_time, risk, hud)
         if now - self._last_plot >= 1.0 / PLOT_HZ:
             self._last_plot = now
             self._draw_plot(hud, frame.time)
@@ -445,9 +447,9 @@ class WebView:
                 self._reframe = True  # try again when a client is there
 
     # -- panel ----------------------------------------------------------------------------------------------
-    def _draw_panel(self, frame: Frame, risk, hud: dict) -> None:
+    def _draw_panel(self, sim_time: float, risk, hud: dict) -> None:
         timeline = hud.get("timeline")
-        self.clock.content = f"**sim time** {frame.time:.1f} s" + ("  ·  ⏸ paused" if hud.get("paused") else "")
+        self.clock.content = f"**sim time** {sim_time:.1f} s" + ("  ·  ⏸ paused" if hud.get("paused") else "")
         paused = bool(hud.get("paused")) or (timeline is not None and not timeline.get("playing", True))
         self.pause.label = "Resume" if paused else "Pause"
         self.pause.icon = viser.Icon.PLAYER_PLAY if paused else viser.Icon.PLAYER_PAUSE

@@ -1,4 +1,4 @@
-"""`main.py app`: headless runs write readable recordings; bad options exit 2; no display falls back to headless."""
+"""`main.py app`: headless runs write readable recordings; bad options exit 2; no display falls back to the browser view."""
 import json
 
 import pytest
@@ -43,10 +43,11 @@ def test_bad_options_exit_2_with_one_line(fake_scenario, capsys, argv, message):
     assert len(err) == 1 and err[0].startswith("error:") and message in err[0]
 
 
-def test_no_display_runs_headless(fake_scenario, monkeypatch, capsys):
+def test_no_display_serves_the_browser_view(fake_scenario, monkeypatch, capsys):
     for var in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER"):
         monkeypatch.delenv(var, raising=False)
     assert main.main(["-s", "fake", "--seconds", "1", "--no-record"]) == 0
-    err = capsys.readouterr().err
-    assert "no display found" in err and "headless" in err
+    out, err = capsys.readouterr()
+    assert "no display found" in err and "browser view" in err
+    assert "browser view: open http://127.0.0.1:" in out
     assert not (fake_scenario / "recordings").exists()

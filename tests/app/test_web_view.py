@@ -241,6 +241,12 @@ def test_risk_colours_road_users_and_draws_the_predicted_path():
         width0 = np.linalg.norm(view._path_band.vertices[0] - view._path_band.vertices[1])
         width2 = np.linalg.norm(view._path_band.vertices[4] - view._path_band.vertices[5])
         assert width2 > width0  # the band widens with the uncertainty
+        line, band = view._path_line, view._path_band
+        later = Risk(time=0.5, f=0.2, cost=0.1, sigma=0.1, aleatoric=0.1, epistemic=0.0, m_star=4, barrier=0.1,
+                     path=[(1.0, 0.0), (6.0, 0.0), (11.0, 0.0), (16.0, 0.0)], path_sigma=[0.1, 0.2, 0.3, 0.4])
+        view.draw(f0, f0, 1.0, later, {})
+        assert view._path_line is line and view._path_band is band  # updated in place
+        assert len(line.points) == 3 and np.allclose(line.points[-1, 1, :2], (16.0, 0.0))
         view._set_view(overlay=False)
         view.draw(f0, f0, 1.0, risk, {})
         assert not view._path_line.visible
@@ -315,3 +321,30 @@ def test_poses_are_interpolated_between_frames():
     assert actors["car5"][1].x == 50.0  # appeared: drawn where it is
     w, x, y, z = heading_wxyz(math.pi / 2)
     assert math.isclose(w, math.sqrt(0.5)) and math.isclose(z, math.sqrt(0.5)) and x == y == 0.0
+
+
+def test_replay_in_the_browser_follows_the_timeline_speed_and_pause(tmp_path):
+    from app.replay import ReplayPlayer, load_recording, play
+    from recording_helpers import write_session
+
+    write_session(tmp_path / "r.mcap", n_steps=40)
+    player = ReplayPlayer(load_recording(tmp_path / "r.mcap"))
+    view = WebView(port=0)
+    thread = threading.Thread(target=play, args=(player, view), daemon=True)
+    thread.start()
+    client = ViserClient(view.port)
+    try:
+        assert wait_until(lambda: view.replay_folder.visible and view.timeline.max == pytest.approx(4.0))
+        client.set_gui(view.speed, "4")
+        assert wait_until(lambda: player.speed == 4.0)
+        client.set_gui(view.pause, True)
+        assert wait_until(lambda: not player.playing)
+        client.set_gui(view.timeline, 1.0)  # drag the timeline to 1 s of 4
+        assert wait_until(lambda: player.t == pytest.approx(player.rec.start + 1.0))
+        assert wait_until(lambda: view.clock.content.startswith("**sim time** 1.0 s"))
+        assert thread.is_alive()
+    finally:
+        client.close()
+        player.quit = True
+        thread.join(timeout=10)
+        view.close()
