@@ -90,6 +90,7 @@ class Panels:
         self._help: dict[bool, pygame.Surface] = {}
         self.timeline_rect: pygame.Rect | None = None
         self._series_area: pygame.Surface | None = None
+        self._layers: dict[str, list] = {}
 
     # -- HUD (always on) ---------------------------------------------------------------------------------
     def draw_hud(self, screen: pygame.Surface, hud: dict) -> None:
@@ -219,13 +220,36 @@ class Panels:
             y += b.get_height() + 6
 
     # -- risk overlay: the card ----------------------------------------------------------------------------
+    def _layer(self, name: str, key, rect: pygame.Rect, screen: pygame.Surface, draw) -> None:
+        """Blit a panel redrawn only when `key` changes (risk: once per decision step; series: per sim step).
+
+        The panel is drawn with screen coordinates into a transparent, screen-sized layer kept for it.
+        """
+        entry = self._layers.get(name)
+        if entry is None or entry[0].get_size() != screen.get_size():
+            entry = self._layers[name] = [pygame.Surface(screen.get_size(), pygame.SRCALPHA), None, None]
+        surf, old_key, old_rect = entry
+        if key != old_key or rect != old_rect:
+            if old_rect is not None:
+                surf.fill((0, 0, 0, 0), old_rect)
+            surf.fill((0, 0, 0, 0), rect)
+            draw(surf)
+            entry[1], entry[2] = key, rect.copy()
+        screen.blit(surf, rect.topleft, area=rect)
+
     def draw_risk_card(self, screen: pygame.Surface, hud: dict, risk) -> None:
         w, _ = screen.get_size()
-        t = self.fonts.text
         human = hud.get("mode") == "human"
         rect = pygame.Rect(w - MARGIN - CARD_W, MARGIN, CARD_W, 336 if human else 250)
         if risk is None:
             rect.h = 74
+        key = (None if risk is None else (id(risk), risk.time, risk.f), human, hud.get("risk_available"),
+               hud.get("a_max"), hud.get("decision_interval"))
+        self._layer("risk", key, rect, screen, lambda surf: self._risk_card(surf, hud, risk, rect))
+
+    def _risk_card(self, screen: pygame.Surface, hud: dict, risk, rect: pygame.Rect) -> None:
+        t = self.fonts.text
+        human = hud.get("mode") == "human"
         card(screen, rect)
         x = rect.x + 16
         screen.blit(t("world-model risk", 15, theme.TEXT, True), (x, rect.y + 12))
@@ -324,6 +348,11 @@ class Panels:
     def draw_series(self, screen: pygame.Surface, hud: dict) -> None:
         """f over the last SERIES_WINDOW seconds, threshold f0 dashed, events as labelled vertical marks."""
         rect = self.series_rect(screen)
+        hist, marks = hud.get("risk_history", ()), hud.get("event_marks", ())
+        key = (hud.get("time", 0.0), len(hist), hist[-1] if hist else None, len(marks))
+        self._layer("series", key, rect, screen, lambda surf: self._series(surf, hud, rect))
+
+    def _series(self, screen: pygame.Surface, hud: dict, rect: pygame.Rect) -> None:
         t = self.fonts.text
         plot = pygame.Rect(rect.x + 44, rect.y + 30, rect.w - 58, rect.h - 52)
         sy = lambda v: plot.bottom - min(max(v, 0.0), 1.0) * plot.h  # noqa: E731

@@ -26,7 +26,8 @@ import tempfile
 import time
 from pathlib import Path
 
-os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
+if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")  # no display: draw into SDL's offscreen window
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -161,6 +162,7 @@ def main() -> int:
     monitor, _ = make_monitor(spec)
     on, off, live, flip = frame_times(view, snaps, spec, monitor)
     monitor.close()
+    video_driver = pygame.display.get_driver()
     pygame.display.quit()
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -175,17 +177,18 @@ def main() -> int:
     frames = [a + b for a, b in zip(on.wall, flip.wall)]
     print(f"## App frame benchmark: {spec.name}, {len(snaps)} simulation steps, {len(on.wall)} frames per variant, "
           f"1280x720")
-    print(f"RiskMonitor model: {source}; torch threads 1; SDL video driver {os.environ.get('SDL_VIDEODRIVER') or 'default'}; "
+    print(f"RiskMonitor model: {source}; torch threads 1; SDL video driver {video_driver}; "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs\n")
-    print("| measurement | median ms | p99 ms | p99 CPU ms | target |")
-    print("|---|---:|---:|---:|---|")
+    print("| measurement | median ms | p99 ms | median CPU ms | p99 CPU ms | target |")
+    print("|---|---:|---:|---:|---:|---|")
     row = lambda name, tm, target="": print(  # noqa: E731
-        f"| {name} | {pct(tm.wall, 50):.2f} | {pct(tm.wall, 99):.2f} | {pct(tm.cpu, 99):.2f} | {target} |")
+        f"| {name} | {pct(tm.wall, 50):.2f} | {pct(tm.wall, 99):.2f} | {pct(tm.cpu, 50):.2f} | {pct(tm.cpu, 99):.2f} "
+        f"| {target} |")
     row("render, full overlay", on, "p99 <= 16.7")
     row("render, overlay off", off)
     row("render, full overlay, RiskMonitor worker busy", live, "p99 <= 16.7")
     row("present (display flip)", flip)
-    print(f"| frame = render with overlay + flip | {pct(frames, 50):.2f} | {pct(frames, 99):.2f} | | p99 <= 16.7 |")
+    print(f"| frame = render with overlay + flip | {pct(frames, 50):.2f} | {pct(frames, 99):.2f} | | | p99 <= 16.7 |")
     row("RiskMonitor per decision step, agent mode", agent_t, "<= 5")
     row("RiskMonitor per decision step, human + shadow", human_t, "<= 5")
     row("simulation step, no recording", plain)
