@@ -7,7 +7,7 @@ import pytest
 
 from gtr2l.errors import UserError
 from gtr2l.scenarios import ScenarioError, make_env
-from gtr2l.scenarios.frame import COLLISION, PEDESTRIAN, RED_LIGHT, Control, RoadUser
+from gtr2l.scenarios.frame import COLLISION, PEDESTRIAN, RED_LIGHT, Control, Frame, RoadUser
 from gtr2l.scenarios.geometry import rectangles_overlap
 from gtr2l.scenarios.sumo import backend as backend_module
 from gtr2l.scenarios.sumo import binaries
@@ -33,6 +33,18 @@ def test_fast_road_user_is_the_same_object():
     values = dict(id="v", kind="vehicle", x=1.0, y=2.0, speed=3.0, heading=0.5, length=4.5, width=1.8, accel=0.2)
     assert road_user(**values) == RoadUser(**values)
     assert set(values) == {f.name for f in dataclasses.fields(RoadUser)}  # a new field must reach road_user too
+
+
+def test_backend_frames_have_every_field():
+    """Frames are built with frozen_instance, which skips __init__: a field it missed would break to_dict."""
+    b = SumoBackend("two-signals")
+    try:
+        frames = [b.reset(0)] + [b.step(Control(1.0), observe=k % 2 == 0) for k in range(6)]
+        for frame in frames:
+            assert Frame.from_dict(frame.to_dict()) == frame
+        assert frames[-1].lights and frames[0].actors and frames[-2].actors and not frames[-1].actors
+    finally:
+        b.close()
 
 
 # -- net cache ------------------------------------------------------------------------------------------------
@@ -219,5 +231,19 @@ def test_composite_has_a_roundabout_and_one_signal():
         assert sum(a.kind == "roundabout" for a in m.areas) == 1
         assert [stop.tls_id for stop in b.route.stops] == ["J3"]
         assert b.route.goal_s > 2000.0
+    finally:
+        b.close()
+
+
+def test_driving_on_after_the_goal_ends_with_a_clear_error():
+    b = SumoBackend("left-turn", warmup=0.0)
+    try:
+        b.reset(0)
+        goal = False
+        with pytest.raises(SumoCrashError, match="episode is over.*reset"):
+            for _ in range(600):
+                goal |= b.step(Control(1.0)).reached_goal
+        assert goal
+        assert b.reset(0).step == 0
     finally:
         b.close()

@@ -40,7 +40,8 @@ from gtr2l.scenarios.sumo.netbuild import build_net
 from gtr2l.scenarios.sumo.roadmap import build_road_map, load_net, route_geometry
 
 DT = 0.1
-NEAR_RADIUS = 15.0  # metres around the ego read every step (collision check)
+NEAR_RADIUS = 12.0  # metres (front to front) around the ego read every step for the collision check: two cars
+# touch within 9.4 m front to front, plus 2.5 m a step at 25 m/s closing speed
 EGO_LENGTH, EGO_WIDTH = 4.5, 1.8
 PEDESTRIAN_SIZE = 0.5  # footprint side used for pedestrians in the geometric check
 SPEED_MODE_NO_CHECKS = 32  # no safe speed, no accel/decel bounds, ignore right of way and red lights
@@ -57,15 +58,21 @@ SUMO_OPTIONS = (
 )
 
 
+def frozen_instance(cls, **fields):
+    """An instance of the frozen dataclass `cls` (no __post_init__) from all of its fields, built several times
+    faster than through its __init__, which pays an object.__setattr__ per field; the result is the identical
+    object. The backend builds a Frame, an EgoState and a RoadUser per road user in range every observed step,
+    which through __init__ is the largest part of its overhead."""
+    obj = object.__new__(cls)
+    obj.__dict__.update(fields)
+    return obj
+
+
 def road_user(id: str, kind: str, x: float, y: float, speed: float, heading: float, length: float, width: float,
               accel: float = 0.0) -> RoadUser:
-    """A RoadUser, built about five times faster than through its frozen-dataclass __init__ (which pays an
-    object.__setattr__ per field); the result is the identical object. An observed step builds one per road
-    user in range, which without this is the largest part of the backend's overhead."""
-    user = object.__new__(RoadUser)
-    user.__dict__.update(id=id, kind=kind, x=x, y=y, speed=speed, heading=heading, length=length, width=width,
-                         accel=accel)
-    return user
+    """A RoadUser through `frozen_instance`, with positional arguments for the per-road-user loop."""
+    return frozen_instance(RoadUser, id=id, kind=kind, x=x, y=y, speed=speed, heading=heading, length=length,
+                           width=width, accel=accel)
 
 
 class SumoCrashError(UserError, RuntimeError):
@@ -139,9 +146,9 @@ class SumoBackend:
         return self._frame(ego, (), observe=True)
 
     def step(self, control: Control, observe: bool = True) -> Frame:
-        """Apply the ego control for one simulation step. With observe=False the Frame lists only the road
-        users near the ego (unless an event happened): DrivingEnv passes it for the steps inside a decision
-        interval, whose Frames it reads only for their events."""
+        """Apply the ego control for one simulation step. With observe=False the Frame lists no road users
+        (unless an event happened): DrivingEnv passes it for the steps inside a decision interval, whose Frames
+        it reads only for their events."""
         if not self._running:
             raise SumoCrashError(self._not_running_reason())
         target = max(0.0, self._speed + float(control.accel) * DT)
@@ -156,6 +163,9 @@ class SumoBackend:
             frame = self._frame(ego, events, observe or bool(events))
         except _sumo_errors(self._sumo) as err:
             self._abandon()
+            if self._goal_reached:  # the ego drove on past its goal to the end of its route and left
+                raise SumoCrashError("this episode is over (the ego passed its goal and left the road); "
+                                     "call reset() to start a new one") from err
             raise SumoCrashError(f"SUMO failed at t={self._step * DT:.1f}s of the {self.layout.name!r} episode "
                                  f"({err}); call reset() to start a new episode") from err
         return frame
@@ -270,6 +280,8 @@ class SumoBackend:
             getattr(native, f"vehicle_{name}", getattr(s.vehicle, name))
             for name in ("getPosition", "getAngle", "getSpeed", "getAcceleration", "getIDList")
         )
+        self._person_getters = tuple(getattr(native, f"person_{name}", getattr(s.person, name))
+                                     for name in ("getPosition", "getAngle", "getSpeed", "getIDList"))
         tc = s.constants
         self._v = (tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED, tc.VAR_LANE_ID, tc.VAR_LANE_INDEX,
                    tc.VAR_LANEPOSITION, tc.VAR_ROUTE_INDEX, tc.VAR_DISTANCE, tc.VAR_LANEPOSITION_LAT)
@@ -278,11 +290,8 @@ class SumoBackend:
     # -- per-step reading ----------------------------------------------------------------------------------
     def _read_ego(self) -> dict:
         r = self._ego_results(EGO_ID)
-        if not r:
-            if self._goal_reached:
-                raise SumoCrashError("the ego arrived at the end of its route after the goal; call reset()")
-            raise SumoCrashError(f"the ego vehicle left the {self.layout.name!r} simulation unexpectedly; "
-                                 "call reset() to start a new episode")
+        if not r:  # gone: arrived at the end of its route (after the goal) or removed
+            raise self._sumo.TraCIException("the ego vehicle left the simulation")
         pos_k, ang_k, spd_k, lane_k, idx_k, lpos_k, ridx_k, dist_k, lat_k = self._v
         angle = r[ang_k]
         heading = math.radians(90.0 - angle)
@@ -319,20 +328,30 @@ class SumoBackend:
         if done or self._step * DT - self._lane_change_since > LANE_CHANGE_TIMEOUT:
             self._lane_change, self._lane_change_target = 0, -1
 
-    def _near_users(self) -> list[RoadUser]:
-        """Road users within NEAR_RADIUS of the ego, from its context subscriptions. libsumo merges the vehicle
-        and person subscriptions of the ego into one dict; persons are told apart by their flow's name."""
-        pos_k, ang_k, spd_k = self._v[:3]
-        walkers = self._walker_flows
-        out = []
+    def _geometric_hits(self, ego: dict, skip: set[str]) -> list[tuple[str, str]]:
+        """(id, kind) of the road users whose footprint overlaps the ego's, among those within NEAR_RADIUS (the
+        ego's context subscriptions; libsumo merges its vehicle and person subscriptions into one dict, persons
+        are told apart by their flow's name). Positions are front bumpers: most users are rejected on that."""
+        pos_k, ang_k = self._v[:2]
+        walkers, sizes = self._walker_flows, self._lengths
+        fx, fy = ego["front"]
+        me = (ego["x"], ego["y"], ego["heading"], EGO_LENGTH, EGO_WIDTH)
+        hits = []
         for uid, r in self._near_results(EGO_ID).items():
-            if uid == EGO_ID:
+            if uid == EGO_ID or uid in skip:
                 continue
-            if walkers and uid.partition(".")[0] in walkers:
-                out.append(self._person(uid, r[pos_k], r[ang_k], r[spd_k]))
-            else:
-                out.append(self._vehicle(uid, r[pos_k], r[ang_k], r[spd_k], 0.0))
-        return out
+            x, y = r[pos_k]
+            person = bool(walkers) and uid.partition(".")[0] in walkers
+            length, width = (PEDESTRIAN_SIZE, PEDESTRIAN_SIZE) if person else (sizes.get(uid) or self._size(uid))
+            reach = EGO_LENGTH + length + 0.5 * (EGO_WIDTH + width)  # front-to-front distance that can touch
+            if (x - fx) ** 2 + (y - fy) ** 2 > reach * reach:
+                continue
+            h = math.radians(90.0 - r[ang_k])
+            if not person:  # vehicle position is its front bumper
+                x, y = x - math.cos(h) * 0.5 * length, y - math.sin(h) * 0.5 * length
+            if rectangles_overlap(me, (x, y, h, length, width)):
+                hits.append((uid, PEDESTRIAN if person else VEHICLE))
+        return hits
 
     def _all_users(self, ex: float, ey: float) -> list[RoadUser]:
         """Every road user within SENSOR_RANGE of the ego's front (ex, ey), read with getters (observed frames
@@ -351,27 +370,17 @@ class SumoBackend:
             out.append(road_user(vid, VEHICLE, x - cos(h) * half, y - sin(h) * half, get_speed(vid), h, size[0],
                                  size[1], get_acc(vid)))
         if self.layout.walkers:
-            per = self._sumo.person
-            for pid in per.getIDList():
-                pos = per.getPosition(pid)
-                if (pos[0] - ex) ** 2 + (pos[1] - ey) ** 2 <= r2:
-                    out.append(self._person(pid, pos, per.getAngle(pid), per.getSpeed(pid)))
+            get_pos, get_angle, get_speed, get_ids = self._person_getters
+            for pid in get_ids():
+                x, y = get_pos(pid)
+                if (x - ex) ** 2 + (y - ey) ** 2 <= r2:
+                    out.append(road_user(pid, PEDESTRIAN, x, y, get_speed(pid), rad(90.0 - get_angle(pid)),
+                                         PEDESTRIAN_SIZE, PEDESTRIAN_SIZE))
         return out
 
     def _size(self, vid: str) -> tuple[float, float]:
         size = self._lengths[vid] = (self._sumo.vehicle.getLength(vid), self._sumo.vehicle.getWidth(vid))
         return size
-
-    def _vehicle(self, vid: str, front, angle: float, speed: float, accel: float) -> RoadUser:
-        size = self._lengths.get(vid) or self._size(vid)
-        h = math.radians(90.0 - angle)
-        half = size[0] / 2
-        return road_user(vid, VEHICLE, front[0] - math.cos(h) * half, front[1] - math.sin(h) * half, speed, h,
-                        size[0], size[1], accel)
-
-    def _person(self, pid: str, pos, angle: float, speed: float) -> RoadUser:
-        return road_user(pid, PEDESTRIAN, pos[0], pos[1], speed, math.radians(90.0 - angle), PEDESTRIAN_SIZE,
-                        PEDESTRIAN_SIZE)
 
     # -- events ----------------------------------------------------------------------------------------------
     def _events(self, ego: dict) -> tuple[Event, ...]:
@@ -382,12 +391,8 @@ class SumoBackend:
                 other = c.victim if c.collider == EGO_ID else c.collider
                 hit.add(other)
                 events.append(Event(COLLISION, f"sumo:{c.type}", other))
-        self._near = self._near_users()
-        me = (ego["x"], ego["y"], ego["heading"], EGO_LENGTH, EGO_WIDTH)
-        for u in self._near:
-            if u.id not in hit and rectangles_overlap(me, (u.x, u.y, u.heading, u.length, u.width)):
-                hit.add(u.id)
-                events.append(Event(COLLISION, f"geometry:{u.kind}", u.id))
+        for uid, kind in self._geometric_hits(ego, hit):
+            events.append(Event(COLLISION, f"geometry:{kind}", uid))
         s_prev = self._s_prev
         for k, stop in enumerate(self.route.stops):
             if s_prev < stop.s <= self._s and self._light_states.get(k) == "r":
@@ -403,26 +408,24 @@ class SumoBackend:
 
     # -- the Frame -------------------------------------------------------------------------------------------
     def _frame(self, ego: dict, events: tuple[Event, ...], observe: bool) -> Frame:
-        if observe:
-            actors = tuple(self._all_users(*ego["front"]))
-        else:
-            actors = tuple(self._near)
+        actors = tuple(self._all_users(*ego["front"])) if observe else ()
         centre = self._s - EGO_LENGTH / 2  # distances in the Frame are from the ego's centre, like its x, y
         lights = []
         for k, stop in enumerate(self.route.stops):
             link = self._stop_link(stop, ego)
             state = LIGHT_STATE.get(self._light_state(stop.tls_id)[link], "g")
             self._light_states[k] = state
-            lights.append(LightState(stop.light_id(link), stop.point[0], stop.point[1], state, stop.s - centre))
+            lights.append(frozen_instance(LightState, id=stop.light_id(link), x=stop.point[0], y=stop.point[1],
+                                          state=state, distance=stop.s - centre))
         prev_speed = self._speed
         self._speed = ego["speed"]
         self._update_lane_change(ego)
         self._last_ego = ego
         self._s_prev = self._s
-        state = EgoState(
-            x=ego["x"], y=ego["y"], speed=ego["speed"], accel=(ego["speed"] - prev_speed) / DT if self._step else 0.0,
+        state = frozen_instance(
+            EgoState, x=ego["x"], y=ego["y"], speed=ego["speed"], accel=(ego["speed"] - prev_speed) / DT if self._step else 0.0,
             heading=ego["heading"], length=EGO_LENGTH, width=EGO_WIDTH, lane_id=ego["lane_id"],
             lane_index=ego["lane_index"], lane_change=self._lane_change, route_progress=self._s - self._s_start,
         )
-        return Frame(time=round(self._step * DT, 6), step=self._step, ego=state, actors=actors, lights=tuple(lights),
-                     goal_distance=max(self.route.goal_s - centre, 0.0), events=events)
+        return frozen_instance(Frame, time=round(self._step * DT, 6), step=self._step, ego=state, actors=actors,
+                               lights=tuple(lights), goal_distance=max(self.route.goal_s - centre, 0.0), events=events)
