@@ -449,7 +449,7 @@ class WebView:
     # -- panel ----------------------------------------------------------------------------------------------
     def _draw_panel(self, sim_time: float, risk, hud: dict) -> None:
         timeline = hud.get("timeline")
-        self.clock.content = f"**sim time** {sim_time:.1f} s" + ("  ·  ⏸ paused" if hud.get("paused") else "")
+        self.clock.content = f"**sim time** {sim_time:.1f} s" + ("  ·  **paused**" if hud.get("paused") else "")
         paused = bool(hud.get("paused")) or (timeline is not None and not timeline.get("playing", True))
         self.pause.label = "Resume" if paused else "Pause"
         self.pause.icon = viser.Icon.PLAYER_PLAY if paused else viser.Icon.PLAYER_PAUSE

@@ -114,3 +114,41 @@ class Chromium:
                 self.proc.kill()
                 self.proc.wait(timeout=10)
             shutil.rmtree(self.profile, ignore_errors=True)
+
+
+def main(argv=None) -> int:
+    """Screenshot a running browser view once its sim time reaches --at (how docs/web_view.png was made)."""
+    import argparse
+    import re
+
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("url")
+    ap.add_argument("png", type=Path)
+    ap.add_argument("--at", type=float, default=5.0, help="simulated seconds shown in the page to wait for")
+    ap.add_argument("--size", default="1280,800")
+    ap.add_argument("--pause", action="store_true", help="click the page's Pause button first (a still scene)")
+    args = ap.parse_args(argv)
+    global FLAGS
+    FLAGS = tuple(f for f in FLAGS if not f.startswith("--window-size")) + (f"--window-size={args.size}",)
+    browser = Chromium(args.url, timeout=60)
+    try:
+        def shown() -> float:
+            m = re.search(r"sim time ([0-9.]+) s", browser.text())
+            return float(m.group(1)) if m else -1.0
+
+        browser.wait_for(lambda: shown() >= args.at, timeout=120, interval=0.05)
+        if args.pause:
+            browser.evaluate("[...document.querySelectorAll('button')].find(b => b.innerText.trim() === 'Pause')"
+                             ".click()")
+            time.sleep(3.0)  # a software-rendered page needs a moment to draw the still scene
+        browser.evaluate("document.querySelectorAll('.mantine-Notification-closeButton').forEach(b => b.click())")
+        time.sleep(0.3)
+        browser.screenshot(args.png)
+        print(f"wrote {args.png} at sim time {shown():.1f} s")
+    finally:
+        browser.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
