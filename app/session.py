@@ -38,6 +38,7 @@ RESTART = "restart"  # same seed
 NEXT_SEED = "next-seed"
 SCENARIO = "scenario:"  # + scenario name, or paper index 1..6
 DRIVER = "driver:"  # + driver name, or "next"
+SEED = "seed:"  # + an integer: restart with this seed (the browser view's seed field)
 
 RECENT_EVENT_SECONDS = 4.0  # how long the view marks the road user an event names (an emergency's actor)
 AUTO_NEXT_AFTER = 3.0  # seconds an agent session shows an episode's outcome before the next seed
@@ -328,6 +329,8 @@ class Session:
                 self.switch_scenario(spec, self.flow)
         elif item.startswith(DRIVER):
             self.switch_driver(item[len(DRIVER):])
+        elif item.startswith(SEED) and item[len(SEED):].isdigit():
+            self.reset(int(item[len(SEED):]))
 
     def run_headless(self, seconds: float) -> None:
         """Step as fast as possible for `seconds` of simulated time, starting the next seed after each episode."""

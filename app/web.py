@@ -54,7 +54,6 @@ DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
 CAMERAS = ("chase", "top", "free")
 SPEEDS = ("0.25", "0.5", "1", "2", "4", "8")
-SEED = "seed:"  # + an integer: restart with this seed
 SPEED = "speed:"  # + a factor: replay speed
 SEEK_FRACTION = "seek-to-fraction:"  # + 0..1: replay seek (the desktop view's command)
 TEXT_HZ = 5.0
@@ -171,7 +170,7 @@ class WebView:
                 "**Tab** next driver · **C** camera.")
 
         self.scenario.on_update(self._from_client(lambda v: cmd.SCENARIO + v))
-        self.seed.on_update(self._from_client(lambda v: f"{SEED}{int(v)}"))
+        self.seed.on_update(self._from_client(lambda v: f"{cmd.SEED}{int(v)}"))
         self.driver.on_update(self._from_client(lambda v: cmd.DRIVER + v))
         self.timeline.on_update(self._from_client(
             lambda v: f"{SEEK_FRACTION}{float(v) / max(self.timeline.max, 1e-9):.5f}"))

@@ -108,7 +108,8 @@ def test_browser_clicks_pause_and_restart_the_session():
         assert _drain_commands(view, session) == [cmd.NEXT_SEED]
         assert session.seed == 4
         client.set_gui(view.seed, 11)
-        assert _drain_commands(view) == ["seed:11"]
+        assert _drain_commands(view, session) == [cmd.SEED + "11"]
+        assert session.seed == 11 and session.frame.step == 0
         client.set_gui(view.scenario, "other")
         assert _drain_commands(view) == [cmd.SCENARIO + "other"]
         client.set_gui(view.driver, "agent")
