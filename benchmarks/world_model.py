@@ -7,7 +7,9 @@ same start states and policy, the same (fused) Adam settings. The arms are timed
 order, so load from other jobs on this shared machine falls on every arm alike.
 
 Both arms run with torch.set_num_threads(1), so neither gains from intra-op threads on this shared 2-core
-machine and the ratio measures the batching alone.
+machine and the ratio measures the batching alone. Both arms do the same arithmetic; batching saves the
+per-member dispatch (Python, autograd and optimiser overhead per op), so the ratio grows as batches and
+layers shrink and the work stops being compute-bound (see --sweep).
 
     .venv/bin/python benchmarks/world_model.py            # N=5, K=2, batch 128, obs 29, act 2
     .venv/bin/python benchmarks/world_model.py --sweep     # + batch 16 and hidden 64 / 200
