@@ -25,6 +25,7 @@ import math
 import queue
 import threading
 import time
+import warnings
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -93,6 +94,9 @@ class WebView:
         self._reframe = True  # the top camera must be placed again (new map or mode)
         self._bridges: dict[int, KeyBridge] = {}  # client id -> its keyboard
         self.key_fields: dict[int, Any] = {}  # client id -> its bridge text field
+        self._gone: set[int] = set()  # clients that left before their connect callback finished
+        # A tab closing while a frame is being sent is normal here; viser warns for each message it then drops.
+        warnings.filterwarnings("ignore", message=r"Queued a \w+ on a closed connection", category=UserWarning)
         self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
         self.host, self.port = host, self.server.get_port()
         self.server.gui.configure_theme(dark_mode=True, control_width="large", show_share_button=False,
@@ -121,6 +125,7 @@ class WebView:
         self._last_text = 0.0
         self._last_plot = 0.0
         self._plot_key = None
+        self._replaying = False
         self.updates = 0  # pushed scene frames (tests and the benchmark read it)
         self._build_gui(list(scenarios), list(drivers))
         # The keyboard script rides the persistent broadcast buffer, so every client (also later ones) runs it.
@@ -207,6 +212,9 @@ class WebView:
                 self._overlay = bool(overlay)
 
     def _on_connect(self, client) -> None:
+        """Give the new page its keyboard field (the page script writes the held keys into it)."""
+        if client.client_id not in self.server.get_clients():
+            return  # the tab closed again before this callback ran
         bridge = KeyBridge()
         with client.gui.add_folder("Keyboard", order=6):
             keys = client.gui.add_text(KEYS_LABEL, "", hint="filled in by the page while you hold driving keys")
@@ -217,14 +225,19 @@ class WebView:
                 self._commands.put(ev)
 
         with self._lock:
+            if client.client_id in self._gone:  # connect and disconnect callbacks raced: it has left
+                self._gone.discard(client.client_id)
+                return
             self._bridges[client.client_id] = bridge
             self.key_fields[client.client_id] = keys
             self._reframe = True
 
     def _on_disconnect(self, client) -> None:
+        """Release the keys that page held; nothing else changes (the session runs on)."""
         with self._lock:
             bridge = self._bridges.pop(client.client_id, None)
-            self.key_fields.pop(client.client_id, None)
+            if self.key_fields.pop(client.client_id, None) is None:
+                self._gone.add(client.client_id)  # its connect callback has not finished yet
         if bridge is not None:
             for ev in bridge.release_all():
                 self._commands.put(ev)
@@ -273,7 +286,7 @@ class WebView:
             self._draw_ego(frame, ego)
             self._draw_actors(actors, shares)
             self._draw_lights(frame)
-            self._draw_risk(risk if overlay else None)
+            self._draw_risk(risk if overlay else None, ego, frame.ego.width)
             self._move_cameras(camera, reframe, ego)
         if now - self._last_text >= 1.0 / TEXT_HZ:
             self._last_text = now
@@ -400,30 +413,38 @@ class WebView:
             if lid not in seen:
                 handle.visible = False
 
-    def _draw_risk(self, risk) -> None:
-        """The predicted ego path and its uncertainty band, redrawn only when a new Risk arrives."""
+    def _draw_risk(self, risk, ego, ego_width: float) -> None:
+        """The predicted ego path with its ±σ band (plus half the ego's width), as the desktop view draws it.
+
+        The path starts at the pose the world model scored (up to a decision interval ago); like the desktop
+        view, it is drawn from where the ego is now. Its shape is sent when a new Risk arrives, in coordinates
+        relative to its first point; each frame only moves the two nodes to the ego.
+        """
         path = list(risk.path) if risk is not None else []
-        if risk is self._risk_drawn and (risk is None or self._path_line is not None):
-            return
-        self._risk_drawn = risk
         if len(path) < 2:
             for handle in (self._path_line, self._path_band):
                 if handle is not None:
                     handle.visible = False
+            self._risk_drawn = risk
             return
-        sigma = list(risk.path_sigma) + [0.0] * (len(path) - len(risk.path_sigma))
-        line = segments(path, Z_PATH)
-        band = ribbon(path, [2.0 * max(float(s), 0.3) for s in sigma[: len(path)]], Z_BAND)
-        colour = theme.risk_colour(float(risk.f))
-        if self._path_line is None:
-            self._path_line = self.server.scene.add_line_segments("/risk/path", line, colour, thickness=0.35)
-            self._path_band = self.server.scene.add_mesh_simple("/risk/band", *band, color=colour, opacity=0.3,
-                                                                side="double", cast_shadow=False,
-                                                                receive_shadow=False)
-        else:
-            self._path_line.points, self._path_line.colors = line, np.asarray(colour, dtype=np.uint8)
-            self._path_band.vertices, self._path_band.faces, self._path_band.color = band[0], band[1], colour
-        self._path_line.visible = self._path_band.visible = True
+        if risk is not self._risk_drawn:
+            self._risk_drawn = risk
+            local = [(x - path[0][0], y - path[0][1]) for x, y in path]
+            sigma = list(risk.path_sigma)[: len(path)] + [0.0] * max(len(path) - len(risk.path_sigma), 0)
+            line = segments(local, Z_PATH)
+            band = ribbon(local, [ego_width + 2.0 * max(float(s), 0.0) for s in sigma], Z_BAND)
+            colour = theme.risk_colour(float(risk.f))
+            if self._path_line is None:
+                self._path_line = self.server.scene.add_line_segments("/risk/path", line, colour, thickness=0.35)
+                self._path_band = self.server.scene.add_mesh_simple(
+                    "/risk/band", *band, color=colour, opacity=0.3, side="double", cast_shadow=False,
+                    receive_shadow=False)
+            else:
+                self._path_line.points, self._path_line.colors = line, np.asarray(colour, dtype=np.uint8)
+                self._path_band.vertices, self._path_band.faces, self._path_band.color = band[0], band[1], colour
+        for handle in (self._path_line, self._path_band):
+            handle.position = (ego.x, ego.y, 0.0)
+            handle.visible = True
 
     def _move_cameras(self, mode: str, reframe: bool, ego) -> None:
         """Chase: every pushed frame; top: once per map or mode switch (then the user may orbit); free: never."""
@@ -456,7 +477,12 @@ class WebView:
         _mirror(self.driver, hud.get("driver"))
         if hud.get("seed") is not None and int(self.seed.value) != int(hud["seed"]):
             self.seed.value = int(hud["seed"])
-        self.replay_folder.visible = timeline is not None
+        replaying = timeline is not None
+        if replaying != self._replaying:  # a replay has a timeline instead of restarts and switches
+            self._replaying = replaying
+            self.replay_folder.visible = replaying
+            self.restart.visible = self.next_seed.visible = not replaying
+            self.scenario.disabled = self.seed.disabled = self.driver.disabled = replaying
         if timeline is not None:
             duration = max(float(timeline.get("duration", 0.0)), 0.1)
             if abs(self.timeline.max - duration) > 1e-6:

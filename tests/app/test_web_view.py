@@ -247,7 +247,9 @@ def test_risk_colours_road_users_and_draws_the_predicted_path():
                      path=[(1.0, 0.0), (6.0, 0.0), (11.0, 0.0), (16.0, 0.0)], path_sigma=[0.1, 0.2, 0.3, 0.4])
         view.draw(f0, f0, 1.0, later, {})
         assert view._path_line is line and view._path_band is band  # updated in place
-        assert len(line.points) == 3 and np.allclose(line.points[-1, 1, :2], (16.0, 0.0))
+        # drawn from where the ego is (the path's first point sits on the ego; the shape is relative to it)
+        assert len(line.points) == 3 and np.allclose(line.points[-1, 1, :2], (15.0, 0.0))
+        assert np.allclose(line.position, (f0.ego.x, f0.ego.y, 0.0)) and np.allclose(band.position, line.position)
         view._set_view(overlay=False)
         view.draw(f0, f0, 1.0, risk, {})
         assert not view._path_line.visible
@@ -336,6 +338,7 @@ def test_replay_in_the_browser_follows_the_timeline_speed_and_pause(tmp_path):
     client = ViserClient(view.port)
     try:
         assert wait_until(lambda: view.replay_folder.visible and view.timeline.max == pytest.approx(4.0))
+        assert not view.restart.visible and view.scenario.disabled  # a replay has no restarts or switches
         client.set_gui(view.speed, "4")
         assert wait_until(lambda: player.speed == 4.0)
         client.set_gui(view.pause, True)
