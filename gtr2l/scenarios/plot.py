@@ -4,7 +4,7 @@ Draws from the RoadMap and the Frame only (as every view does): lanes at their w
 polygons, crossings, the roundabout island, stop lines coloured by the ego's light state, the ego's route and
 goal, the ego (red) and the other vehicles and pedestrians as oriented rectangles. The frame is taken after
 `--steps` decision steps of seed `--seed` with a constant action (`--accel`, normalised, and no lane change).
-A close-up of the ego goes below the whole map.
+A close-up of the ego goes beside (or below) the whole map.
 """
 from __future__ import annotations
 
@@ -100,7 +100,8 @@ def _zebra(ax, lane) -> None:
 
 
 def render(road_map: RoadMap, frame: Frame | None, path: Path, title: str = "") -> Path:
-    """Write the scene to a PNG at `path`: the whole map, and below it (with a frame) a close-up of the ego.
+    """Write the scene to a PNG at `path`: the whole map and, with a frame, a close-up of the ego (below a wide
+    map, beside a square one).
 
     The Frame lists the road users within the observation's sensor range (dashed circle) only.
     """
@@ -113,17 +114,20 @@ def render(road_map: RoadMap, frame: Frame | None, path: Path, title: str = "") 
     xmin, ymin, xmax, ymax = road_map.bounds
     pad = 10.0
     width, height = xmax - xmin + 2 * pad, ymax - ymin + 2 * pad
-    zoom = frame is not None
     large = max(width, height) > INSET_ABOVE
-    map_h = 10.0 * height / width
-    fig_h = map_h + (5.0 if zoom else 0.0) + 0.8
-    fig = plt.figure(figsize=(10, fig_h), dpi=130)
-    ax = fig.add_axes([0.07, (5.3 if zoom else 0.4) / fig_h, 0.9, map_h * 0.9 / fig_h])
+    if frame is None:
+        fig, ax = plt.subplots(figsize=(10, 10 * height / width + 0.6), dpi=130)
+        axes_list = [ax]
+    elif height / width < 0.6:  # a wide map: the close-up goes below it
+        fig, axes_list = plt.subplots(2, 1, figsize=(10, 10 * height / width + 5.6), dpi=130,
+                                      gridspec_kw={"height_ratios": [10 * height / width, 5.0]})
+    else:  # a square map: the close-up goes beside it
+        fig, axes_list = plt.subplots(1, 2, figsize=(15, 7.9), dpi=130, gridspec_kw={"width_ratios": [1.0, 1.0]})
+    ax = axes_list[0]
     panels = [(ax, (xmin - pad, xmax + pad), (ymin - pad, ymax + pad), not large)]
-    if zoom:
-        close = fig.add_axes([0.3, 0.3 / fig_h, 0.44, 4.6 / fig_h])
+    if frame is not None:
         e = frame.ego
-        panels.append((close, (e.x - INSET_HALF, e.x + INSET_HALF), (e.y - INSET_HALF, e.y + INSET_HALF), True))
+        panels.append((axes_list[1], (e.x - INSET_HALF, e.x + INSET_HALF), (e.y - INSET_HALF, e.y + INSET_HALF), True))
     for axes, xl, yl, detail in panels:
         axes.set_facecolor("#dfe8d6")
         draw_scene(axes, road_map, frame, detail=detail)
@@ -134,15 +138,17 @@ def render(road_map: RoadMap, frame: Frame | None, path: Path, title: str = "") 
     if frame is not None:
         ax.add_patch(Circle((frame.ego.x, frame.ego.y), SENSOR_RANGE, fill=False, ls="--", lw=0.8, ec="#2a7fff",
                             zorder=4))
-        if zoom:
-            ax.add_patch(plt.Rectangle((frame.ego.x - INSET_HALF, frame.ego.y - INSET_HALF), 2 * INSET_HALF,
-                                       2 * INSET_HALF, fill=False, ec="k", lw=0.8, zorder=7))
+        ax.add_patch(plt.Rectangle((frame.ego.x - INSET_HALF, frame.ego.y - INSET_HALF), 2 * INSET_HALF,
+                                   2 * INSET_HALF, fill=False, ec="k", lw=0.8, zorder=7))
         light = frame.next_light()
         text = f"t = {frame.time:.1f} s   ego {frame.ego.speed * 3.6:.0f} km/h   road users in range {len(frame.actors)}"
         if light is not None:
             text += f"   next light {light.state} in {light.distance:.0f} m"
         title = f"{title}\n{text}" if title else text
     ax.set_title(title, fontsize=10)
+    if frame is not None:
+        axes_list[1].set_title("close-up of the ego (red); route dashed blue, goal star", fontsize=9)
+    fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
     plt.close(fig)

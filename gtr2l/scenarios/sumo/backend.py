@@ -47,8 +47,8 @@ PEDESTRIAN_SIZE = 0.5  # footprint side used for pedestrians in the geometric ch
 SPEED_MODE_NO_CHECKS = 32  # no safe speed, no accel/decel bounds, ignore right of way and red lights
 LANE_CHANGE_MODE_NONE = 0  # no lane changes of its own; ours are executed without regard to others
 LANE_CHANGE_TIMEOUT = 5.0  # s: give up waiting for a requested lane change to finish
-INSERT_WAIT = 2.0  # s the ego waits for its start position before taking the nearest free one
-INSERT_TRIES = 300  # simulation steps to wait for any free start on its lane
+INSERT_WAIT = 4.0  # s the ego waits for its start position (under --max-depart-delay 5) before trying elsewhere
+INSERT_ATTEMPTS = 8
 LIGHT_STATE = {"r": "r", "R": "r", "u": "r", "y": "y", "Y": "y", "g": "g", "G": "g", "s": "g", "o": "g", "O": "g"}
 SUMO_OPTIONS = (
     "--step-length", str(DT), "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
@@ -141,6 +141,7 @@ class SumoBackend:
         self._s = None
         self._odometer = 0.0
         self._lengths = {}
+        self._listed: dict[str, tuple[tuple[float, float], RoadUser]] = {}  # standing vehicles of the last listing
         ego = self._read_ego()
         self._s_start = self._s
         return self._frame(ego, (), observe=True)
@@ -215,21 +216,23 @@ class SumoBackend:
         self._running = True
 
     def _insert_ego(self, seed: int) -> None:
-        """Insert the ego at its start; if a queue blocks that spot for INSERT_WAIT, at the nearest free spot
-        of its start lane instead (deterministic, like everything else of the episode)."""
+        """Insert the ego at its start; while traffic blocks that, retry every INSERT_WAIT seconds, first at the
+        same spot at the highest safe speed, then at any free spot of its start lane (deterministic, like the
+        rest of the episode). The waits stay under --max-depart-delay, which would drop the pending ego."""
         sumo, lay = self._sumo, self.layout
-        sumo.vehicle.add(EGO_ID, EGO_ROUTE_ID, typeID="ego", depart="now", departLane=str(lay.ego_lane),
-                         departPos=f"{lay.ego_depart_pos:g}", departSpeed=f"{lay.ego_depart_speed:g}")
-        for k in range(INSERT_TRIES):
-            sumo.simulationStep()
-            if EGO_ID in sumo.vehicle.getIDList():
-                return
-            if k == round(INSERT_WAIT / DT):
+        pos, speed = f"{lay.ego_depart_pos:g}", f"{lay.ego_depart_speed:g}"
+        for attempt in range(INSERT_ATTEMPTS):
+            if EGO_ID in sumo.simulation.getPendingVehicles():
                 sumo.vehicle.remove(EGO_ID)
-                sumo.vehicle.add(EGO_ID, EGO_ROUTE_ID, typeID="ego", depart="now", departLane=str(lay.ego_lane),
-                                 departPos="free", departSpeed="max")
+            sumo.vehicle.add(EGO_ID, EGO_ROUTE_ID, typeID="ego", depart="now", departLane=str(lay.ego_lane),
+                             departPos=pos, departSpeed=speed)
+            for _ in range(round(INSERT_WAIT / DT)):
+                sumo.simulationStep()
+                if EGO_ID in sumo.vehicle.getIDList():
+                    return
+            pos, speed = (pos, "max") if attempt == 0 else ("free", "max")
         raise SumoCrashError(f"the ego could not enter {lay.name!r} (its start lane stayed blocked for "
-                             f"{INSERT_TRIES * DT:.0f}s, seed {seed})")
+                             f"{INSERT_ATTEMPTS * INSERT_WAIT:.0f}s, seed {seed})")
 
     def _close_simulation(self) -> None:
         try:
@@ -355,20 +358,32 @@ class SumoBackend:
 
     def _all_users(self, ex: float, ey: float) -> list[RoadUser]:
         """Every road user within SENSOR_RANGE of the ego's front (ex, ey), read with getters (observed frames
-        only). Written for speed: it runs over every vehicle of the simulation."""
+        only). Written for speed: it runs over every vehicle of the simulation. A vehicle standing still at the
+        same spot as in the last listing is the same RoadUser (same position means it did not move this step,
+        so its speed is 0 and its heading unchanged): queues cost one getter per vehicle, not four."""
         get_pos, get_angle, get_speed, get_acc, get_ids = self._vehicle_getters
         sizes, cos, sin, rad = self._lengths, math.cos, math.sin, math.radians
         r2 = SENSOR_RANGE * SENSOR_RANGE
+        last, standing = self._listed, {}
         out = []
         for vid in get_ids():
-            x, y = get_pos(vid)
+            front = get_pos(vid)
+            x, y = front
             if (x - ex) ** 2 + (y - ey) ** 2 > r2 or vid == EGO_ID:
                 continue
-            size = sizes.get(vid) or self._size(vid)
-            h = rad(90.0 - get_angle(vid))
-            half = 0.5 * size[0]
-            out.append(road_user(vid, VEHICLE, x - cos(h) * half, y - sin(h) * half, get_speed(vid), h, size[0],
-                                 size[1], get_acc(vid)))
+            seen = last.get(vid)
+            if seen is not None and seen[0] == front:
+                user = seen[1]
+            else:
+                size = sizes.get(vid) or self._size(vid)
+                h = rad(90.0 - get_angle(vid))
+                half = 0.5 * size[0]
+                user = road_user(vid, VEHICLE, x - cos(h) * half, y - sin(h) * half, get_speed(vid), h, size[0],
+                                 size[1], get_acc(vid))
+            if user.speed == 0.0 and user.accel == 0.0:
+                standing[vid] = (front, user)
+            out.append(user)
+        self._listed = standing
         if self.layout.walkers:
             get_pos, get_angle, get_speed, get_ids = self._person_getters
             for pid in get_ids():
