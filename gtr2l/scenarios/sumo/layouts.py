@@ -134,17 +134,17 @@ _add(SumoLayout(
 ))
 
 # Scenario 4, the long composite route: J1 (unsignalised, the ego on the major road) -> roundabout (half way
-# round) -> J2 (unsignalised) -> right turn at the signalised J3 -> on-ramp -> highway (acceleration lane that
-# merges) -> goal. Flows 1 and 2 mixed: each approach draws 0.5 or 0.8 veh/s from the seed, scaled down on the
+# round) -> J2 (unsignalised) -> right turn at the signalised J3 -> on-ramp -> westbound highway (an acceleration
+# lane that merges) -> goal. Flows 1 and 2 mixed: each approach draws 0.5 or 0.8 veh/s from the seed, scaled down on the
 # single-lane urban roads and the roundabout arms (a single lane cannot carry 0.8 veh/s into a junction), two
 # approaches (one per lane) on the highway.
 _RING_TO_EAST = "J12RW RW2RS RS2RE RE2J2"
-_TO_HIGHWAY = "J32K K2M M2M2 M22HE"
+_TO_HIGHWAY = "J32K K2M M2M2 M22HW"
 _WEST_VIA_RING = "J22RE RE2RN RN2RW RW2J1 J12A"
 _add(SumoLayout(
     name="composite",
-    ego_route=("A2J1", "J12RW", "RW2RS", "RS2RE", "RE2J2", "J22J3", "J32K", "K2M", "M2M2", "M22HE"),
-    ego_lane=0, ego_depart_pos=200.0, ego_depart_speed=8.0, goal_edge="M22HE", goal_before_end=100.0,
+    ego_route=("A2J1", "J12RW", "RW2RS", "RS2RE", "RE2J2", "J22J3", "J32K", "K2M", "M2M2", "M22HW"),
+    ego_lane=0, ego_depart_pos=200.0, ego_depart_speed=8.0, goal_edge="M22HW", goal_before_end=100.0,
     lane_change=True, warmup=60.0, flows=("mixed", "1", "2"),
     netconvert_options=("--tls.cycle.time", "60"),
     approaches=(
@@ -169,7 +169,7 @@ _add(SumoLayout(
                               ("J2N2J2 J22RE RE2RN RN2RNN", 0.25)), rate_scale=0.5),
         Approach("j2-south", (("J2S2J2 J22J2N", 0.5), (f"J2S2J2 {_WEST_VIA_RING}", 0.25),
                               (f"J2S2J2 J22J3 {_TO_HIGHWAY}", 0.25)), rate_scale=0.5),
-        Approach("highway-a", (("HW2M M2M2 M22HE", 1.0),)),
-        Approach("highway-b", (("HW2M M2M2 M22HE", 1.0),)),
+        Approach("highway-a", (("HE2M M2M2 M22HW", 1.0),)),
+        Approach("highway-b", (("HE2M M2M2 M22HW", 1.0),)),
     ),
 ))

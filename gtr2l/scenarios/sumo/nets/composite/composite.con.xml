@@ -3,9 +3,9 @@
      the right lane of the two-lane highway, yielding to it. -->
 <connections>
     <connection from="K2M" to="M2M2" fromLane="0" toLane="0"/>
-    <connection from="HW2M" to="M2M2" fromLane="0" toLane="1"/>
-    <connection from="HW2M" to="M2M2" fromLane="1" toLane="2"/>
-    <connection from="M2M2" to="M22HE" fromLane="0" toLane="0"/>
-    <connection from="M2M2" to="M22HE" fromLane="1" toLane="0"/>
-    <connection from="M2M2" to="M22HE" fromLane="2" toLane="1"/>
+    <connection from="HE2M" to="M2M2" fromLane="0" toLane="1"/>
+    <connection from="HE2M" to="M2M2" fromLane="1" toLane="2"/>
+    <connection from="M2M2" to="M22HW" fromLane="0" toLane="0"/>
+    <connection from="M2M2" to="M22HW" fromLane="1" toLane="0"/>
+    <connection from="M2M2" to="M22HW" fromLane="2" toLane="1"/>
 </connections>

@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- Urban roads: one lane per direction, 50 km/h; the ego's road (priority 3) is the major road at J1 and J2.
-     Roundabout: one lane, counter-clockwise. Ramp: 70 km/h. Highway: eastbound only, 90 km/h, two lanes plus
+     Roundabout: one lane, counter-clockwise. Ramp: 70 km/h. Highway: westbound only, 90 km/h, two lanes plus
      a 250 m acceleration lane (M-M2) that ends in a merge (see composite.con.xml). -->
 <edges>
     <edge id="A2J1" from="A" to="J1" priority="3" numLanes="1" speed="13.89"/>
@@ -32,9 +32,9 @@
     <edge id="RE2RN" from="RE" to="RN" priority="4" numLanes="1" speed="13.89" shape="280.00,0.00 278.98,7.76 275.98,15.00 271.21,21.21 265.00,25.98 257.76,28.98 250.00,30.00"/>
     <edge id="RN2RW" from="RN" to="RW" priority="4" numLanes="1" speed="13.89" shape="250.00,30.00 242.24,28.98 235.00,25.98 228.79,21.21 224.02,15.00 221.02,7.76 220.00,0.00"/>
     <edge id="J32K" from="J3" to="K" priority="2" numLanes="1" speed="13.89"/>
-    <edge id="K2M" from="K" to="M" priority="2" numLanes="1" speed="19.44" shape="750.00,-250.00 753.00,-285.00 765.00,-320.00 790.00,-352.00 830.00,-380.00 885.00,-396.00 950.00,-400.00"/>
-    <edge id="HW2M" from="HW" to="M" priority="4" numLanes="2" speed="25.00"/>
+    <edge id="K2M" from="K" to="M" priority="2" numLanes="1" speed="19.44" shape="750.00,-250.00 747.02,-279.24 738.21,-307.25 723.97,-332.84 704.93,-354.93 681.95,-372.64 656.02,-385.26 628.31,-392.31 600.00,-393.60"/>
+    <edge id="HE2M" from="HE" to="M" priority="4" numLanes="2" speed="25.00"/>
     <edge id="M2M2" from="M" to="M2" priority="4" numLanes="3" speed="25.00"/>
-    <edge id="M22HE" from="M2" to="HE" priority="4" numLanes="2" speed="25.00"/>
+    <edge id="M22HW" from="M2" to="HW" priority="4" numLanes="2" speed="25.00"/>
     <roundabout nodes="RW RS RE RN" edges="RW2RS RS2RE RE2RN RN2RW"/>
 </edges>
