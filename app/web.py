@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import queue
+import socket
 import threading
 import time
 import warnings
@@ -95,6 +96,7 @@ class WebView:
         self._bridges: dict[int, KeyBridge] = {}  # client id -> its keyboard
         self.key_fields: dict[int, Any] = {}  # client id -> its bridge text field
         self._gone: set[int] = set()  # clients that left before their connect callback finished
+        _check_bindable(host)
         # A tab closing while a frame is being sent is normal here; viser warns for each message it then drops.
         warnings.filterwarnings("ignore", message=r"Queued a \w+ on a closed connection", category=UserWarning)
         self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
@@ -502,6 +504,13 @@ class WebView:
         t = np.array([p[0] - now for p in history] or [-PLOT_WINDOW], dtype=np.float64)
         f = np.array([p[1] for p in history] or [np.nan], dtype=np.float64)
         self.plot.data = (t, f, np.full(len(t), F0))
+
+
+def _check_bindable(host: str) -> None:
+    """Raise OSError now if `host` is not an address of this machine (viser would retry 1000 ports and hang)."""
+    family, kind, proto, _, address = socket.getaddrinfo(host, 0, type=socket.SOCK_STREAM)[0]
+    with socket.socket(family, kind, proto) as probe:
+        probe.bind(address)
 
 
 def _mirror(dropdown, value) -> None:

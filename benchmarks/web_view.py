@@ -51,7 +51,7 @@ class RecreatingWebView(WebView):
 
 def frames(n_frames: int, n_users: int) -> list[tuple[Frame, Risk]]:
     """Road users on concentric circles (every pose changes every step); risk shares change every 5 steps."""
-    out = []
+    out, risk = [], None
     for k in range(n_frames):
         t = 0.1 * k
         users = []
@@ -64,10 +64,11 @@ def frames(n_frames: int, n_users: int) -> list[tuple[Frame, Risk]]:
         ego = EgoState(x=10.0 * math.cos(0.2 * t), y=10.0 * math.sin(0.2 * t), speed=2.0, accel=0.0,
                        heading=0.2 * t + math.pi / 2)
         decision = k // 5
-        shares = {f"u{i}": ((i + decision) % 7) / 7.0 for i in range(0, n_users, 3)}
-        risk = Risk(time=0.5 * decision, f=0.3, cost=0.2, sigma=0.4, aleatoric=0.3, epistemic=0.1, m_star=3,
-                    barrier=0.1, path=[(ego.x + j, ego.y) for j in range(8)], path_sigma=[0.1 * j for j in range(8)],
-                    actor_risk=shares)
+        if k % 5 == 0:  # a new Risk each decision step (0.5 s), as the RiskMonitor delivers them
+            shares = {f"u{i}": ((i + decision) % 7) / 7.0 for i in range(0, n_users, 3)}
+            risk = Risk(time=0.5 * decision, f=0.3, cost=0.2, sigma=0.4, aleatoric=0.3, epistemic=0.1, m_star=3,
+                        barrier=0.1, path=[(ego.x + j, ego.y) for j in range(8)],
+                        path_sigma=[0.1 * j for j in range(8)], actor_risk=shares)
         out.append((Frame(time=t, step=k, ego=ego, actors=tuple(users)), risk))
     return out
 

@@ -90,6 +90,19 @@ def test_binds_localhost_by_default_and_stop_frees_the_port():
     assert _listening_addresses(port) == set()
 
 
+@pytest.mark.parametrize("argv, message", [
+    (["--host", "10.255.255.1"], "cannot serve the browser view on 10.255.255.1"),  # not an address of this machine
+    (["--port", "70000"], "not a TCP port"),
+    (["-s", "nowhere"], "unknown scenario"),
+])
+def test_bad_web_options_exit_2_with_one_line(capsys, argv, message):
+    import main
+
+    assert main.main(["web", "--no-record"] + argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:") and message in err[0]
+
+
 def test_browser_clicks_pause_and_restart_the_session():
     view = WebView(port=0, scenarios=["fake", "other"], drivers=["keyboard", "agent"])
     client = ViserClient(view.port)
