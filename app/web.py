@@ -35,6 +35,7 @@ import viser
 from viser import _messages as viser_messages
 from viser import uplot
 
+from app import hud as hud_panels
 from app import session as cmd
 from app import theme
 from app.web_geometry import (
@@ -86,7 +87,7 @@ class WebView:
         max_fps: float = 30.0,
         title: str = "GTR2L Driving Lab",
     ):
-        self.replay = False  # the replay player sets this; the panel then shows the timeline
+        self.replay = False  # set by app.replay.play (the desktop view's switch); this view follows hud['timeline']
         self.max_fps = max_fps
         self._commands: queue.SimpleQueue = queue.SimpleQueue()
         self._lock = threading.Lock()  # guards the view-only state below that viser's threads write
@@ -128,7 +129,6 @@ class WebView:
         self._last_plot = 0.0
         self._plot_key = None
         self._replaying = False
-        self.updates = 0  # pushed scene frames (tests and the benchmark read it)
         self._build_gui(list(scenarios), list(drivers))
         # The keyboard script rides the persistent broadcast buffer, so every client (also later ones) runs it.
         self.server.scene._websock_interface.queue_message(viser_messages.RunJavascriptMessage(source=page_script()))
@@ -298,7 +298,6 @@ class WebView:
         if now - self._last_plot >= 1.0 / PLOT_HZ:
             self._last_plot = now
             self._draw_plot(hud, frame.time)
-        self.updates += 1
 
     def close(self) -> None:
         """Stop the server (frees the port); the session is not affected."""
@@ -534,21 +533,18 @@ def _hex(rgb) -> str:
 
 
 def _hud_markdown(hud: dict) -> str:
-    rows = []
+    """The desktop HUD's rows as Markdown (same wording: app/hud.py)."""
     idx = hud.get("paper_index")
-    rows.append(f"**S{idx} · {hud.get('scenario', '')}** — {hud.get('mode', '')}, driver **{hud.get('driver', '')}**"
-                if idx else f"**{hud.get('scenario', '')}** — driver **{hud.get('driver', '')}**")
-    rows.append(f"speed **{hud.get('speed', 0.0) * 3.6:.0f} km/h** · accel {hud.get('accel', 0.0):+.1f} m/s²")
-    if hud.get("has_lane_change"):
-        lc = {1: "changing left", -1: "changing right"}.get(hud.get("lane_change", 0), "keeping lane")
-        rows.append(f"lane {hud.get('lane_index', 0) + 1} · {lc}")
+    title = f"S{idx} · {hud.get('scenario', '')}" if idx else str(hud.get("scenario") or "-")
+    rows = [f"**{title}** — {hud.get('mode', '')}, driver **{hud_panels.driver_label(hud) or '-'}**",
+            f"speed **{hud.get('speed', 0.0) * 3.6:.0f} km/h** · accel {hud.get('accel', 0.0):+.1f} m/s²",
+            hud_panels.lane_text(hud)]
     gd = hud.get("goal_distance")
     if gd is not None and math.isfinite(gd):
         rows.append(f"goal in {gd:.0f} m")
     light = hud.get("light")
     if light:
-        rows.append(f"next light **{ {'r': 'red', 'y': 'yellow', 'g': 'green'}.get(light['state'], light['state']) }**"
-                    f" in {light['distance']:.0f} m")
+        rows.append(f"next light **{theme.LIGHT_NAME.get(light['state'], light['state'])}** in {light['distance']:.0f} m")
     rows.append(f"seed {hud.get('seed', '-')} · flow {hud.get('flow', '-')} · "
                 f"t {hud.get('time', 0.0):.1f} / {hud.get('time_limit', 0.0):.0f} s")
     rows.append("● recording" if hud.get("recording") else "not recording")
