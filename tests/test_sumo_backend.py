@@ -247,3 +247,24 @@ def test_driving_on_after_the_goal_ends_with_a_clear_error():
         assert b.reset(0).step == 0
     finally:
         b.close()
+
+
+def test_pedestrian_overlap_is_a_collision_by_geometry(monkeypatch):
+    b = SumoBackend("ped-left-turn", flow="default")
+    try:
+        frame = b.reset(0)
+        monkeypatch.setattr(b, "_collisions", lambda: [])  # SUMO's own detector silenced
+        walker = next(a for a in frame.actors if a.kind == PEDESTRIAN).id
+
+        def put_in_front_of_ego(frame):  # 1 m ahead of the ego's centre: inside its footprint
+            e = frame.ego
+            b._sumo.person.moveToXY(walker, "", e.x + math.cos(e.heading), e.y + math.sin(e.heading), keepRoute=2)
+
+        put_in_front_of_ego(frame)
+        frame = b.step(Control(-3.0))  # observed: lists the walker near the ego, so it is watched from now on
+        put_in_front_of_ego(frame)
+        frame = b.step(Control(-3.0), observe=False)
+        hits = [e for e in frame.events if e.kind == COLLISION]
+        assert [(e.actor_id, e.detail) for e in hits] == [(walker, "geometry:pedestrian")]
+    finally:
+        b.close()

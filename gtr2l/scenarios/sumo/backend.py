@@ -12,11 +12,13 @@ Events each step:
 - red-light violation: the ego's front crosses the stop line of its signalised lane while its signal is red;
 - goal: the ego's centre reaches the goal point on its route (Frame distances are from the ego's centre).
 
-Speed: the road users near the ego come from libsumo context subscriptions (vehicles and persons within
-`NEAR_RADIUS`), read every step for the geometric collision check. The full list of road users within
-`SENSOR_RANGE` is read with getters only for frames that are observed (`step(control, observe=True)`, the
-default): a 200 m context subscription costs about 1 µs per vehicle per step inside SUMO plus the Python
-conversion, more than SUMO's own stepping, while the environment only observes every fifth step.
+Speed: per step, the vehicles near the ego come from a libsumo context subscription (within `NEAR_RADIUS`)
+and the pedestrians from getters on those within `PERSON_WATCH` at the last observed step, for the geometric
+collision check. The full list of road users within `SENSOR_RANGE` is read with getters only for frames that are
+observed (`step(control, observe=True)`, the default; DrivingEnv observes every fifth step). Measured with
+libsumo 1.28: a 200 m context subscription costs SUMO about 1 µs per vehicle in range per step plus the Python
+conversion, more than SUMO's own stepping of small scenarios; a person context subscription ~8 µs per step
+even at 12 m.
 """
 from __future__ import annotations
 
@@ -44,6 +46,8 @@ NEAR_RADIUS = 12.0  # metres (front to front) around the ego read every step for
 # touch within 9.4 m front to front, plus 2.5 m a step at 25 m/s closing speed
 EGO_LENGTH, EGO_WIDTH = 4.5, 1.8
 PEDESTRIAN_SIZE = 0.5  # footprint side used for pedestrians in the geometric check
+PERSON_WATCH = 25.0  # m: pedestrians this close at an observed step are checked each step until the next one
+# (the ego covers <= 12.5 m in a 0.5 s decision interval at 25 m/s, a pedestrian <= 0.75 m)
 SPEED_MODE_NO_CHECKS = 32  # no safe speed, no accel/decel bounds, ignore right of way and red lights
 LANE_CHANGE_MODE_NONE = 0  # no lane changes of its own; ours are executed without regard to others
 LANE_CHANGE_TIMEOUT = 5.0  # s: give up waiting for a requested lane change to finish
@@ -114,7 +118,6 @@ class SumoBackend:
         self._cleanup = weakref.finalize(self, shutil.rmtree, self._workdir, True)
         self._running = False
         self._lengths: dict[str, tuple[float, float]] = {}
-        self._walker_flows = frozenset(w.name for w in layout.walkers)
         self._bind_libsumo()
 
     # -- Backend protocol ----------------------------------------------------------------------------------
@@ -128,8 +131,6 @@ class SumoBackend:
                              tc.VAR_LANEPOSITION, tc.VAR_ROUTE_INDEX, tc.VAR_DISTANCE, tc.VAR_LANEPOSITION_LAT])
         near_vars = [tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED]
         v.subscribeContext(EGO_ID, tc.CMD_GET_VEHICLE_VARIABLE, NEAR_RADIUS, near_vars)
-        if self.layout.walkers:
-            v.subscribeContext(EGO_ID, tc.CMD_GET_PERSON_VARIABLE, NEAR_RADIUS, near_vars)
         self._t0 = self._sumo.simulation.getTime()
         self._step = 0
         self._speed = 0.0
@@ -142,6 +143,7 @@ class SumoBackend:
         self._odometer = 0.0
         self._lengths = {}
         self._listed: dict[str, tuple[tuple[float, float], RoadUser]] = {}  # standing vehicles of the last listing
+        self._watched_persons: list[str] = []  # pedestrians near enough to touch the ego before the next listing
         ego = self._read_ego()
         self._s_start = self._s
         return self._frame(ego, (), observe=True)
@@ -288,7 +290,6 @@ class SumoBackend:
         tc = s.constants
         self._v = (tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED, tc.VAR_LANE_ID, tc.VAR_LANE_INDEX,
                    tc.VAR_LANEPOSITION, tc.VAR_ROUTE_INDEX, tc.VAR_DISTANCE, tc.VAR_LANEPOSITION_LAT)
-        self._person_domain = tc.CMD_GET_PERSON_VARIABLE
 
     # -- per-step reading ----------------------------------------------------------------------------------
     def _read_ego(self) -> dict:
@@ -332,28 +333,40 @@ class SumoBackend:
             self._lane_change, self._lane_change_target = 0, -1
 
     def _geometric_hits(self, ego: dict, skip: set[str]) -> list[tuple[str, str]]:
-        """(id, kind) of the road users whose footprint overlaps the ego's, among those within NEAR_RADIUS (the
-        ego's context subscriptions; libsumo merges its vehicle and person subscriptions into one dict, persons
-        are told apart by their flow's name). Positions are front bumpers: most users are rejected on that."""
-        pos_k, ang_k = self._v[:2]
-        walkers, sizes = self._walker_flows, self._lengths
+        """(id, kind) of the road users whose footprint overlaps the ego's: the vehicles within NEAR_RADIUS (the
+        ego's context subscription) and the pedestrians that were within PERSON_WATCH at the last observed step
+        (read with getters: a person context subscription costs SUMO ~8 µs a step, several times more). Vehicle
+        positions are front bumpers; most users are rejected on the distance alone."""
         fx, fy = ego["front"]
         me = (ego["x"], ego["y"], ego["heading"], EGO_LENGTH, EGO_WIDTH)
         hits = []
-        for uid, r in self._near_results(EGO_ID).items():
-            if uid == EGO_ID or uid in skip:
+        pos_k, ang_k = self._v[:2]
+        sizes = self._lengths
+        for vid, r in self._near_results(EGO_ID).items():
+            if vid == EGO_ID or vid in skip:
                 continue
             x, y = r[pos_k]
-            person = bool(walkers) and uid.partition(".")[0] in walkers
-            length, width = (PEDESTRIAN_SIZE, PEDESTRIAN_SIZE) if person else (sizes.get(uid) or self._size(uid))
+            length, width = sizes.get(vid) or self._size(vid)
             reach = EGO_LENGTH + length + 0.5 * (EGO_WIDTH + width)  # front-to-front distance that can touch
             if (x - fx) ** 2 + (y - fy) ** 2 > reach * reach:
                 continue
             h = math.radians(90.0 - r[ang_k])
-            if not person:  # vehicle position is its front bumper
-                x, y = x - math.cos(h) * 0.5 * length, y - math.sin(h) * 0.5 * length
-            if rectangles_overlap(me, (x, y, h, length, width)):
-                hits.append((uid, PEDESTRIAN if person else VEHICLE))
+            footprint = (x - math.cos(h) * 0.5 * length, y - math.sin(h) * 0.5 * length, h, length, width)
+            if rectangles_overlap(me, footprint):
+                hits.append((vid, VEHICLE))
+        if self._watched_persons:
+            get_pos, get_angle = self._person_getters[:2]
+            reach = EGO_LENGTH + PEDESTRIAN_SIZE + 0.5 * (EGO_WIDTH + PEDESTRIAN_SIZE)
+            for pid in self._watched_persons:
+                try:
+                    x, y = get_pos(pid)
+                except self._sumo.TraCIException:  # arrived since the last listing
+                    continue
+                if pid in skip or (x - fx) ** 2 + (y - fy) ** 2 > reach * reach:
+                    continue
+                footprint = (x, y, math.radians(90.0 - get_angle(pid)), PEDESTRIAN_SIZE, PEDESTRIAN_SIZE)
+                if rectangles_overlap(me, footprint):
+                    hits.append((pid, PEDESTRIAN))
         return hits
 
     def _all_users(self, ex: float, ey: float) -> list[RoadUser]:
@@ -386,11 +399,16 @@ class SumoBackend:
         self._listed = standing
         if self.layout.walkers:
             get_pos, get_angle, get_speed, get_ids = self._person_getters
+            watch2, watched = PERSON_WATCH * PERSON_WATCH, []
             for pid in get_ids():
                 x, y = get_pos(pid)
-                if (x - ex) ** 2 + (y - ey) ** 2 <= r2:
+                d2 = (x - ex) ** 2 + (y - ey) ** 2
+                if d2 <= r2:
                     out.append(road_user(pid, PEDESTRIAN, x, y, get_speed(pid), rad(90.0 - get_angle(pid)),
                                          PEDESTRIAN_SIZE, PEDESTRIAN_SIZE))
+                    if d2 <= watch2:
+                        watched.append(pid)
+            self._watched_persons = watched
         return out
 
     def _size(self, vid: str) -> tuple[float, float]:
