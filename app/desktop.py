@@ -27,7 +27,8 @@ from app.map_tiles import ZOOMS, MapTiles
 from gtr2l.scenarios.frame import PEDESTRIAN, Frame, RoadMap
 
 DEFAULT_ZOOM = ZOOMS.index(6.0)
-LOOK_AHEAD = 0.18  # the camera sits this fraction of the screen height ahead of the ego
+LOOK_AHEAD = 0.12  # the camera sits this fraction of the screen height ahead of the ego
+VIEW_CENTRE_Y = 0.56  # the camera's point on screen: the middle of the band between the top cards and the f series
 SCENARIO_KEYS = {getattr(pygame, f"K_{i}"): str(i) for i in range(1, 7)}
 
 
@@ -155,7 +156,7 @@ class DesktopView:
         ego = _lerp_pose(prev.ego, frame.ego, alpha)
         ppm = ZOOMS[self.zoom]
         cx, cy = self._camera(ego, ppm)
-        ox, oy = int(round(w / 2 - cx * ppm)), int(round(h / 2 + cy * ppm))
+        ox, oy = int(round(w / 2 - cx * ppm)), int(round(h * VIEW_CENTRE_Y + cy * ppm))
         to_px = lambda x, y: (x * ppm + ox, -y * ppm + oy)  # noqa: E731
 
         screen.fill(theme.BACKGROUND)
@@ -339,7 +340,9 @@ class DesktopView:
             if ev.get("detail"):
                 label = f"{label}: {ev['detail'].replace('_', '-')}"
             txt = self.fonts.text(label, 13, col, True)
-            screen.blit(txt, txt.get_rect(midbottom=(cx, cy - r - 3)))
+            box = txt.get_rect(midbottom=(cx, cy - r - 5)).inflate(12, 6)
+            hud_panels.card(screen, box)
+            screen.blit(txt, txt.get_rect(center=box.center))
 
     def _draw_banners(self, screen, hud: dict) -> None:
         if hud.get("status_message"):

@@ -42,8 +42,6 @@ def test_draws_frame_and_overlay_toggles(live):
     assert view.handle_events() == [] and view.overlay is False
     off = region(view.render(s.prev_frame, s.frame, 0.5, s.risk, s.hud()), risk_card)
     assert np.abs(with_overlay.astype(int) - off.astype(int)).sum() > 10000  # the risk card is gone
-    ego_px = view.screen.get_at((1280 // 2 - int(0.18 * 720), 720 // 2))  # ego sits below the look-ahead point
-    assert ego_px is not None
 
 
 def test_help_overlay_and_key_commands(live):
