@@ -4,6 +4,8 @@
     python main.py --driver keyboard -s highway      you drive scenario 6; the agent shadows you
     python main.py --headless --seconds 60           no window: 60 simulated seconds, as fast as possible, recorded
 
+With no display (DISPLAY unset) the same session is served in the browser view (app/web.py) instead.
+
 The agent is the checkpoint shipped for the scenario (gtr2l/pretrained/<scenario>.pt) unless --checkpoint
 is given; where none is shipped the IDM baseline drives and the screen says so (no live risk then). Every
 episode is recorded to recordings/ (app/recorder.py) unless --no-record.
