@@ -93,6 +93,34 @@ def export(run_dir: Path, episodes: int, compare: list[str], note: str = "") -> 
     return out
 
 
+def write_readme() -> Path:
+    """gtr2l/pretrained/README.md: one table of every shipped agent's budget and metrics, from the jsons."""
+    lines = ["# Shipped agents", "",
+             "Trained GTR2L checkpoints (policy + critics + world model + barrier; `gtr2l.agents.load_agent`), one per",
+             "scenario, each with `<scenario>.json` beside it: the exact training command and budget and the evaluation",
+             "on 20 fresh episode seeds (run seed 0 of `main.py evaluate`), next to IDM and SAC trained with the same",
+             "budget, on those same seeds. Written by `python -m gtr2l.training.pretrained RUN_DIR --compare idm sac:RUN`.",
+             "Budgets are short (a shared 2-core CPU), far below the paper's 1000 episodes: read the numbers as such.", "",
+             "| scenario | training (episodes / env steps / wall) | method | DS | SR | CR | VR | mean speed (m/s) | mean abs acc (m/s²) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for js in sorted(PRETRAINED_DIR.glob("*.json")):
+        info = json.loads(js.read_text())
+        t = info["training"]
+        budget = f"{t['episodes']} / {t['env_steps']} / {t['wall_s'] / 60:.0f} min"
+        for label, m in info["evaluation"]["metrics"].items():
+            v = m["mean"]
+            lines.append(f"| {t['scenario']} | {budget} | {label} | {v['DS']:.2f} | {v['SR']:.2f} | {v['CR']:.2f} | "
+                         f"{v['VR']:.2f} | {v['speed']:.1f} | {v['abs_acc']:.2f} |")
+        if info.get("note"):
+            lines.append(f"| | | *{info['note']}* | | | | | | |")
+    lines += ["", "Commands:", ""]
+    for js in sorted(PRETRAINED_DIR.glob("*.json")):
+        lines.append(f"- `{js.stem}`: `{json.loads(js.read_text())['training']['command']}`")
+    path = PRETRAINED_DIR / "README.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("run_dir", type=Path)
@@ -107,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(json.dumps(json.loads(out.with_suffix(".json").read_text())["evaluation"]["metrics"], indent=1))
-    print(f"wrote {out} and {out.with_suffix('.json')}")
+    print(f"wrote {out} and {out.with_suffix('.json')}; table in {write_readme()}")
     return 0
 
 
