@@ -68,7 +68,7 @@ SCENARIOS: dict[str, ScenarioSpec] = {
             name="highway", env_id="gtr2l/HighwayEmergency-v0", paper_index=6,
             description="multi-lane highway, 15-25 vehicles at 40-70 km/h, one random emergency (stop or cut-in)",
             make_backend=_highway_backend, flows=("default",), lane_change=True, has_goal_feature=True,
-            goal_reward=True, d_max=1000.0, v_max=25.0, a_max=5.0, time_limit=80.0,
+            goal_reward=True, d_max=1000.0, v_max=25.0, a_max=5.0, time_limit=120.0,
         ),
     )
 }
