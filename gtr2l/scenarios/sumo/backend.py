@@ -117,6 +117,7 @@ class SumoBackend:
         self._workdir = Path(tempfile.mkdtemp(prefix=f"gtr2l-{layout.name}-"))
         self._cleanup = weakref.finalize(self, shutil.rmtree, self._workdir, True)
         self._running = False
+        self._taken_over = False  # set when another SumoBackend of this process replaced our simulation
         self._lengths: dict[str, tuple[float, float]] = {}
         self._bind_libsumo()
 
@@ -127,11 +128,8 @@ class SumoBackend:
         v, tc = self._sumo.vehicle, self._sumo.constants
         v.setSpeedMode(EGO_ID, SPEED_MODE_NO_CHECKS)
         v.setLaneChangeMode(EGO_ID, LANE_CHANGE_MODE_NONE)
-        v.subscribe(EGO_ID, [tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED, tc.VAR_LANE_ID, tc.VAR_LANE_INDEX,
-                             tc.VAR_LANEPOSITION, tc.VAR_ROUTE_INDEX, tc.VAR_DISTANCE, tc.VAR_LANEPOSITION_LAT])
-        near_vars = [tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED]
-        v.subscribeContext(EGO_ID, tc.CMD_GET_VEHICLE_VARIABLE, NEAR_RADIUS, near_vars)
-        self._t0 = self._sumo.simulation.getTime()
+        v.subscribe(EGO_ID, list(self._v))
+        v.subscribeContext(EGO_ID, tc.CMD_GET_VEHICLE_VARIABLE, NEAR_RADIUS, list(self._v[:3]))
         self._step = 0
         self._speed = 0.0
         self._lane_change = 0
@@ -201,7 +199,6 @@ class SumoBackend:
         _owner = self
         self._running = False
         self._taken_over = False
-        self._seed = seed
         route_file = self._workdir / "episode.rou.xml"
         route_file.write_text(route_xml(self.layout, self.flow, seed))
         sumo = self._sumo
@@ -250,7 +247,7 @@ class SumoBackend:
             _owner = None
 
     def _not_running_reason(self) -> str:
-        if getattr(self, "_taken_over", False):
+        if self._taken_over:
             return ("this episode's simulation was replaced by another SumoBackend in this process (libsumo hosts "
                     "one simulation per process); call reset() to start a new episode")
         return "no SUMO episode is running; call reset() first"
@@ -288,11 +285,13 @@ class SumoBackend:
         self._person_getters = tuple(getattr(native, f"person_{name}", getattr(s.person, name))
                                      for name in ("getPosition", "getAngle", "getSpeed", "getIDList"))
         tc = s.constants
+        # The ego's subscription (the first three are also read for the vehicles near it).
         self._v = (tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED, tc.VAR_LANE_ID, tc.VAR_LANE_INDEX,
                    tc.VAR_LANEPOSITION, tc.VAR_ROUTE_INDEX, tc.VAR_DISTANCE, tc.VAR_LANEPOSITION_LAT)
 
     # -- per-step reading ----------------------------------------------------------------------------------
     def _read_ego(self) -> dict:
+        """The ego's subscribed state this step; also advances its route coordinate self._s (front bumper)."""
         r = self._ego_results(EGO_ID)
         if not r:  # gone: arrived at the end of its route (after the goal) or removed
             raise self._sumo.TraCIException("the ego vehicle left the simulation")
