@@ -180,3 +180,13 @@ def test_bad_config_is_a_user_error():
         make_agent("gtr2l", fake_spec(), {"no_such_field": 1})
     with pytest.raises(UserError, match="unknown method"):
         make_agent("ppo", fake_spec())
+
+
+def test_train_command_rejects_bad_input(tmp_path, capsys):
+    import main
+
+    assert main.main(["train", "--scenario", "nope", "--runs-dir", str(tmp_path)]) == 2
+    assert "unknown scenario 'nope'" in capsys.readouterr().err
+    assert main.main(["train", "--resume", str(tmp_path / "missing")]) == 2
+    assert "cannot resume" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())  # nothing written for a bad command

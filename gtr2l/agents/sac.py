@@ -32,6 +32,7 @@ from gtr2l.scenarios.spec import ScenarioSpec
 from gtr2l.training.replay import ReplayBuffer
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
+VECTOR_COLUMNS = ("obs", "act", "next_obs")  # replay columns kept [B, width]; the others become [B]
 CHECKPOINT_FORMAT = "gtr2l-agent"
 CHECKPOINT_VERSION = 1
 
@@ -164,9 +165,9 @@ class SACAgent:
         self.total_steps += 1
 
     def sample(self, buffer: ReplayBuffer, batch_size: int | None = None) -> dict[str, torch.Tensor]:
+        """A mini-batch of `buffer` as tensors: obs/act/next_obs [B, width], scalar columns [B]."""
         raw = buffer.sample(batch_size or self.config.batch_size, self.rng)
-        return {k: torch.from_numpy(v).squeeze(-1) if v.shape[1] == 1 and k not in ("obs", "act", "next_obs")
-                else torch.from_numpy(v) for k, v in raw.items()}
+        return {k: torch.from_numpy(v) if k in VECTOR_COLUMNS else torch.from_numpy(v[:, 0]) for k, v in raw.items()}
 
     # -- learning --------------------------------------------------------------------------------------
     def step_updates(self) -> dict[str, float]:

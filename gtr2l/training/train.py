@@ -62,6 +62,7 @@ class Trainer:
         self.records: list[EpisodeRecord] = []
         self.losses: list[dict[str, float]] = []  # per-episode mean of the update logs
         self.elapsed = 0.0  # training wall seconds before this process (resume)
+        self._t0 = time.perf_counter()  # start of this process's share of the wall time
 
     # -- run directory ---------------------------------------------------------------------------------
     def write_config(self) -> None:
@@ -81,9 +82,13 @@ class Trainer:
                 "records": [asdict(r) for r in self.records],
                 "losses": self.losses,
                 "torch_rng": torch.get_rng_state(),
-                "elapsed": self.elapsed + (time.perf_counter() - self._t0 if hasattr(self, "_t0") else 0.0),
+                "elapsed": self.wall_time(),
             },
         }
+
+    def wall_time(self) -> float:
+        """Training wall seconds so far, across resumes."""
+        return self.elapsed + time.perf_counter() - self._t0
 
     def save_checkpoint(self, name: str = CHECKPOINT_NAME) -> Path:
         """Write atomically (a crash mid-write keeps the previous checkpoint)."""
@@ -186,7 +191,7 @@ class Trainer:
             if vals:
                 row[k] = float(np.mean(vals))
         row["steps"] = float(sum(r.length for r in self.records))
-        row["wall_s"] = round(self.elapsed + time.perf_counter() - self._t0, 1)
+        row["wall_s"] = round(self.wall_time(), 1)
         return row
 
     def append_progress(self, row: dict[str, float]) -> None:
