@@ -1,6 +1,6 @@
 """Per-frame cost of the browser view: stable handles updated in place vs re-creating every moving node.
 
-    .venv/bin/python benchmarks/web_view.py [--frames 300] [--users 25] [--rounds 3]
+    .venv/bin/python benchmarks/web_view.py [--frames 200] [--users 25] [--rounds 5]
 
 Both variants run the same `WebView.draw` (camera, lights, panel text, f plot) on the same frames; they differ
 only in how road users and the ego reach the scene: `in place` is app/web.py (one box per road user, position /
@@ -8,7 +8,8 @@ orientation / colour assigned when they change), `re-create` removes and adds ev
 frame. The road users drive on circles so every position and heading changes every frame, and a third of them
 change colour (risk share) each decision step: the in-place variant's worst case. Each variant runs with no
 browser connected and with one connected client (a bare websocket client reading everything the server sends,
-as the page does), interleaved over `--rounds`. "scene-update calls" counts the messages the view queues for
+as the page does); the two variants run back to back in each of `--rounds` rounds and each round's ratio
+compares them under the same machine load. "scene-update calls" counts the messages the view queues for
 the clients per frame. Targets (issue 7): in place >= 5x cheaper than re-creation and <= 5 ms per frame.
 """
 from __future__ import annotations
@@ -128,7 +129,10 @@ def measure(view_cls, data, hud, with_client: bool) -> dict:
                 time.sleep(0.01)
         view.draw(data[0][0], data[0][0], 1.0, data[0][1], hud)  # first appearance: creation is not measured
         times, counts = [], []
-        for (prev, _), (frame, risk) in zip(data, data[1:]):
+        for i, ((prev, _), (frame, risk)) in enumerate(zip(data, data[1:])):
+            # the panel (HUD text, f plot) refreshes on every 6th frame (5 Hz at 30 fps) in both variants,
+            # instead of on the wall clock, which would give the slower variant more panel refreshes
+            view._last_text = view._last_plot = -math.inf if i % 6 == 0 else math.inf
             sent[0] = 0
             t0 = time.perf_counter()
             view.draw(prev, frame, 1.0, risk, hud)
@@ -145,41 +149,42 @@ def measure(view_cls, data, hud, with_client: bool) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--frames", type=int, default=300)
+    ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--users", type=int, default=25)
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=5)
     args = ap.parse_args(argv)
     data = frames(args.frames, args.users)
     hud = {"scenario": "rings", "time": 0.0, "risk_history": [(0.5 * k, 0.3) for k in range(60)]}
     variants = (("in place", WebView), ("re-create", RecreatingWebView))
-    results: dict[tuple[str, bool], dict] = {}
+    # per (variant, client): the median ms of each round, and every frame's message count; the two variants of
+    # a round run back to back, so each round's ratio compares them under the same machine load
+    medians: dict[tuple[str, bool], list[float]] = {}
+    msgs: dict[tuple[str, bool], list[int]] = {}
     for _ in range(args.rounds):
         for with_client in (False, True):
             for name, cls in variants:
                 r = measure(cls, data, hud, with_client)
-                acc = results.setdefault((name, with_client), {"ms": [], "msgs": []})
-                acc["ms"] += r["ms"]
-                acc["msgs"] += r["msgs"]
-    print(f"\n{args.users} road users + ego, {args.frames - 1} frames x {args.rounds} rounds per row\n")
-    print("| client | variant | scene-update calls / frame | ms / frame (median) | ms / frame (p95) | "
-          "ratio (re-create / in place, median ms) |")
+                medians.setdefault((name, with_client), []).append(statistics.median(r["ms"]))
+                msgs.setdefault((name, with_client), []).extend(r["msgs"])
+    print(f"\n{args.users} road users + ego, {args.frames - 1} frames per variant and round, {args.rounds} rounds\n")
+    print("| client | variant | scene-update calls / frame | ms / frame (median of rounds) | ms / frame (worst round) "
+          "| re-create / in place (median of the rounds' ratios) |")
     print("|---|---|---:|---:|---:|---:|")
     verdict = []
     for with_client in (False, True):
-        base = statistics.median(results[("in place", with_client)]["ms"])
+        ratios = [re / ip for re, ip in zip(medians[("re-create", with_client)], medians[("in place", with_client)])]
         for name, _ in variants:
-            r = results[(name, with_client)]
-            med, p95 = statistics.median(r["ms"]), float(np.percentile(r["ms"], 95))
-            ratio = med / base
-            print(f"| {'1 page' if with_client else 'none'} | {name} | {statistics.mean(r['msgs']):.1f} | {med:.2f} | "
-                  f"{p95:.2f} | {ratio:.1f}x |")
-        recreate = statistics.median(results[("re-create", with_client)]["ms"])
-        verdict.append((with_client, recreate / base, base))
+            m = medians[(name, with_client)]
+            ratio = f"{statistics.median(ratios):.1f}x" if name == "re-create" else "1.0x"
+            print(f"| {'1 page' if with_client else 'none'} | {name} | {statistics.mean(msgs[(name, with_client)]):.1f} "
+                  f"| {statistics.median(m):.2f} | {max(m):.2f} | {ratio} |")
+        verdict.append((with_client, statistics.median(ratios), min(ratios),
+                        statistics.median(medians[("in place", with_client)])))
     print()
-    for with_client, ratio, base in verdict:
+    for with_client, ratio, worst, base in verdict:
         ok = ratio >= 5.0 and base <= 5.0
-        print(f"{'with one page' if with_client else 'no page'}: in place {base:.2f} ms/frame, re-creation "
-              f"{ratio:.1f}x slower -> targets (>= 5x, <= 5 ms) {'met' if ok else 'NOT met'}")
+        print(f"{'with one page' if with_client else 'no page'}: in place {base:.2f} ms/frame, re-creation {ratio:.1f}x "
+              f"slower (lowest round {worst:.1f}x) -> targets (>= 5x, <= 5 ms) {'met' if ok else 'NOT met'}")
     return 0
 
 
