@@ -365,3 +365,47 @@ def test_replay_in_the_browser_follows_the_timeline_speed_and_pause(tmp_path):
         player.quit = True
         thread.join(timeout=10)
         view.close()
+
+
+def test_traffic_lights_and_their_stop_lines_follow_the_live_state():
+    from recording_helpers import ROAD_MAP, make_frame
+
+    from app import theme
+
+    view = WebView(port=0, max_fps=1e9)
+    try:
+        view.set_map(ROAD_MAP)
+        (stop,) = view._stop_lines["tl0"]
+        red, green = make_frame(0), make_frame(20)  # tl0 is red at step 0, green at step 20
+        view.draw(red, red, 1.0, None, {})
+        lamp = view._lights["tl0"]
+        assert tuple(lamp.color) == theme.LIGHT["r"] and tuple(np.asarray(stop.colors).reshape(-1)[:3]) == theme.LIGHT["r"]
+        view.draw(red, green, 1.0, None, {})
+        assert view._lights["tl0"] is lamp and tuple(lamp.color) == theme.LIGHT["g"]
+        assert tuple(np.asarray(stop.colors).reshape(-1)[:3]) == theme.LIGHT["g"]
+        gone = Frame(time=2.1, step=21, ego=green.ego)  # the light is no longer near the ego
+        view.draw(green, gone, 1.0, None, {})
+        assert not lamp.visible
+    finally:
+        view.close()
+
+
+def test_chase_camera_follows_the_ego_and_top_camera_frames_the_map():
+    view = WebView(port=0, max_fps=1e9)
+    client = ViserClient(view.port)
+    try:
+        clients = wait_until(lambda: view.server.get_clients())
+        (handle,) = clients.values()
+        view.set_map(FakeBackend().road_map())
+        f = _frame(100, [])  # ego at x = 10 heading east
+        view.draw(f, f, 1.0, None, {})
+        assert np.allclose(handle.camera.position, (10.0 - 16.0, 0.0, 8.0))
+        assert np.allclose(handle.camera.look_at, (10.0 + 8.0, 0.0, 0.0))
+        view._set_view(camera="top")
+        view.draw(f, f, 1.0, None, {})
+        x0, y0, x1, y1 = FakeBackend().road_map().bounds
+        assert np.allclose(handle.camera.look_at, ((x0 + x1) / 2, (y0 + y1) / 2, 0.0))
+        assert handle.camera.position[2] > 100.0  # high above, looking down
+    finally:
+        client.close()
+        view.close()
