@@ -21,6 +21,7 @@ Design rules, each for a reason:
 """
 from __future__ import annotations
 
+import ipaddress
 import math
 import queue
 import socket
@@ -72,6 +73,16 @@ Z_GROUND, Z_AREA, Z_LANE, Z_SIDEWALK, Z_CROSSING, Z_MARK, Z_ROUTE, Z_STOP, Z_BAN
     -0.2, 0.0, 0.03, 0.06, 0.09, 0.12, 0.15, 0.18, 0.21, 0.24)
 PIECE = 5.0  # metres: the longest piece of road mesh or line sent (see web_geometry.densify)
 CAMERA_NEAR, CAMERA_FAR = 0.5, 5000.0  # a near plane well off zero keeps the depth precision the layers need
+
+
+def _listens_everywhere(host: str) -> bool:
+    """True for the wildcard addresses (all interfaces), which a browser cannot open as such."""
+    if not host:
+        return True
+    try:
+        return ipaddress.ip_address(host).is_unspecified
+    except ValueError:
+        return False
 
 
 class WebView:
@@ -137,7 +148,7 @@ class WebView:
 
     @property
     def url(self) -> str:
-        host = "127.0.0.1" if self.host in ("0.0.0.0", "::", "") else self.host
+        host = "127.0.0.1" if _listens_everywhere(self.host) else self.host
         return f"http://{host}:{self.port}"
 
     # -- GUI (callbacks run on viser's threads: they only enqueue) -------------------------------------------
@@ -620,7 +631,7 @@ def run_session(spec, flow, args, setup, host: str = DEFAULT_HOST, port: int = D
                        max_fps=getattr(args, "fps", 30.0))
     except OSError as err:
         raise UserError(f"cannot serve the browser view on {host}:{port} ({err}); pick another --host/--port") from None
-    print(f"browser view: open {view.url}" + (" (listening on all interfaces)" if host in ("0.0.0.0", "::") else "")
+    print(f"browser view: open {view.url}" + (" (listening on all interfaces)" if _listens_everywhere(host) else "")
           + " - Ctrl+C stops the session", flush=True)
     session = _session(spec, flow, args, setup, views=[view], auto_next=AUTO_NEXT_AFTER)
     try:
