@@ -84,6 +84,10 @@ class HighwayBackend:
                                                 speed_limit=SPEED_LIMIT))
         return net
 
+    def _place(self, lane_id: int, x: float) -> np.ndarray:
+        """The point at map x on the centre line of lane `lane_id` (lanes start ROAD_BEHIND before x = 0)."""
+        return self.network.get_lane(("a", "b", lane_id)).position(x + ROAD_BEHIND, 0.0)
+
     def road_map(self) -> RoadMap:
         if self._map is None:
             raise RuntimeError("HighwayBackend.road_map() is valid after the first reset()")
@@ -108,14 +112,13 @@ class HighwayBackend:
         self.road = Road(network=self.network, np_random=np.random.default_rng([seed, 1]))
         ego_lane = int(rng.integers(self.lanes))
         ego_speed = float(rng.uniform(*EGO_SPEED))
-        lane = self.network.get_lane(("a", "b", ego_lane))
-        self.ego = EgoVehicle(self.road, lane.position(0.0, 0.0), lane.heading_at(0.0), ego_speed, a_max=self.a_max,
+        self.ego = EgoVehicle(self.road, self._place(ego_lane, 0.0), 0.0, ego_speed, a_max=self.a_max,
                               top_speed=EGO_TOP_SPEED)
         count = self.vehicles_count or int(rng.integers(VEHICLE_COUNT[0], VEHICLE_COUNT[1] + 1))
         self.traffic = self._spawn(rng, count, ego_lane)
         self.road.vehicles = [self.ego, *self.traffic]
         kind = None if self.emergency_choice == "random" else self.emergency_choice
-        plan = em.EmergencyPlan.draw(rng, None if kind == "none" else kind)
+        plan = em.EmergencyPlan.draw(rng, self.a_max, None if kind == "none" else kind)
         self.plan = None if kind == "none" else plan
         self.emergency = None if self.plan is None else em.EmergencyRecord(self.plan.kind, self.plan.arm_time)
         self._map = self._build_map(ego_lane)
@@ -137,10 +140,8 @@ class HighwayBackend:
             placed.append((lane_id, x))
         traffic = []
         for k, (lane_id, x) in enumerate(sorted(placed, key=lambda p: p[1])):
-            lane = self.network.get_lane(("a", "b", lane_id))
             target = float(rng.uniform(*TARGET_SPEED_KMH)) / 3.6
-            v = TrafficVehicle(self.road, lane.position(x, 0.0), lane.heading_at(x), target, target_speed=target,
-                               vid=f"veh{k}")
+            v = TrafficVehicle(self.road, self._place(lane_id, x), 0.0, target, target_speed=target, vid=f"veh{k}")
             v.randomize_behavior()
             v.check_collisions = False  # only the ego's collisions are checked (as in highway-fast-v0)
             traffic.append(v)
@@ -198,22 +199,24 @@ class HighwayBackend:
 
     def _cut_in_actor(self, plan: em.EmergencyPlan):
         """The vehicle to start cutting in now, if any; otherwise line one up: the best placed vehicle beside the
-        ego, kept while it stays beside the ego, makes progress within APPROACH_TIMEOUT and no other vehicle is
-        APPROACH_SWITCH metres better placed."""
+        ego, kept while it stays beside the ego, has not drifted past the slot, cuts in within APPROACH_TIMEOUT and
+        no other vehicle is APPROACH_SWITCH metres nearer to the staging point."""
         road, ego = self.road, self.ego
         approacher = self._approacher
         eligible = em._free if approacher is None else (lambda v: v is approacher or em._free(v))
-        actor, gap = em.cut_in_actor(road, ego, plan.cut_in_gap, self.dt, eligible)
+        actor, gap = em.cut_in_actor(road, ego, plan, self.dt, eligible)
         if actor is not None:
             if actor is not approacher:
                 actor = self._replace(actor, self._cut_in_vehicle(actor, plan))
                 if approacher is not None:
                     approacher.release()
             return actor, gap
-        candidate = em.approach_actor(road, ego, plan.cut_in_gap)
+        candidate = em.approach_actor(road, ego, plan)
         if approacher is not None:
-            off_slot = lambda v: abs(em.bumper_gap(ego, v) - plan.cut_in_gap)  # noqa: E731
-            stale = (self.time - self._approach_since > em.APPROACH_TIMEOUT or not em.is_beside(road, ego, approacher)
+            off_slot = lambda v: abs(em.bumper_gap(ego, v) - plan.stage_gap)  # noqa: E731
+            missed = approacher.phase == "drift" and em.bumper_gap(ego, approacher) < plan.cut_in_gap - 3.0
+            stale = (missed or self.time - self._approach_since > em.APPROACH_TIMEOUT
+                     or not em.is_beside(road, ego, approacher)
                      or (candidate is not None and off_slot(candidate) + em.APPROACH_SWITCH < off_slot(approacher)))
             if not stale:
                 return None, float("nan")
@@ -225,8 +228,8 @@ class HighwayBackend:
         return None, float("nan")
 
     def _cut_in_vehicle(self, actor: TrafficVehicle, plan: em.EmergencyPlan) -> CutInVehicle:
-        return CutInVehicle.create_from(actor, ego=self.ego, slot_gap=plan.cut_in_gap, decel=plan.decel,
-                                        brake_time=plan.duration)
+        return CutInVehicle.create_from(actor, ego=self.ego, stage_gap=plan.stage_gap, drift_dv=plan.cut_in_dv,
+                                        decel=plan.decel, brake_time=plan.duration)
 
     def _replace(self, actor: TrafficVehicle, scripted: TrafficVehicle) -> TrafficVehicle:
         """Swap a traffic vehicle for its scripted copy (same id, state and place in the lists)."""

@@ -5,11 +5,17 @@ and the actor's parameters. Once armed, it fires at the first simulation step at
 allows it (the trigger is relative to the ego, so it happens to whoever drives):
 
 - ``stop``: the vehicle directly ahead of the ego in its lane, `STOP_GAP` metres ahead (bumper to bumper) and
-  moving, brakes hard to a standstill;
-- ``cut_in``: a vehicle in a lane next to the ego's, whose rear is `cut_in_gap` metres ahead of the ego's front,
-  with room in front of the ego, steers into the ego's lane and then brakes. A vehicle passing through that slot
-  does it at once; otherwise the vehicle next to the ego nearest to the slot lines up for it (adjusting its
-  speed, `CutInVehicle` approach phase) and cuts in when it gets there.
+  moving, brakes hard to a standstill, stands a few seconds, drives on;
+- ``cut_in``: a vehicle in a lane next to the ego's, `cut_in_dv` m/s slower than the ego, whose rear is
+  `cut_in_gap` metres ahead of the ego's front, with room in front of the ego, steers abruptly into the ego's
+  lane and brakes. A vehicle passing through that slot at about that speed does it at once; otherwise the vehicle
+  beside the ego nearest to the slot lines up for it (`CutInVehicle`: approach, then drift back at `cut_in_dv`)
+  and cuts in when it gets there.
+
+The cut-in gap is short but avoidable by construction: it is what a driver needs who starts braking at `a_max`
+within one decision interval of the cut-in's start (`REACTION` s) to shed the speed difference against the
+actor's braking (`avoidance_gap`), plus a margin drawn from `CUT_IN_MARGIN`. A driver who only brakes once the
+vehicle is in its lane has lost about a second of that and often collides.
 
 `EmergencyRecord` says what happened (kind, armed and fired times, actor, gap and speeds at firing); the backend
 exposes it as ``backend.emergency`` and reports an ``Event(EMERGENCY, detail=kind, actor_id=...)`` when it fires.
@@ -28,15 +34,25 @@ ARM_TIME = (8.0, 30.0)  # s after reset: the emergency is armed at a time drawn 
 STOP_GAP = (6.0, 40.0)  # m, bumper gap to the lead vehicle for a sudden stop
 STOP_DECEL = (6.0, 8.0)  # m/s², the stopping vehicle's braking
 STOP_HOLD = (4.0, 7.0)  # s standing still before driving on
-CUT_IN_GAP = (2.0, 9.0)  # m, gap from the ego's front to the cutting vehicle's rear when it starts
-CUT_IN_DECEL = (2.0, 4.0)  # m/s², braking once in the ego's lane
+CUT_IN_DV = (2.0, 5.0)  # m/s the cutting vehicle is slower than the ego when it starts
+CUT_IN_DV_TOLERANCE = 1.5  # m/s either side of the planned speed difference
+CUT_IN_MARGIN = (0.0, 3.0)  # m of gap beyond the avoidance gap
+CUT_IN_DECEL = (1.0, 3.0)  # m/s², braking once in the ego's lane
 CUT_IN_BRAKE = (1.0, 2.0)  # s of that braking
-CUT_IN_MAX_DV = 3.0  # m/s: the cutting vehicle is about as fast as the ego when it starts
+STAGE_TIME = 2.0  # s: a vehicle lining up for the slot settles this long (at cut_in_dv) ahead of it, then drifts back
+REACTION = 0.5  # s, one decision interval: an attentive driver brakes within it
 CUT_IN_ROOM = 5.0  # m of free lane left ahead of the cutting vehicle once it is in (the gap it cuts into)
 APPROACH_RANGE = 60.0  # m: a vehicle this close to the cut-in slot may line up for it
 APPROACH_TIMEOUT = 20.0  # s: an approach that has not reached the slot by then is given up
 APPROACH_SWITCH = 10.0  # m: another vehicle this much nearer to the slot takes over the approach
 MIN_ACTOR_SPEED = 5.0  # m/s: a crawling vehicle neither "stops suddenly" nor "cuts in"
+
+
+def avoidance_gap(dv: float, actor_decel: float, a_max: float) -> float:
+    """Metres closed before the speed difference `dv` is gone, braking at `a_max` after REACTION s against an
+    actor braking at `actor_decel` (< a_max): dv·t_r + dv² / (2 (a_max − actor_decel))."""
+    dv = max(dv, 0.0)
+    return dv * REACTION + dv * dv / (2.0 * (a_max - actor_decel))
 
 
 @dataclass(frozen=True)
@@ -47,20 +63,27 @@ class EmergencyPlan:
     arm_time: float  # s
     decel: float  # m/s², the actor's braking
     duration: float  # s: standstill time (stop) or braking time (cut-in)
-    cut_in_gap: float  # m (cut-in only)
+    cut_in_gap: float  # m (cut-in only): avoidance gap + margin
+    cut_in_dv: float  # m/s (cut-in only): ego speed - actor speed at the start
+
+    @property
+    def stage_gap(self) -> float:
+        """Where a vehicle lining up for the cut-in waits, matching the ego's speed, before drifting back."""
+        return self.cut_in_gap + STAGE_TIME * self.cut_in_dv
 
     @staticmethod
-    def draw(rng: np.random.Generator, kind: str | None = None) -> "EmergencyPlan":
-        """Draw a plan; `kind` None picks stop or cut-in with equal probability."""
+    def draw(rng: np.random.Generator, a_max: float, kind: str | None = None) -> "EmergencyPlan":
+        """Draw a plan (the ego brakes at up to `a_max`); `kind` None picks stop or cut-in with equal odds."""
         drawn_kind = KINDS[int(rng.integers(len(KINDS)))]
         arm = float(rng.uniform(*ARM_TIME))
         stop_decel, stop_hold = float(rng.uniform(*STOP_DECEL)), float(rng.uniform(*STOP_HOLD))
         cut_decel, cut_brake = float(rng.uniform(*CUT_IN_DECEL)), float(rng.uniform(*CUT_IN_BRAKE))
-        gap = float(rng.uniform(*CUT_IN_GAP))
+        dv, margin = float(rng.uniform(*CUT_IN_DV)), float(rng.uniform(*CUT_IN_MARGIN))
+        gap = avoidance_gap(dv, cut_decel, a_max) + margin
         kind = kind or drawn_kind  # every draw is made either way, so forcing a kind changes nothing else
         if kind == STOP:
-            return EmergencyPlan(STOP, arm, stop_decel, stop_hold, gap)
-        return EmergencyPlan(CUT_IN, arm, cut_decel, cut_brake, gap)
+            return EmergencyPlan(STOP, arm, stop_decel, stop_hold, gap, dv)
+        return EmergencyPlan(CUT_IN, arm, cut_decel, cut_brake, gap, dv)
 
 
 @dataclass
@@ -92,8 +115,8 @@ def _unscripted(vehicle) -> bool:
 
 
 def _free(vehicle) -> bool:
-    """A vehicle that may become an emergency actor now: ordinary traffic, in its lane, really moving."""
-    return _unscripted(vehicle) and not vehicle.changing_lane and vehicle.speed >= MIN_ACTOR_SPEED
+    """A vehicle that may become an emergency actor now: ordinary traffic, settled in its lane, really moving."""
+    return _unscripted(vehicle) and vehicle.settled and vehicle.speed >= MIN_ACTOR_SPEED
 
 
 def stop_actor(road, ego):
@@ -107,10 +130,11 @@ def stop_actor(road, ego):
     return (front, gap) if STOP_GAP[0] <= gap <= STOP_GAP[1] else (None, float("nan"))
 
 
-def cut_in_actor(road, ego, wanted_gap: float, dt: float, eligible=_free):
-    """An eligible adjacent vehicle whose rear is `wanted_gap` ahead of the ego, with room to cut in, and its gap.
+def cut_in_actor(road, ego, plan: EmergencyPlan, dt: float, eligible=_free):
+    """An eligible vehicle beside the ego in the planned slot (gap and speed difference), with room ahead of the
+    ego to cut into, and its gap; (None, nan) when there is none.
 
-    The gap changes by |dv|*dt a step, so the band is that wide: a vehicle passing through the slot is caught.
+    The gap changes by dv*dt a step, so the band is that wide: a vehicle drifting through the slot is caught.
     """
     if ego.lane_change_state() != 0:
         return None, float("nan")
@@ -122,20 +146,24 @@ def cut_in_actor(road, ego, wanted_gap: float, dt: float, eligible=_free):
         v, _ = road.neighbour_vehicles(ego, side)
         if v is None or not eligible(v):
             continue
-        gap = bumper_gap(ego, v)
-        if abs(gap - wanted_gap) > 1.0 + abs(v.speed - ego.speed) * dt:
+        gap, dv = bumper_gap(ego, v), ego.speed - v.speed
+        if abs(gap - plan.cut_in_gap) > 0.25 + abs(dv) * dt or abs(dv - plan.cut_in_dv) > CUT_IN_DV_TOLERANCE:
             continue
-        if abs(v.speed - ego.speed) > CUT_IN_MAX_DV or room < gap + v.LENGTH + CUT_IN_ROOM:
+        if room < gap + v.LENGTH + CUT_IN_ROOM:
             continue
-        if best is None or abs(gap - wanted_gap) < abs(best_gap - wanted_gap):
+        if best is None or abs(gap - plan.cut_in_gap) < abs(best_gap - plan.cut_in_gap):
             best, best_gap = v, gap
     return best, best_gap
 
 
-def approach_actor(road, ego, wanted_gap: float):
-    """The ordinary vehicle next to the ego nearest to the cut-in slot (within APPROACH_RANGE) that can get there:
-    one behind the slot needs its own leader far enough ahead of the slot for its IDM headway at the ego's speed."""
-    lane = ego.target_lane_index
+def approach_actor(road, ego, plan: EmergencyPlan):
+    """The ordinary vehicle beside the ego nearest to the staging point (within APPROACH_RANGE) that can get there
+    (one behind it needs its own leader far enough ahead for its IDM headway at the ego's speed); None also when
+    there is no room in front of the ego to cut into."""
+    lane, wanted_gap = ego.target_lane_index, plan.stage_gap
+    leader, _ = road.neighbour_vehicles(ego, lane)
+    if leader is not None and bumper_gap(ego, leader) < plan.cut_in_gap + leader.LENGTH + CUT_IN_ROOM:
+        return None  # no room in front of the ego to cut into
     best, best_d = None, APPROACH_RANGE
     for v in road.vehicles:
         if v is ego or not _free(v) or v.lane_index not in road.network.side_lanes(lane):

@@ -3,8 +3,8 @@
 - `TrafficVehicle`: highway-env's IDM (longitudinal) + MOBIL (lane change) vehicle, with an id and a speed that
   never goes negative (highway-env lets a vehicle squeezed behind a stopped one reverse).
 - `SuddenStopVehicle`: emergency (a): brakes hard to a standstill, stands for a while, then drives on (IDM).
-- `CutInVehicle`: emergency (b): lines up just ahead of the ego in the next lane, steers abruptly into the ego's
-  lane (a faster lateral controller than a normal MOBIL lane change, ignoring the ego), brakes briefly, drives on.
+- `CutInVehicle`: emergency (b): lines up just ahead of the ego in the next lane a little slower than the ego,
+  steers abruptly into the ego's lane (ignoring the ego), brakes briefly, drives on.
 - `EgoVehicle`: the controlled vehicle: acceleration within +-a_max, speed in [0, top_speed], and lane changes
   as requests that move a target lane, tracked by highway-env's steering controller (so one takes ~2 s).
 
@@ -48,8 +48,11 @@ class TrafficVehicle(IDMVehicle):
         self.speed = max(self.speed, 0.0)
 
     @property
-    def changing_lane(self) -> bool:
-        return self.lane_index != self.target_lane_index
+    def settled(self) -> bool:
+        """Driving along its lane's centre, no lane change under way."""
+        if self.lane_index != self.target_lane_index:
+            return False
+        return abs(self.lane.local_coordinates(self.position)[1]) < LANE_CHANGE_DONE
 
 
 class SuddenStopVehicle(TrafficVehicle):
@@ -80,30 +83,36 @@ class SuddenStopVehicle(TrafficVehicle):
 
 
 class CutInVehicle(TrafficVehicle):
-    """Emergency (b): closes in on a slot just ahead of the ego in the next lane, then cuts into the ego's lane.
+    """Emergency (b): lines up beside the ego just ahead of it, then cuts into the ego's lane.
 
-    Phases: ``approach`` (in its own lane, no lane change, accelerating or easing off so that its rear comes to
-    `slot_gap` metres ahead of the ego's front at the ego's speed, as a driver lining up a cut-in), ``cut`` (set by
-    `start_cut_in`: steers hard into the ego's lane without speeding up and without regard for the ego),
-    ``brake`` (once in the lane: brakes at `decel` for `brake_time` s), then ``done`` (plain IDM + MOBIL).
+    Phases: ``approach`` (in its own lane, no lane change: a PD law on the distance to the staging point,
+    `stage_gap` metres ahead of the ego's front, and on the speed difference to the ego), ``drift`` (once there:
+    eases off to `drift_dv` m/s below the ego's speed, so the ego draws level), ``cut`` (set by `start_cut_in`:
+    steers hard into the ego's lane at constant speed, without regard for the ego), ``brake`` (once in the lane:
+    brakes at `decel` for `brake_time` s), then ``done`` (IDM; MOBIL after KEEP_LANE s). In approach and drift it
+    never gets closer to its own leader than IDM allows.
     """
 
     TAU_LATERAL = 0.5  # s, lateral position time constant (highway-env's lane changes: 0.6 s)
     MAX_LATERAL_SPEED = 2.5  # m/s across the lane: about 1.6 s from lane centre to lane centre
-    APPROACH_KP = 0.5  # 1/s², on the distance to the slot ...
-    APPROACH_KV = 1.4  # 1/s, ... and on the speed difference to the ego (critically damped: KV² = 4 KP)
-    APPROACH_ACCEL = (-3.0, 2.0)  # m/s², bounds of the approach acceleration
+    KEEP_LANE = 5.0  # s after its braking before it may change lanes again (MOBIL would often pull out at once)
+    APPROACH_KP = 0.5  # 1/s², on the distance to the staging point ...
+    APPROACH_KV = 1.4  # 1/s, ... and on the speed difference to the ego (critically damped: KV² ≈ 4 KP)
+    APPROACH_ACCEL = (-3.0, 2.0)  # m/s², bounds of the approach and drift acceleration
+    STAGED = (2.0, 1.0)  # m, m/s: within this of the staging point and of the ego's speed, it starts to drift
 
-    def __init__(self, *args, ego: Vehicle | None = None, slot_gap: float = 5.0, decel: float = 3.0,
-                 brake_time: float = 1.5, **kwargs):
+    def __init__(self, *args, ego: Vehicle | None = None, stage_gap: float = 10.0, drift_dv: float = 3.0,
+                 decel: float = 2.0, brake_time: float = 1.5, **kwargs):
         super().__init__(*args, **kwargs)
         self.ego = ego
-        self.slot_gap = slot_gap
+        self.stage_gap = stage_gap
+        self.drift_dv = drift_dv
         self.decel = decel
         self.brake_time = brake_time
         self.phase = "approach"
         self.cut_lane: LaneIndex | None = None
         self.braked_for = 0.0
+        self.done_for = 0.0
         self.cruise_speed = self.target_speed
         self.enable_lane_change = False
 
@@ -112,14 +121,16 @@ class CutInVehicle(TrafficVehicle):
         self.target_speed = self.cruise_speed
 
     def release(self) -> None:
-        """Give up the approach (the ego left): drive on as ordinary traffic."""
+        """Give up lining up (the ego left, or it took too long): drive on as ordinary traffic."""
         self.phase, self.target_speed, self.enable_lane_change = "done", self.cruise_speed, True
+        self.done_for = self.KEEP_LANE
 
     def act(self, action=None) -> None:
         if self.crashed or self.phase == "done":
+            self.enable_lane_change = self.done_for >= self.KEEP_LANE
             return super().act()
-        if self.phase == "approach":
-            return self._approach()
+        if self.phase in ("approach", "drift"):
+            return self._line_up()
         self.target_lane_index = self.cut_lane
         if self.phase == "cut":
             lateral = self.road.network.get_lane(self.cut_lane).local_coordinates(self.position)[1]
@@ -127,21 +138,21 @@ class CutInVehicle(TrafficVehicle):
                 self.phase = "brake"
         steering = float(np.clip(self.steering_control(self.cut_lane), -self.MAX_STEERING_ANGLE,
                                  self.MAX_STEERING_ANGLE))
-        if self.phase == "brake":
-            acc = -self.decel
-        else:  # crossing the line: hold the speed (never faster), brake for a car ahead if IDM says so
-            front, rear = self.road.neighbour_vehicles(self, self.cut_lane)
-            acc = min(0.0, self.acceleration(self, front, rear))
-        Vehicle.act(self, {"steering": steering, "acceleration": acc})
+        # Crossing the line it holds its speed; in the lane it brakes.
+        Vehicle.act(self, {"steering": steering, "acceleration": -self.decel if self.phase == "brake" else 0.0})
 
-    def _approach(self) -> None:
-        """Close in on the slot with a critically damped PD law on (distance to slot, speed difference to the
-        ego), never closer to its own leader than IDM allows."""
-        to_slot = self.ego.lane_distance_to(self) - (self.slot_gap + 0.5 * (self.LENGTH + self.ego.LENGTH))
-        pd = -self.APPROACH_KP * to_slot + self.APPROACH_KV * (self.ego.speed - self.speed)
+    def _line_up(self) -> None:
+        dv = self.ego.speed - self.speed
+        if self.phase == "approach":
+            to_stage = self.ego.lane_distance_to(self) - (self.stage_gap + 0.5 * (self.LENGTH + self.ego.LENGTH))
+            if abs(to_stage) < self.STAGED[0] and abs(dv) < self.STAGED[1]:
+                self.phase = "drift"
+            acc = -self.APPROACH_KP * to_stage + self.APPROACH_KV * dv
+        if self.phase == "drift":
+            acc = self.APPROACH_KV * (dv - self.drift_dv)
         self.target_speed = self.lane.speed_limit or self.cruise_speed
         front, rear = self.road.neighbour_vehicles(self, self.lane_index)
-        acc = min(float(np.clip(pd, *self.APPROACH_ACCEL)), self.acceleration(self, front, rear))
+        acc = min(float(np.clip(acc, *self.APPROACH_ACCEL)), self.acceleration(self, front, rear))
         steering = float(np.clip(self.steering_control(self.lane_index), -self.MAX_STEERING_ANGLE,
                                  self.MAX_STEERING_ANGLE))
         Vehicle.act(self, {"steering": steering, "acceleration": acc})
@@ -163,7 +174,9 @@ class CutInVehicle(TrafficVehicle):
         if self.phase == "brake":
             self.braked_for += dt
             if self.braked_for >= self.brake_time:
-                self.phase, self.enable_lane_change = "done", True
+                self.phase = "done"
+        elif self.phase == "done":
+            self.done_for += dt
 
 
 class EgoVehicle(ControlledVehicle):
