@@ -213,3 +213,16 @@ def test_road_map_and_goal_event():
 def test_bad_options_name_the_choice(options):
     with pytest.raises(ScenarioError):
         HighwayBackend(**options)
+
+
+def test_vectorised_neighbour_search_matches_highway_env():
+    from highway_env.road.road import Road
+
+    backend = HighwayBackend()
+    frame = backend.reset(7)
+    for _ in range(30):
+        frame = backend.step(idm_control(frame))
+    road = backend.road
+    for v in road.vehicles:
+        for lane_index in road.network.all_side_lanes(v.lane_index):
+            assert road.neighbour_vehicles(v, lane_index) == Road.neighbour_vehicles(road, v, lane_index)

@@ -1,8 +1,8 @@
 """Scenario 6 on highway-env: a straight multi-lane highway, IDM/MOBIL traffic, one emergency per episode.
 
-The backend uses highway-env's `Road`, `RoadNetwork`, `StraightLane` and vehicle classes directly (no gym env
-wrapper, no rendering): each `step` is one 0.1 s simulation step of the traffic (act, then integrate the
-kinematic bicycle models), a collision check of the ego against the others (highway-env's rectangle test; the
+The backend uses highway-env's `Road` (as `StraightHighway`, with a vectorised neighbour search), `RoadNetwork`,
+`StraightLane` and vehicle classes directly (no gym env wrapper, no rendering): each `step` is one 0.1 s
+simulation step of the traffic (act, then integrate the kinematic bicycle models), a collision check of the ego against the others (highway-env's rectangle test; the
 traffic does not collide among itself, as in highway-env's `highway-fast-v0`), the emergency trigger, and a Frame.
 
 Coordinates are highway-env's and the Frame's at once: x along the road (east), y to the left (north); lane id 0
@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import numpy as np
 from highway_env.road.lane import LineType, StraightLane
-from highway_env.road.road import Road, RoadNetwork
+from highway_env.road.road import RoadNetwork
 
 from gtr2l.scenarios.frame import (COLLISION, EMERGENCY, GOAL, VEHICLE, Control, EgoState, Event, Frame, Lane,
                                    RoadMap, RoadUser, wrap_angle)
 from gtr2l.scenarios.highway import emergency as em
+from gtr2l.scenarios.highway.road import StraightHighway
 from gtr2l.scenarios.highway.vehicles import CutInVehicle, EgoVehicle, SuddenStopVehicle, TrafficVehicle
 
 LANE_WIDTH = StraightLane.DEFAULT_WIDTH  # 4 m
@@ -62,7 +63,7 @@ class HighwayBackend:
         self.emergency_choice = emergency
         self.a_max = float(a_max if a_max is not None else get_spec("highway").a_max)
         self.network = self._network()
-        self.road: Road | None = None
+        self.road: StraightHighway | None = None
         self.ego: EgoVehicle | None = None
         self.traffic: list[TrafficVehicle] = []
         self.plan: em.EmergencyPlan | None = None
@@ -109,7 +110,7 @@ class HighwayBackend:
     # -- episode -------------------------------------------------------------------------------------
     def reset(self, seed: int) -> Frame:
         rng = np.random.default_rng(seed)
-        self.road = Road(network=self.network, np_random=np.random.default_rng([seed, 1]))
+        self.road = StraightHighway(self.network, np.random.default_rng([seed, 1]))
         ego_lane = int(rng.integers(self.lanes))
         ego_speed = float(rng.uniform(*EGO_SPEED))
         self.ego = EgoVehicle(self.road, self._place(ego_lane, 0.0), 0.0, ego_speed, a_max=self.a_max,
@@ -153,8 +154,7 @@ class HighwayBackend:
         self.ego.apply(control.accel, control.lane_change, dt)
         for v in self.traffic:
             v.act()
-        for v in self.road.vehicles:
-            v.step(dt)
+        self.road.step(dt)
         self.time = round(self.time + dt, 9)
         self.steps += 1
         events = []
@@ -236,6 +236,7 @@ class HighwayBackend:
         scripted.check_collisions = False
         self.traffic[self.traffic.index(actor)] = scripted
         self.road.vehicles[self.road.vehicles.index(actor)] = scripted
+        self.road.positions_changed()
         return scripted
 
     def vehicle(self, vid: str):
