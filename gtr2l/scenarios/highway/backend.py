@@ -2,8 +2,9 @@
 
 The backend uses highway-env's `Road` (as `StraightHighway`, with a vectorised neighbour search), `RoadNetwork`,
 `StraightLane` and vehicle classes directly (no gym env wrapper, no rendering): each `step` is one 0.1 s
-simulation step of the traffic (act, then integrate the kinematic bicycle models), a collision check of the ego against the others (highway-env's rectangle test; the
-traffic does not collide among itself, as in highway-env's `highway-fast-v0`), the emergency trigger, and a Frame.
+simulation step of the traffic (act, then integrate the kinematic bicycle models), a collision check of the ego
+against the others (highway-env's rectangle test; the traffic does not collide among itself, as in highway-env's
+`highway-fast-v0`), the emergency trigger, and a Frame. The Frame lists every surrounding vehicle.
 
 Coordinates are highway-env's and the Frame's at once: x along the road (east), y to the left (north); lane id 0
 is the rightmost lane, at y = 0, and lane i has its centre at y = i * LANE_WIDTH. The ego starts at x = 0 and the
@@ -72,6 +73,8 @@ class HighwayBackend:
         self.time = 0.0
         self.steps = 0
         self._goal_reported = False
+        self._approacher: CutInVehicle | None = None  # the vehicle lining up for the cut-in, if any
+        self._approach_since = 0.0
 
     # -- the road ------------------------------------------------------------------------------------
     def _network(self) -> RoadNetwork:
@@ -118,14 +121,13 @@ class HighwayBackend:
         count = self.vehicles_count or int(rng.integers(VEHICLE_COUNT[0], VEHICLE_COUNT[1] + 1))
         self.traffic = self._spawn(rng, count, ego_lane)
         self.road.vehicles = [self.ego, *self.traffic]
-        kind = None if self.emergency_choice == "random" else self.emergency_choice
-        plan = em.EmergencyPlan.draw(rng, self.a_max, None if kind == "none" else kind)
-        self.plan = None if kind == "none" else plan
+        choice = self.emergency_choice
+        plan = em.EmergencyPlan.draw(rng, self.a_max, None if choice in ("random", "none") else choice)
+        self.plan = None if choice == "none" else plan
         self.emergency = None if self.plan is None else em.EmergencyRecord(self.plan.kind, self.plan.arm_time)
         self._map = self._build_map(ego_lane)
         self.time, self.steps, self._goal_reported = 0.0, 0, False
-        self._approacher: CutInVehicle | None = None
-        self._approach_since = 0.0
+        self._approacher, self._approach_since = None, 0.0
         return self._frame(())
 
     def _spawn(self, rng: np.random.Generator, count: int, ego_lane: int) -> list[TrafficVehicle]:
@@ -203,7 +205,7 @@ class HighwayBackend:
         no other vehicle is APPROACH_SWITCH metres nearer to the staging point."""
         road, ego = self.road, self.ego
         approacher = self._approacher
-        eligible = em._free if approacher is None else (lambda v: v is approacher or em._free(v))
+        eligible = em.free_actor if approacher is None else (lambda v: v is approacher or em.free_actor(v))
         actor, gap = em.cut_in_actor(road, ego, plan, self.dt, eligible)
         if actor is not None:
             if actor is not approacher:
@@ -214,7 +216,7 @@ class HighwayBackend:
         candidate = em.approach_actor(road, ego, plan)
         if approacher is not None:
             off_slot = lambda v: abs(em.bumper_gap(ego, v) - plan.stage_gap)  # noqa: E731
-            missed = approacher.phase == "drift" and em.bumper_gap(ego, approacher) < plan.cut_in_gap - 3.0
+            missed = approacher.phase == "drift" and em.bumper_gap(ego, approacher) < plan.cut_in_gap - em.MISSED_BY
             stale = (missed or self.time - self._approach_since > em.APPROACH_TIMEOUT
                      or not em.is_beside(road, ego, approacher)
                      or (candidate is not None and off_slot(candidate) + em.APPROACH_SWITCH < off_slot(approacher)))
@@ -239,10 +241,6 @@ class HighwayBackend:
         self.road.positions_changed()
         return scripted
 
-    def vehicle(self, vid: str):
-        """The highway-env vehicle named `vid` (tests and pictures look at the emergency actor)."""
-        return next(v for v in self.road.vehicles if v.vid == vid)
-
     # -- the Frame -----------------------------------------------------------------------------------
     def _frame(self, events: tuple[Event, ...]) -> Frame:
         ego = self.ego
@@ -254,8 +252,8 @@ class HighwayBackend:
             lane_change=ego.lane_change_state(), route_progress=x,
         )
         actors = tuple(
-            RoadUser(v.vid, VEHICLE, float(v.position[0]), float(v.position[1]), float(v.speed), wrap_angle(float(v.heading)),
-                     v.LENGTH, v.WIDTH, float(v.action["acceleration"]))
+            RoadUser(v.vid, VEHICLE, float(v.position[0]), float(v.position[1]), float(v.speed),
+                     wrap_angle(float(v.heading)), v.LENGTH, v.WIDTH, float(v.action["acceleration"]))
             for v in self.traffic
         )
         return Frame(time=self.time, step=self.steps, ego=ego_state, actors=actors,

@@ -30,7 +30,7 @@ STOP = "stop"
 CUT_IN = "cut_in"
 KINDS = (STOP, CUT_IN)
 
-ARM_TIME = (8.0, 30.0)  # s after reset: the emergency is armed at a time drawn uniformly from this range
+ARM_TIME = (5.0, 25.0)  # s after reset: the emergency is armed at a time drawn uniformly from this range
 STOP_GAP = (6.0, 40.0)  # m, bumper gap to the lead vehicle for a sudden stop
 STOP_DECEL = (6.0, 8.0)  # m/s², the stopping vehicle's braking
 STOP_HOLD = (4.0, 7.0)  # s standing still before driving on
@@ -44,6 +44,7 @@ REACTION = 0.5  # s, one decision interval: an attentive driver brakes within it
 CUT_IN_ROOM = 5.0  # m of free lane left ahead of the cutting vehicle once it is in (the gap it cuts into)
 APPROACH_RANGE = 60.0  # m: a vehicle this close to the cut-in slot may line up for it
 APPROACH_TIMEOUT = 20.0  # s: an approach that has not reached the slot by then is given up
+MISSED_BY = 3.0  # m: a vehicle that drifted this far past the slot without cutting in is given up
 APPROACH_SWITCH = 10.0  # m: another vehicle this much nearer to the slot takes over the approach
 MIN_ACTOR_SPEED = 5.0  # m/s: a crawling vehicle neither "stops suddenly" nor "cuts in"
 
@@ -114,7 +115,7 @@ def _unscripted(vehicle) -> bool:
     return type(vehicle) is TrafficVehicle
 
 
-def _free(vehicle) -> bool:
+def free_actor(vehicle) -> bool:
     """A vehicle that may become an emergency actor now: ordinary traffic, settled in its lane, really moving."""
     return _unscripted(vehicle) and vehicle.settled and vehicle.speed >= MIN_ACTOR_SPEED
 
@@ -124,13 +125,13 @@ def stop_actor(road, ego):
     if ego.lane_change_state() != 0:
         return None, float("nan")
     front, _ = road.neighbour_vehicles(ego, ego.target_lane_index)
-    if front is None or not _free(front):
+    if front is None or not free_actor(front):
         return None, float("nan")
     gap = bumper_gap(ego, front)
     return (front, gap) if STOP_GAP[0] <= gap <= STOP_GAP[1] else (None, float("nan"))
 
 
-def cut_in_actor(road, ego, plan: EmergencyPlan, dt: float, eligible=_free):
+def cut_in_actor(road, ego, plan: EmergencyPlan, dt: float, eligible=free_actor):
     """An eligible vehicle beside the ego in the planned slot (gap and speed difference), with room ahead of the
     ego to cut into, and its gap; (None, nan) when there is none.
 
@@ -166,7 +167,7 @@ def approach_actor(road, ego, plan: EmergencyPlan):
         return None  # no room in front of the ego to cut into
     best, best_d = None, APPROACH_RANGE
     for v in road.vehicles:
-        if v is ego or not _free(v) or v.lane_index not in road.network.side_lanes(lane):
+        if v is ego or not free_actor(v) or v.lane_index not in road.network.side_lanes(lane):
             continue
         gap = bumper_gap(ego, v)
         if gap < wanted_gap:
