@@ -89,7 +89,8 @@ def main() -> None:
             for kind, recs in groups.items():
                 name = f"highway, {label}: {kind}" if emergency == "random" else f"highway, {label}"
                 summaries.append(summarize(driver, f"{name} ({len(recs)} ep.)", {args.seed: recs}, SPEC.v_max))
-            summaries.append(summarize(driver, f"highway, {label}: all", {args.seed: records}, SPEC.v_max))
+            if emergency == "random":
+                summaries.append(summarize(driver, f"highway, {label}: all", {args.seed: records}, SPEC.v_max))
         env.close()
     table = markdown_table(summaries)
     head = (f"Scenario 6, episode seeds {seeds[0]}..{seeds[-1]} (main.py evaluate run seed {args.seed}); "
