@@ -24,11 +24,12 @@ from gtr2l.scenarios.spec import Backend, ScenarioSpec
 
 def action_to_control(action: np.ndarray, spec: ScenarioSpec) -> Control:
     """Map a normalised action in [-1, 1]^d to physical units: acc = a0 * a_max; L from a1 in thirds."""
-    a = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
+    a = np.asarray(action, dtype=np.float64).reshape(-1)
     lane = 0
-    if spec.lane_change:
+    if spec.lane_change:  # clipping a1 to [-1, 1] would not change these comparisons
         lane = 1 if a[1] > 1.0 / 3.0 else (-1 if a[1] < -1.0 / 3.0 else 0)
-    return Control(accel=float(a[0]) * spec.a_max, lane_change=lane)
+    # Python's min/max on the one scalar clip as np.clip does (NaN stays NaN) at a fraction of its cost.
+    return Control(accel=min(max(float(a[0]), -1.0), 1.0) * spec.a_max, lane_change=lane)
 
 
 def control_to_action(control: Control, spec: ScenarioSpec) -> np.ndarray:
@@ -110,9 +111,10 @@ class DrivingEnv(gym.Env):
             # Frames inside the interval are read only for their events: a backend with `partial_frames` may
             # then skip listing the road users far from the ego (see Backend in spec.py).
             frame = self.backend.step(control, observe=False) if partial and k < n - 1 else self.backend.step(control)
-            events.extend(frame.events)
-            if frame.collided or frame.reached_goal:
-                break
+            if frame.events:  # most steps have none, and then nothing below can be true
+                events.extend(frame.events)
+                if frame.collided or frame.reached_goal:
+                    break
         self.frame = frame
         res = close_interval(frame, events, self.scenario, self._episode)
         info = self._info(frame, events, res.outcome.cost, res.collision, res.violation, res.goal)

@@ -93,16 +93,18 @@ def sector_of(dx: float, dy: float) -> int:
 def nearest_by_sector(frame: Frame) -> list[tuple[int, float] | None]:
     """For each sector, (actor index, distance) of the nearest road user within range, or None."""
     ego = frame.ego
+    ex, ey = ego.x, ego.y
     c, s = math.cos(ego.heading), math.sin(ego.heading)
+    hypot = math.hypot
     best: list[tuple[int, float] | None] = [None] * len(SECTORS)
     for i, a in enumerate(frame.actors):
-        rx, ry = a.x - ego.x, a.y - ego.y
-        dist = math.hypot(rx, ry)
+        rx, ry = a.x - ex, a.y - ey
+        dist = hypot(rx, ry)
         if dist > SENSOR_RANGE:
             continue
-        dx, dy = c * rx + s * ry, -s * rx + c * ry
-        k = sector_of(dx, dy)
-        if best[k] is None or dist < best[k][1]:
+        k = sector_of(c * rx + s * ry, -s * rx + c * ry)
+        b = best[k]
+        if b is None or dist < b[1]:
             best[k] = (i, dist)
     return best
 
@@ -111,29 +113,26 @@ def build_observation(frame: Frame, spec: ScenarioSpec) -> np.ndarray:
     """The state vector of the paper for this frame (float32, shape (spec.obs_dim,))."""
     ego = frame.ego
     c, s = math.cos(ego.heading), math.sin(ego.heading)
-    obs = np.empty(spec.obs_dim, dtype=np.float32)
-    for k, hit in enumerate(nearest_by_sector(frame)):
-        base = FEATURES_PER_USER * k
+    v_max, pi = spec.v_max, math.pi
+    values: list[float] = []  # in layout order; one conversion to float32 costs less than a numpy write per value
+    for hit in nearest_by_sector(frame):
         if hit is None:
-            obs[base : base + 4] = EMPTY_SECTOR
+            values += EMPTY_SECTOR
             continue
         i, dist = hit
         a = frame.actors[i]
         rx, ry = a.x - ego.x, a.y - ego.y
         bearing = math.atan2(-s * rx + c * ry, c * rx + s * ry)
-        obs[base] = normalised_distance(dist)
-        obs[base + 1] = bearing / math.pi
-        obs[base + 2] = _speed_feature(a.speed, spec.v_max)
-        obs[base + 3] = wrap_angle(a.heading - ego.heading) / math.pi
-    obs[24] = _speed_feature(ego.speed, spec.v_max)
-    obs[25] = wrap_angle(ego.heading) / math.pi
-    j = 26
+        values += (normalised_distance(dist), bearing / pi, _speed_feature(a.speed, v_max),
+                   wrap_angle(a.heading - ego.heading) / pi)
+    values += (_speed_feature(ego.speed, v_max), wrap_angle(ego.heading) / pi)
     if spec.has_goal_feature:
         gd = min(max(frame.goal_distance, 0.0), spec.d_max)
-        obs[j] = 2.0 * gd / spec.d_max - 1.0
-        j += 1
+        values.append(2.0 * gd / spec.d_max - 1.0)
     if spec.has_light_feature:
         light = frame.next_light()
-        obs[j] = 1.0 if light is None else normalised_distance(light.distance)
-        obs[j + 1] = -1.0 if light is None else LIGHT_PHASE.get(light.state, -1.0)
+        values.append(1.0 if light is None else normalised_distance(light.distance))
+        values.append(-1.0 if light is None else LIGHT_PHASE.get(light.state, -1.0))
+    obs = np.array(values, dtype=np.float32)
+    assert obs.shape == (spec.obs_dim,), "the feature list and ScenarioSpec.obs_dim disagree"
     return obs

@@ -46,6 +46,9 @@ NEAR_RADIUS = 12.0  # metres (front to front) around the ego read every step for
 # touch within 9.4 m front to front, plus 2.5 m a step at 25 m/s closing speed
 EGO_LENGTH, EGO_WIDTH = 4.5, 1.8
 PEDESTRIAN_SIZE = 0.5  # footprint side used for pedestrians in the geometric check
+# Centre-to-centre distance beyond which `rectangles_overlap` rejects a pedestrian by its bounding-circle test (the
+# same expression), checked first so that most watched pedestrians cost one getter and no call.
+PEDESTRIAN_TOUCH = 0.5 * (math.hypot(EGO_LENGTH, EGO_WIDTH) + math.hypot(PEDESTRIAN_SIZE, PEDESTRIAN_SIZE))
 PERSON_WATCH = 25.0  # m: pedestrians this close at an observed step are checked each step until the next one
 # (the ego covers <= 12.5 m in a 0.5 s decision interval at 25 m/s, a pedestrian <= 0.75 m)
 SPEED_MODE_NO_CHECKS = 32  # no safe speed, no accel/decel bounds, ignore right of way and red lights
@@ -62,21 +65,22 @@ SUMO_OPTIONS = (
 )
 
 
-def frozen_instance(cls, **fields):
-    """An instance of the frozen dataclass `cls` (no __post_init__) from all of its fields, built several times
-    faster than through its __init__, which pays an object.__setattr__ per field; the result is the identical
-    object. The backend builds a Frame, an EgoState and a RoadUser per road user in range every observed step,
-    which through __init__ is the largest part of its overhead."""
+def frozen_instance(cls, fields: dict):
+    """An instance of the frozen dataclass `cls` (no __post_init__) whose __dict__ is `fields`, all of its fields,
+    built several times faster than through its __init__, which pays an object.__setattr__ per field; the result
+    is the identical object. The backend builds a Frame, an EgoState and a RoadUser per road user in range every
+    observed step, which through __init__ is the largest part of its overhead. Callers pass a dict display:
+    quicker than keyword arguments, and `fields` becomes the instance's own __dict__ (so pass a fresh one)."""
     obj = object.__new__(cls)
-    obj.__dict__.update(fields)
+    object.__setattr__(obj, "__dict__", fields)
     return obj
 
 
 def road_user(id: str, kind: str, x: float, y: float, speed: float, heading: float, length: float, width: float,
               accel: float = 0.0) -> RoadUser:
     """A RoadUser through `frozen_instance`, with positional arguments for the per-road-user loop."""
-    return frozen_instance(RoadUser, id=id, kind=kind, x=x, y=y, speed=speed, heading=heading, length=length,
-                           width=width, accel=accel)
+    return frozen_instance(RoadUser, {"id": id, "kind": kind, "x": x, "y": y, "speed": speed, "heading": heading,
+                                      "length": length, "width": width, "accel": accel})
 
 
 class SumoCrashError(UserError, RuntimeError):
@@ -118,7 +122,7 @@ class SumoBackend:
         self._cleanup = weakref.finalize(self, shutil.rmtree, self._workdir, True)
         self._running = False
         self._taken_over = False  # set when another SumoBackend of this process replaced our simulation
-        self._lengths: dict[str, tuple[float, float]] = {}
+        self._lengths: dict[str, tuple[float, float, float]] = {}
         self._bind_libsumo()
 
     # -- Backend protocol ----------------------------------------------------------------------------------
@@ -269,21 +273,22 @@ class SumoBackend:
 
     def _bind_libsumo(self) -> None:
         s = self._sumo
-        self._simulation_step = s.simulationStep
-        self._set_speed = s.vehicle.setSpeed
-        self._ego_results = s.vehicle.getSubscriptionResults
-        self._near_results = s.vehicle.getContextSubscriptionResults
-        self._collisions = s.simulation.getCollisions
-        self._light_state = s.trafficlight.getRedYellowGreenState
         # The SWIG functions behind libsumo's Python wrappers: the same calls without a Python frame each, which
-        # matters in the loop over every vehicle of an observed step.
+        # matters in the loop over every vehicle of an observed step and in the calls made every step.
         native = getattr(s, "_libsumo", None)
-        self._vehicle_getters = tuple(
-            getattr(native, f"vehicle_{name}", getattr(s.vehicle, name))
-            for name in ("getPosition", "getAngle", "getSpeed", "getAcceleration", "getIDList")
-        )
-        self._person_getters = tuple(getattr(native, f"person_{name}", getattr(s.person, name))
-                                     for name in ("getPosition", "getAngle", "getSpeed", "getIDList"))
+
+        def bind(domain: str, name: str):
+            return getattr(native, f"{domain}_{name}", getattr(getattr(s, domain), name))
+
+        self._simulation_step = s.simulationStep  # the wrapper, which also runs any step listeners
+        self._set_speed = bind("vehicle", "setSpeed")
+        self._ego_results = bind("vehicle", "getSubscriptionResults")
+        self._near_results = bind("vehicle", "getContextSubscriptionResults")
+        self._collisions = bind("simulation", "getCollisions")
+        self._light_state = bind("trafficlight", "getRedYellowGreenState")
+        self._vehicle_getters = tuple(bind("vehicle", name)
+                                      for name in ("getPosition", "getAngle", "getSpeed", "getAcceleration", "getIDList"))
+        self._person_getters = tuple(bind("person", name) for name in ("getPosition", "getAngle", "getSpeed", "getIDList"))
         tc = s.constants
         # The ego's subscription (the first three are also read for the vehicles near it).
         self._v = (tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED, tc.VAR_LANE_ID, tc.VAR_LANE_INDEX,
@@ -335,7 +340,8 @@ class SumoBackend:
         """(id, kind) of the road users whose footprint overlaps the ego's: the vehicles within NEAR_RADIUS (the
         ego's context subscription) and the pedestrians that were within PERSON_WATCH at the last observed step
         (read with getters: a person context subscription costs SUMO ~8 µs a step, several times more). Vehicle
-        positions are front bumpers; most users are rejected on the distance alone."""
+        positions are front bumpers; most users are rejected on the distance alone (pedestrians by
+        rectangles_overlap's own first test, done before building their footprint)."""
         fx, fy = ego["front"]
         me = (ego["x"], ego["y"], ego["heading"], EGO_LENGTH, EGO_WIDTH)
         hits = []
@@ -345,7 +351,7 @@ class SumoBackend:
             if vid == EGO_ID or vid in skip:
                 continue
             x, y = r[pos_k]
-            length, width = sizes.get(vid) or self._size(vid)
+            length, width, _ = sizes.get(vid) or self._size(vid)
             reach = EGO_LENGTH + length + 0.5 * (EGO_WIDTH + width)  # front-to-front distance that can touch
             if (x - fx) ** 2 + (y - fy) ** 2 > reach * reach:
                 continue
@@ -355,13 +361,15 @@ class SumoBackend:
                 hits.append((vid, VEHICLE))
         if self._watched_persons:
             get_pos, get_angle = self._person_getters[:2]
-            reach = EGO_LENGTH + PEDESTRIAN_SIZE + 0.5 * (EGO_WIDTH + PEDESTRIAN_SIZE)
+            cx, cy = me[0], me[1]
+            touch2 = PEDESTRIAN_TOUCH * PEDESTRIAN_TOUCH
             for pid in self._watched_persons:
                 try:
                     x, y = get_pos(pid)
                 except self._sumo.TraCIException:  # arrived since the last listing
                     continue
-                if pid in skip or (x - fx) ** 2 + (y - fy) ** 2 > reach * reach:
+                dx, dy = x - cx, y - cy
+                if dx * dx + dy * dy > touch2 or pid in skip:
                     continue
                 footprint = (x, y, math.radians(90.0 - get_angle(pid)), PEDESTRIAN_SIZE, PEDESTRIAN_SIZE)
                 if rectangles_overlap(me, footprint):
@@ -378,40 +386,45 @@ class SumoBackend:
         r2 = SENSOR_RANGE * SENSOR_RANGE
         last, standing = self._listed, {}
         out = []
+        append = out.append
         for vid in get_ids():
             front = get_pos(vid)
             x, y = front
-            if (x - ex) ** 2 + (y - ey) ** 2 > r2 or vid == EGO_ID:
+            dx, dy = x - ex, y - ey
+            if dx * dx + dy * dy > r2 or vid == EGO_ID:
                 continue
             seen = last.get(vid)
             if seen is not None and seen[0] == front:
-                user = seen[1]
-            else:
-                size = sizes.get(vid) or self._size(vid)
-                h = rad(90.0 - get_angle(vid))
-                half = 0.5 * size[0]
-                user = road_user(vid, VEHICLE, x - cos(h) * half, y - sin(h) * half, get_speed(vid), h, size[0],
-                                 size[1], get_acc(vid))
-            if user.speed == 0.0 and user.accel == 0.0:
+                standing[vid] = seen
+                append(seen[1])
+                continue
+            length, width, half = sizes.get(vid) or self._size(vid)
+            h = rad(90.0 - get_angle(vid))
+            speed, acc = get_speed(vid), get_acc(vid)
+            user = road_user(vid, VEHICLE, x - cos(h) * half, y - sin(h) * half, speed, h, length, width, acc)
+            if speed == 0.0 and acc == 0.0:
                 standing[vid] = (front, user)
-            out.append(user)
+            append(user)
         self._listed = standing
         if self.layout.walkers:
             get_pos, get_angle, get_speed, get_ids = self._person_getters
             watch2, watched = PERSON_WATCH * PERSON_WATCH, []
             for pid in get_ids():
                 x, y = get_pos(pid)
-                d2 = (x - ex) ** 2 + (y - ey) ** 2
+                dx, dy = x - ex, y - ey
+                d2 = dx * dx + dy * dy
                 if d2 <= r2:
-                    out.append(road_user(pid, PEDESTRIAN, x, y, get_speed(pid), rad(90.0 - get_angle(pid)),
-                                         PEDESTRIAN_SIZE, PEDESTRIAN_SIZE))
+                    append(road_user(pid, PEDESTRIAN, x, y, get_speed(pid), rad(90.0 - get_angle(pid)),
+                                     PEDESTRIAN_SIZE, PEDESTRIAN_SIZE))
                     if d2 <= watch2:
                         watched.append(pid)
             self._watched_persons = watched
         return out
 
-    def _size(self, vid: str) -> tuple[float, float]:
-        size = self._lengths[vid] = (self._sumo.vehicle.getLength(vid), self._sumo.vehicle.getWidth(vid))
+    def _size(self, vid: str) -> tuple[float, float, float]:
+        """(length, width, half the length) of a vehicle, read once per episode."""
+        length, width = self._sumo.vehicle.getLength(vid), self._sumo.vehicle.getWidth(vid)
+        size = self._lengths[vid] = (length, width, 0.5 * length)
         return size
 
     # -- events ----------------------------------------------------------------------------------------------
@@ -447,17 +460,19 @@ class SumoBackend:
             link = self._stop_link(stop, ego)
             state = LIGHT_STATE.get(self._light_state(stop.tls_id)[link], "g")
             self._light_states[k] = state
-            lights.append(frozen_instance(LightState, id=stop.light_id(link), x=stop.point[0], y=stop.point[1],
-                                          state=state, distance=stop.s - centre))
-        prev_speed = self._speed
-        self._speed = ego["speed"]
+            lights.append(frozen_instance(LightState, {"id": stop.light_id(link), "x": stop.point[0], "y": stop.point[1],
+                                                       "state": state, "distance": stop.s - centre}))
+        prev_speed, speed = self._speed, ego["speed"]
+        self._speed = speed
         self._update_lane_change(ego)
         self._last_ego = ego
         self._s_prev = self._s
-        state = frozen_instance(
-            EgoState, x=ego["x"], y=ego["y"], speed=ego["speed"], accel=(ego["speed"] - prev_speed) / DT if self._step else 0.0,
-            heading=ego["heading"], length=EGO_LENGTH, width=EGO_WIDTH, lane_id=ego["lane_id"],
-            lane_index=ego["lane_index"], lane_change=self._lane_change, route_progress=self._s - self._s_start,
-        )
-        return frozen_instance(Frame, time=round(self._step * DT, 6), step=self._step, ego=state, actors=actors,
-                               lights=tuple(lights), goal_distance=max(self.route.goal_s - centre, 0.0), events=events)
+        state = frozen_instance(EgoState, {
+            "x": ego["x"], "y": ego["y"], "speed": speed, "accel": (speed - prev_speed) / DT if self._step else 0.0,
+            "heading": ego["heading"], "length": EGO_LENGTH, "width": EGO_WIDTH, "lane_id": ego["lane_id"],
+            "lane_index": ego["lane_index"], "lane_change": self._lane_change, "route_progress": self._s - self._s_start,
+        })
+        return frozen_instance(Frame, {
+            "time": round(self._step * DT, 6), "step": self._step, "ego": state, "actors": actors,
+            "lights": tuple(lights), "goal_distance": max(self.route.goal_s - centre, 0.0), "events": events,
+        })
