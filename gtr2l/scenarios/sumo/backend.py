@@ -42,6 +42,8 @@ from gtr2l.scenarios.sumo.netbuild import build_net
 from gtr2l.scenarios.sumo.roadmap import build_road_map, load_net, route_geometry
 
 DT = 0.1
+STEPS_PER_SECOND = 10  # 1 / DT. Frame.time = step / 10, the double nearest that many tenths of a second: the
+# value round(step * DT, 6) gives (checked for the first 2e6 steps) without round's decimal conversion
 NEAR_RADIUS = 12.0  # metres (front to front) around the ego read every step for the collision check: two cars
 # touch within 9.4 m front to front, plus 2.5 m a step at 25 m/s closing speed
 EGO_LENGTH, EGO_WIDTH = 4.5, 1.8
@@ -473,6 +475,6 @@ class SumoBackend:
             "lane_index": ego["lane_index"], "lane_change": self._lane_change, "route_progress": self._s - self._s_start,
         })
         return frozen_instance(Frame, {
-            "time": round(self._step * DT, 6), "step": self._step, "ego": state, "actors": actors,
+            "time": self._step / STEPS_PER_SECOND, "step": self._step, "ego": state, "actors": actors,
             "lights": tuple(lights), "goal_distance": max(self.route.goal_s - centre, 0.0), "events": events,
         })
