@@ -16,7 +16,7 @@ from gtr2l.errors import UserError
 from gtr2l.scenarios import SCENARIOS, get_spec, make_env
 from gtr2l.scenarios.env import DrivingEnv
 from gtr2l.scenarios.frame import Frame
-from gtr2l.training.metrics import EpisodeRecord, Summary, markdown_table, summarize, write_csv, write_episodes_csv
+from gtr2l.training.metrics import EpisodeRecord, EpisodeTally, Summary, markdown_table, summarize, write_csv, write_episodes_csv
 
 EVAL_SEED_BASE = 10_000_000
 Policy = Callable[[np.ndarray, Frame], np.ndarray]  # (observation, frame) -> normalised action
@@ -28,30 +28,14 @@ def episode_seeds(run_seed: int, episodes: int) -> list[int]:
 
 
 def run_episode(env: DrivingEnv, policy: Policy, seed: int) -> EpisodeRecord:
-    """Play one episode; speed and |acc| are averaged over simulation-time samples of each decision step."""
+    """Play one episode with `policy` and return its record."""
     obs, info = env.reset(seed=seed)
-    frame: Frame = info["frame"]
-    speeds, accs, ret, cost, steps = [], [], 0.0, 0.0, 0
-    extra: dict = {}
+    tally = EpisodeTally(seed)
     while True:
-        obs, reward, terminated, truncated, info = env.step(policy(obs, frame))
-        frame = info["frame"]
-        speeds.append(frame.ego.speed)
-        accs.append(abs(frame.ego.accel))
-        ret += reward
-        cost += info["cost"]
-        steps += 1
-        for ev in info["events"]:
-            if ev["kind"] == "emergency":
-                extra["emergency"] = ev["detail"]
+        obs, reward, terminated, truncated, info = env.step(policy(obs, info["frame"]))
+        tally.add(reward, info)
         if terminated or truncated:
-            break
-    ep = info["episode"]
-    return EpisodeRecord(
-        seed=seed, success=bool(ep["success"]), collision=bool(ep["collision"]), violation=bool(ep["violation"]),
-        mean_speed=float(np.mean(speeds)), mean_abs_acc=float(np.mean(accs)), episode_return=float(ret),
-        episode_cost=float(cost), length=steps, sim_time=float(frame.time), extra=extra,
-    )
+            return tally.record(info)
 
 
 def evaluate_policy(env: DrivingEnv, policy: Policy, seeds: list[int], desc: str = "") -> list[EpisodeRecord]:

@@ -39,6 +39,40 @@ class EpisodeRecord:
     extra: dict = field(default_factory=dict)
 
 
+class EpisodeTally:
+    """Accumulates one episode's decision steps into an EpisodeRecord (training and evaluation share it).
+
+    Speed and |acc| are sampled at the end of each decision step; an emergency event tags the record.
+    """
+
+    def __init__(self, seed: int):
+        self.seed = seed
+        self.speeds: list[float] = []
+        self.accs: list[float] = []
+        self.ret = 0.0
+        self.cost = 0.0
+        self.extra: dict = {}
+
+    def add(self, reward: float, info: dict) -> None:
+        frame = info["frame"]
+        self.speeds.append(frame.ego.speed)
+        self.accs.append(abs(frame.ego.accel))
+        self.ret += reward
+        self.cost += info["cost"]
+        for ev in info["events"]:
+            if ev["kind"] == "emergency":
+                self.extra["emergency"] = ev["detail"]
+
+    def record(self, last_info: dict) -> EpisodeRecord:
+        ep = last_info["episode"]
+        return EpisodeRecord(
+            seed=self.seed, success=bool(ep["success"]), collision=bool(ep["collision"]),
+            violation=bool(ep["violation"]), mean_speed=float(np.mean(self.speeds)),
+            mean_abs_acc=float(np.mean(self.accs)), episode_return=float(self.ret), episode_cost=float(self.cost),
+            length=len(self.speeds), sim_time=float(last_info["frame"].time), extra=dict(self.extra),
+        )
+
+
 def driving_score(sr: float, mean_speed: float, v_max: float, eta: float = ETA) -> float:
     """DS = η·SR + (1 − η)·min(v̄ / v_max, 1)."""
     return eta * sr + (1.0 - eta) * min(mean_speed / v_max, 1.0)

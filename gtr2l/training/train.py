@@ -35,7 +35,7 @@ from gtr2l.errors import UserError
 from gtr2l.scenarios import SCENARIOS, get_spec, make_env
 from gtr2l.scenarios.env import DrivingEnv
 from gtr2l.scenarios.registry import check_flow
-from gtr2l.training.metrics import WINDOW, EpisodeRecord, training_windows
+from gtr2l.training.metrics import WINDOW, EpisodeRecord, EpisodeTally, training_windows
 
 TRAIN_SEED_BASE = 100_000  # episode seeds of run seed n: n*TRAIN_SEED_BASE + i (evaluation uses 10,000,000+)
 CHECKPOINT_NAME = "latest.pt"
@@ -123,7 +123,7 @@ class Trainer:
         agent, env = self.agent, self.env
         seed = episode_seed(self.seed, index)
         obs, info = env.reset(seed=seed)
-        speeds, accs, ret, cost, steps = [], [], 0.0, 0.0, 0
+        tally = EpisodeTally(seed)
         logs: list[dict[str, float]] = []
         while True:
             act = agent.explore(obs)
@@ -132,12 +132,7 @@ class Trainer:
             log = agent.step_updates()
             if log:
                 logs.append(log)
-            frame = info["frame"]
-            speeds.append(frame.ego.speed)
-            accs.append(abs(frame.ego.accel))
-            ret += reward
-            cost += info["cost"]
-            steps += 1
+            tally.add(reward, info)
             obs = next_obs
             if terminated or truncated:
                 break
@@ -145,12 +140,7 @@ class Trainer:
         merged = {k: float(np.mean([d[k] for d in logs if k in d])) for k in {k for d in logs for k in d}}
         merged.update(end_log)
         self.losses.append(merged)
-        ep = info["episode"]
-        return EpisodeRecord(
-            seed=seed, success=bool(ep["success"]), collision=bool(ep["collision"]), violation=bool(ep["violation"]),
-            mean_speed=float(np.mean(speeds)), mean_abs_acc=float(np.mean(accs)), episode_return=float(ret),
-            episode_cost=float(cost), length=steps, sim_time=float(info["frame"].time),
-        )
+        return tally.record(info)
 
     def train(self, progress: bool = True, stop_after: int | None = None) -> list[dict[str, float]]:
         """Train up to `self.episodes` (or `stop_after` episodes in total, to simulate an interruption);
