@@ -181,7 +181,8 @@ def run(args: argparse.Namespace) -> int:
     return run_window(spec, flow, args, setup, size)
 
 
-def _session(spec, flow, args, setup, views, auto_next):
+def build_session(spec, flow, args, setup, views, auto_next):
+    """The Session every front end runs (window, headless, browser) from the parsed app options."""
     from app.session import Session
 
     driver = setup.make_driver(args.driver, spec)
@@ -197,7 +198,7 @@ def run_headless(spec, flow, args, setup) -> int:
     from tqdm import tqdm
 
     seconds = args.seconds or DEFAULT_HEADLESS_SECONDS
-    session = _session(spec, flow, args, setup, views=(), auto_next=0.0)
+    session = build_session(spec, flow, args, setup, views=(), auto_next=0.0)
     if session.notice:
         print(f"note: {session.notice}", file=sys.stderr)
     episodes = []
@@ -232,7 +233,7 @@ def run_window(spec, flow, args, setup, size) -> int:
     from app.session import AUTO_NEXT_AFTER
 
     view = DesktopView(size)
-    session = _session(spec, flow, args, setup, views=[view], auto_next=AUTO_NEXT_AFTER)
+    session = build_session(spec, flow, args, setup, views=[view], auto_next=AUTO_NEXT_AFTER)
     try:
         session.run(seconds=args.seconds)
         if args.screenshot is not None:

@@ -621,7 +621,7 @@ def run(args) -> int:
 
 def run_session(spec, flow, args, setup, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT) -> int:
     """A live session (app/cli.py's setup: drivers, RiskMonitor, recorder) shown in the browser until Ctrl+C."""
-    from app.cli import _session
+    from app.cli import build_session
     from app.session import AUTO_NEXT_AFTER
     from gtr2l.errors import UserError
     from gtr2l.scenarios.registry import SCENARIOS
@@ -633,7 +633,7 @@ def run_session(spec, flow, args, setup, host: str = DEFAULT_HOST, port: int = D
         raise UserError(f"cannot serve the browser view on {host}:{port} ({err}); pick another --host/--port") from None
     print(f"browser view: open {view.url}" + (" (listening on all interfaces)" if _listens_everywhere(host) else "")
           + " - Ctrl+C stops the session", flush=True)
-    session = _session(spec, flow, args, setup, views=[view], auto_next=AUTO_NEXT_AFTER)
+    session = build_session(spec, flow, args, setup, views=[view], auto_next=AUTO_NEXT_AFTER)
     try:
         session.run(seconds=args.seconds)
     finally:
