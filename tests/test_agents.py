@@ -190,3 +190,22 @@ def test_train_command_rejects_bad_input(tmp_path, capsys):
     assert main.main(["train", "--resume", str(tmp_path / "missing")]) == 2
     assert "cannot resume" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())  # nothing written for a bad command
+
+
+def test_a_simulator_failure_ends_only_that_episode(tmp_path):
+    spec = fake_spec()
+    env = DrivingEnv(spec)
+    trainer = Trainer(tmp_path / "run", "sac", spec, "1", 10, 0, TINY, env=env)
+    real_step, calls = env.backend.step, {"n": 0}
+
+    def flaky_step(control):
+        calls["n"] += 1
+        if calls["n"] == 100:  # inside the 3rd or 4th episode
+            raise RuntimeError("SUMO failed: the ego vehicle left the simulation")
+        return real_step(control)
+
+    env.backend.step = flaky_step
+    trainer.train(progress=False)
+    assert len(trainer.records) == 10
+    failed = [r for r in trainer.records if "env_error" in r.extra]
+    assert len(failed) == 1 and not failed[0].success and failed[0].length > 0

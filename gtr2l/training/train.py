@@ -127,7 +127,15 @@ class Trainer:
         logs: list[dict[str, float]] = []
         while True:
             act = agent.explore(obs)
-            next_obs, reward, terminated, truncated, info = env.step(act)
+            try:
+                next_obs, reward, terminated, truncated, step_info = env.step(act)
+            except RuntimeError as err:  # the simulator gave up mid-episode: end it there, keep what was learnt
+                if not tally.speeds:
+                    raise
+                tqdm.write(f"warning: episode {index} (seed {seed}) ended after {len(tally.speeds)} steps: {err}")
+                tally.extra["env_error"] = str(err)
+                break
+            info = step_info
             agent.observe(obs, act, reward, info["cost"], next_obs, terminated)
             log = agent.step_updates()
             if log:
