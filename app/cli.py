@@ -24,19 +24,24 @@ DEFAULT_HEADLESS_SECONDS = 60.0
 DRIVER_CYCLE = ("agent", "keyboard", "wheel", "idm")  # Tab order in the app
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
+def add_session_arguments(parser: argparse.ArgumentParser, switch_hint: str) -> None:
+    """The options every front end of a live session shares (window, headless, browser)."""
     parser.add_argument("-s", "--scenario", default="left-turn", help="scenario name or gymnasium id (default: left-turn)")
     parser.add_argument("--flow", default=None, help="traffic flow option of the scenario (default: its first)")
     parser.add_argument("--seed", type=int, default=0, help="episode seed; N / restart moves to the next (default: 0)")
     parser.add_argument("--driver", default="agent", choices=("agent", "keyboard", "wheel", "can", "idm"),
-                        help="who drives first (default: agent); Tab / K / G switch in the app")
+                        help=f"who drives first (default: agent); {switch_hint}")
     parser.add_argument("--checkpoint", type=Path, default=None,
                         help="agent checkpoint for the first scenario (default: gtr2l/pretrained/<scenario>.pt)")
+    parser.add_argument("--no-record", action="store_true", help="do not write recordings/*.mcap")
+    parser.add_argument("--participant", default="", help="participant pseudonym stored in the recording's metadata")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_session_arguments(parser, "Tab / K / G switch in the app")
     parser.add_argument("--headless", action="store_true", help="no window: run --seconds of simulated time as fast as possible")
     parser.add_argument("--seconds", type=float, default=None,
                         help=f"simulated seconds to run (headless default {DEFAULT_HEADLESS_SECONDS:g}; windowed: until you quit)")
-    parser.add_argument("--no-record", action="store_true", help="do not write recordings/*.mcap")
-    parser.add_argument("--participant", default="", help="participant pseudonym stored in the recording's metadata")
     parser.add_argument("--size", default="1280x720", help="window size WIDTHxHEIGHT (default: 1280x720)")
     parser.add_argument("--fps", type=float, default=60.0, help="display frame rate cap (default: 60)")
     parser.add_argument("--screenshot", type=Path, default=None, help="save the window as PNG when the run ends")

@@ -28,7 +28,6 @@ import socket
 import threading
 import time
 import warnings
-from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
@@ -585,16 +584,10 @@ def _risk_markdown(risk, hud: dict) -> str:
 
 # -- main.py web ------------------------------------------------------------------------------------------------
 def add_arguments(parser) -> None:
-    parser.add_argument("-s", "--scenario", default="left-turn", help="scenario name or gymnasium id (default: left-turn)")
-    parser.add_argument("--flow", default=None, help="traffic flow option of the scenario (default: its first)")
-    parser.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
-    parser.add_argument("--driver", default="agent", choices=("agent", "keyboard", "wheel", "can", "idm"),
-                        help="who drives first (default: agent); the page's driver menu / K / G switch")
-    parser.add_argument("--checkpoint", type=Path, default=None,
-                        help="agent checkpoint for the first scenario (default: gtr2l/pretrained/<scenario>.pt)")
+    from app.cli import add_session_arguments
+
+    add_session_arguments(parser, "the page's driver menu / K / G switch")
     parser.add_argument("--seconds", type=float, default=None, help="stop after this many simulated seconds")
-    parser.add_argument("--no-record", action="store_true", help="do not write recordings/*.mcap")
-    parser.add_argument("--participant", default="", help="participant pseudonym stored in the recording's metadata")
     parser.add_argument("--host", default=DEFAULT_HOST,
                         help="address to bind (default 127.0.0.1, this machine only; 0.0.0.0 exposes the page "
                              "to the network on purpose)")

@@ -8,7 +8,7 @@ Flows (paper §V): flow "1" spawns a vehicle with probability 0.5 per second per
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 FLOW_RATES = {"1": 0.5, "2": 0.8}  # vehicles per second per approach
 
