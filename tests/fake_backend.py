@@ -71,6 +71,16 @@ class FakeBackend:
         pass
 
 
+class OpenRoadBackend(FakeBackend):
+    """The fake road with traffic that drives away from the ego, so no collision ends a long test session."""
+
+    def reset(self, seed: int) -> Frame:
+        frame = super().reset(seed)
+        for car in self.cars:
+            car["v"] += 8.0
+        return frame
+
+
 def fake_spec(lane_change: bool = False, **overrides) -> ScenarioSpec:
     """A ScenarioSpec whose backend is FakeBackend (goal features on, short time limit)."""
     base = ScenarioSpec(name="fake", env_id="gtr2l/Fake-v0", paper_index=0, description="test road",

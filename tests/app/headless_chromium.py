@@ -15,6 +15,7 @@ import time
 import urllib.request
 from pathlib import Path
 
+from polling import wait_until
 from websockets.sync.client import connect
 
 FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
@@ -91,12 +92,7 @@ class Chromium:
 
     def wait_for(self, predicate, timeout: float = 20.0, interval: float = 0.2):
         """Poll `predicate()` until it returns something truthy; return it (or the last value at timeout)."""
-        deadline = time.monotonic() + timeout
-        value = predicate()
-        while not value and time.monotonic() < deadline:
-            time.sleep(interval)
-            value = predicate()
-        return value
+        return wait_until(predicate, timeout, interval)
 
     def close_tab(self) -> None:
         """Close the page, as a user closing the browser tab (the browser keeps running)."""

@@ -17,22 +17,13 @@ import pytest
 from app.session import Session
 from app.web import WebView
 from drivers.keyboard import KeyboardDriver
-from fake_backend import FakeBackend, fake_spec
+from fake_backend import OpenRoadBackend, fake_spec
 from headless_chromium import Chromium, chromium_path
-from viser_client import wait_until
+from polling import wait_until
 
 pytestmark = pytest.mark.skipif(chromium_path() is None,
                                 reason="Debian chromium is not installed (apt-get install -y chromium; .ci/run does)")
 
-
-class OpenRoad(FakeBackend):
-    """Traffic that drives away from the ego, so no collision ends the session during the test."""
-
-    def reset(self, seed: int):
-        frame = super().reset(seed)
-        for car in self.cars:
-            car["v"] += 8.0
-        return frame
 
 
 def sim_time(browser: Chromium) -> float | None:
@@ -43,7 +34,7 @@ def sim_time(browser: Chromium) -> float | None:
 def test_chromium_connects_sees_the_scene_move_drives_pauses_and_closes(tmp_path):
     view = WebView(port=0)
     spec = fake_spec(time_limit=600.0)
-    session = Session(spec, seed=1, driver=KeyboardDriver(spec), views=[view], backend=OpenRoad(n_cars=6, goal_x=5000.0))
+    session = Session(spec, seed=1, driver=KeyboardDriver(spec), views=[view], backend=OpenRoadBackend(n_cars=6, goal_x=5000.0))
     errors: list[Exception] = []
 
     def loop():

@@ -19,24 +19,16 @@ from app.web_geometry import heading_wxyz, interpolated_poses, lane_borders, pol
 from app.web_keyboard import KeyBridge, parse
 from drivers.keyboard import KeyboardDriver
 from gtr2l.scenarios.frame import EgoState, Frame, RoadUser
-from fake_backend import FakeBackend, fake_spec
-from viser_client import ViserClient, wait_until
+from fake_backend import FakeBackend, OpenRoadBackend, fake_spec
+from polling import wait_until
+from viser_client import ViserClient
 
-
-class OpenRoad(FakeBackend):
-    """The fake road with traffic that drives away from the ego (no collision ends a long test session)."""
-
-    def reset(self, seed: int):
-        frame = super().reset(seed)
-        for car in self.cars:
-            car["v"] += 8.0
-        return frame
 
 
 def _session(view, recorder=None):
     spec = fake_spec(time_limit=600.0)
     return Session(spec, seed=3, driver=KeyboardDriver(spec), views=[view], recorder=recorder,
-                   backend=OpenRoad(n_cars=4, goal_x=5000.0))
+                   backend=OpenRoadBackend(n_cars=4, goal_x=5000.0))
 
 
 def _listening_addresses(port: int) -> set[str]:
