@@ -44,20 +44,11 @@ def make_agent(method: str, spec: ScenarioSpec, overrides: dict[str, Any] | None
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
     """The checkpoint dict at `path`, loaded with weights_only=True; anything else -> UserError."""
-    import torch
-
     from gtr2l.agents.sac import CHECKPOINT_FORMAT
+    from gtr2l.checkpoints import read_marked_checkpoint
 
-    path = Path(path)
-    expected = f"a {CHECKPOINT_FORMAT} checkpoint written by `main.py train` or agent.save()"
-    if not path.is_file():
-        raise UserError(f"checkpoint {path} does not exist; expected {expected}")
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # corrupt, truncated, pickled foreign objects...
-        raise UserError(f"cannot read checkpoint {path}: expected {expected} ({type(err).__name__})") from None
-    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
-        raise UserError(f"{path} is not an agent checkpoint: expected {expected}")
+    fix = f"pass a {CHECKPOINT_FORMAT} checkpoint written by `main.py train` or agent.save() (e.g. gtr2l/pretrained/<scenario>.pt)"
+    state = read_marked_checkpoint(path, CHECKPOINT_FORMAT, "an agent checkpoint", fix)
     if state.get("method") not in METHODS:
         raise UserError(f"{path}: unknown method {state.get('method')!r} in checkpoint; expected one of {', '.join(METHODS)}")
     return state

@@ -17,6 +17,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from gtr2l.checkpoints import read_marked_checkpoint
 from gtr2l.errors import UserError
 from gtr2l.models import risk as R
 from gtr2l.models.config import WorldModelConfig
@@ -358,18 +359,9 @@ class WorldModel(nn.Module):
     @classmethod
     def load(cls, path: str | Path) -> "WorldModel":
         """Read a file written by `save`; anything else raises UserError naming the file."""
-        path = Path(path)
         what = f"world-model checkpoint {str(path)!r}"
-        if not path.is_file():
-            raise UserError(f"{what} does not exist; pass a file written by WorldModel.save (e.g. from a training run)")
-        try:
-            data = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as exc:  # torch raises many types for a corrupt or foreign file
-            raise UserError(f"{what} is not a readable torch checkpoint ({type(exc).__name__}); "
-                            "pass a file written by WorldModel.save") from None
-        if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
-            raise UserError(f"{what} is not a GTR2L world model (no '{CHECKPOINT_FORMAT}' marker); "
-                            "pass a file written by WorldModel.save")
+        data = read_marked_checkpoint(path, CHECKPOINT_FORMAT, "a GTR2L world model",
+                                      "pass a file written by WorldModel.save (e.g. from a training run)")
         if data.get("version") != CHECKPOINT_VERSION:
             raise UserError(f"{what} has format version {data.get('version')}, this build reads "
                             f"{CHECKPOINT_VERSION}; retrain the world model")
