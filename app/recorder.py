@@ -28,6 +28,7 @@ import os
 import queue
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import threading
@@ -51,6 +52,22 @@ PROFILE = "gtr2l"
 METADATA_NAME = "session"
 SEND_INTERVAL = 0.1  # wall seconds between hand-overs to the recording process
 REPLY_TIMEOUT = 60.0  # seconds to wait for the recording process to open / close a file
+RECORDER_NICE = 19  # the recording process yields the CPU to everything else (it needs ~0.3 % of a core)
+
+# A hand-over is one bytes object: per message a header (kind, simulation time, payload length) + the payload.
+KINDS = ("frame", "action", "input", "risk", "event")
+_KIND_CODE = {kind: i for i, kind in enumerate(KINDS)}
+_HEADER = struct.Struct("<BdI")
+
+
+def unpack_batch(blob: bytes):
+    """The (kind, t, payload) messages of one hand-over, in the order they were written."""
+    view, end, offset = memoryview(blob), len(blob), 0
+    while offset < end:
+        code, t, n = _HEADER.unpack_from(blob, offset)
+        offset += _HEADER.size
+        yield KINDS[code], t, bytes(view[offset:offset + n])
+        offset += n
 
 # topic -> (schema name, JSON schema); the project's own channels (documented in recordings/README.md)
 _NUM, _STR, _INT = {"type": "number"}, {"type": "string"}, {"type": "integer"}
@@ -246,8 +263,8 @@ class McapSink:
 def _serve(conn) -> None:
     """The recording process: open / write / close sinks as told; finish every file when the app goes away."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the app's to handle; it then closes us cleanly
-    try:
-        os.nice(5)  # background work: when cores are scarce the session (and its rendering) goes first
+    try:  # background work: when cores are scarce the session (and its rendering) goes first
+        os.nice(RECORDER_NICE)
     except (AttributeError, OSError):
         pass
     sinks: dict[int, McapSink] = {}
@@ -267,7 +284,7 @@ def _serve(conn) -> None:
         try:
             if op == "batch":
                 if rid in sinks:
-                    for kind, t, payload in msg[2]:
+                    for kind, t, payload in unpack_batch(msg[2]):
                         sinks[rid].write(kind, t, payload)
                 continue
             if op == "open":
@@ -318,6 +335,8 @@ class _RecordingService:
 
     def _send_loop(self) -> None:
         while (msg := self.outbox.get()) is not None:
+            if msg[0] == "batch":  # joined here, off the session's thread
+                msg = ("batch", msg[1], b"".join(msg[2]))
             try:
                 self.conn.send(msg)
             except OSError as err:
@@ -380,7 +399,11 @@ def _service() -> _RecordingService:
 
 
 class _RemoteSink:
-    """The app's side of one file in the recording process: batches messages and hands them over."""
+    """The app's side of one file in the recording process: batches messages and hands them over.
+
+    `write` is on the session's path every simulation step, so it only appends a header and the payload to a
+    list (no per-message objects to pickle); the sender thread joins them into one bytes object.
+    """
 
     def __init__(self, path: Path, *open_args) -> None:
         self.service = _service()
@@ -388,7 +411,7 @@ class _RemoteSink:
         with _SERVICE_LOCK:
             self.id = self.service.next_id
             self.service.next_id += 1
-        self.pending: list[tuple[str, float, bytes]] = []
+        self.pending: list[bytes] = []  # header, payload, header, payload...
         self.lock = threading.Lock()
         self.last_send = time.monotonic()
         self.closed = False
@@ -397,7 +420,7 @@ class _RemoteSink:
 
     def write(self, kind: str, t: float, payload: bytes) -> None:
         with self.lock:
-            self.pending.append((kind, t, payload))
+            self.pending += (_HEADER.pack(_KIND_CODE[kind], t, len(payload)), payload)
             if kind == "frame" and time.monotonic() - self.last_send >= SEND_INTERVAL:
                 self._send()
 
