@@ -1,14 +1,16 @@
 """Recording overhead on a session step, and replay seek time in a 30-minute recording, in one run.
 
-    .venv/bin/python benchmarks/recording.py [--scenario left-turn] [--steps 300] [--rounds 3] [--minutes 30]
+    .venv/bin/python benchmarks/recording.py [--scenario left-turn] [--seeds 0 1 ... 9] [--rounds 6] [--minutes 30]
 
-1. Overhead. One Session drives the same seeds with and without a Recorder, alternating the order every
-   round so both see the same traffic under the same machine load. Two configurations: the app's headless
-   step (the shipped GTR2L agent driving with its risk shield, RiskMonitor scoring every decision step, risk
-   recorded) and a bare step (IDM driving, no RiskMonitor: the cheapest step, so the recorder's largest
-   share). Reported: mean step time without / with recording, their difference, and the time spent inside
-   the recorder's calls measured directly (the difference is noisy on a shared machine; the direct time is
-   not). Target: recording <= 5 % of the step time.
+1. Overhead. One Session drives the same seeds with and without a Recorder. A repetition is one seed's episode
+   driven twice, once recording and once not, in alternating order (same traffic, same machine load, a few
+   milliseconds apart); its overhead is (mean step time recording - mean step time not) / mean step time not.
+   Reported: the median over all repetitions with its spread (interquartile range, min and max), for two step
+   times: (a) the bare simulation step (IDM driving, no RiskMonitor: the cheapest step, so the recorder's
+   largest share) and (b) the app's step (the shipped GTR2L agent driving with its risk shield, RiskMonitor
+   scoring every decision step on the stepping thread, risk recorded; averaged over the decision interval).
+   Step times are taken with the plain Recorder; the time inside its calls (the session thread's direct
+   cost) is measured in a separate, untimed-for-overhead pass. Target: overhead <= 5 % of the step time.
 2. Seek. Frames of one recorded episode are re-timed into a `--minutes` long recording (10 Hz frames,
    actions, inputs, a risk every decision step), written with the Recorder, loaded with `load_recording`,
    then a ReplayPlayer seeks to `--seeks` random times; each seek = seek + the two frames and the Risk to
@@ -84,7 +86,7 @@ def drive(session, seed: int, steps: int, factory, keep: dict | None = None):
     if keep is not None:
         keep["map"] = session.road_map
     rec = session.recorder
-    if rec is not None:
+    if isinstance(rec, TimedRecorder):
         rec.seconds = 0.0  # the first frame, written by reset(), is outside the timed steps
     times = []
     while len(times) < steps and not session.done:
@@ -96,7 +98,7 @@ def drive(session, seed: int, steps: int, factory, keep: dict | None = None):
                                   session.last_action.tolist()))
     inside = close = 0.0
     if rec is not None:
-        inside = rec.seconds
+        inside = getattr(rec, "seconds", 0.0)
         t0 = time.perf_counter()
         session._close_recorder()  # waits until the recording process has finished the file
         close = time.perf_counter() - t0
@@ -119,48 +121,58 @@ def recording_process_cpu() -> float:
     return process_cpu(service.proc.pid) if service is not None else float("nan")
 
 
-def trimmed_mean(xs, drop: float = 0.01) -> float:
-    """Mean without the slowest 1 % of steps (preemption by other processes on a shared machine)."""
-    xs = np.sort(np.asarray(xs))
-    return float(xs[: max(1, int(len(xs) * (1 - drop)))].mean())
+def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep: dict | None = None):
+    """Paired repetitions (same seed, recording on / off, alternating order): see the module docstring.
 
-
-def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep: dict):
+    With `keep`, the first recorded episode's steps are kept there for the seek benchmark.
+    """
     from app.recorder import Recorder
 
     session, label, ckpt = make_session(spec, config)
     counter = [0]
 
-    def factory(spec_, flow, seed, driver, road_map):
+    def plain(spec_, flow, seed, driver, road_map):
         counter[0] += 1
         md = {"scenario": spec_.name, "flow": flow, "seed": seed, "driver": driver, "checkpoint": str(ckpt or "")}
-        return TimedRecorder(Recorder(tmp / f"{config}-{counter[0]}.mcap", road_map, md))
+        return Recorder(tmp / f"{config}-{counter[0]}.mcap", road_map, md)
 
-    times = {"off": [], "on": []}
-    inside, closes = 0.0, []
+    def timed(*args):
+        return TimedRecorder(plain(*args))
+
+    reps, on_steps, off_steps, closes = [], [], [], []
     try:
-        drive(session, seeds[0], 20, factory)  # warm-up: imports, the recording process, first model calls
+        for seed in seeds[:2]:  # warm-up: imports, the recording process, first model calls
+            for factory in (plain, None):
+                drive(session, seed, steps, factory)
         cpu0 = recording_process_cpu()
         for r in range(rounds):
             for seed in seeds:
+                arms = {}
                 for mode in (("on", "off") if (r + seed) % 2 == 0 else ("off", "on")):
-                    want = keep if (mode == "on" and r == 0 and seed == seeds[0] and not keep["steps"]) else None
-                    t, ins, close = drive(session, seed, steps, factory if mode == "on" else None, want)
-                    times[mode] += t
+                    want = keep if (keep is not None and mode == "on" and not keep["steps"]) else None
+                    arms[mode], _, close = drive(session, seed, steps, plain if mode == "on" else None, want)
                     if mode == "on":
-                        inside += ins
                         closes.append(close)
+                on, off = np.mean(arms["on"]), np.mean(arms["off"])
+                reps.append(100.0 * (on - off) / off)
+                on_steps += arms["on"]
+                off_steps += arms["off"]
         child_cpu = recording_process_cpu() - cpu0
+        inside, n_inside = 0.0, 0
+        for seed in seeds:  # the session thread's time inside the Recorder's calls (wrapped: not in the above)
+            t, ins, _ = drive(session, seed, steps, timed)
+            inside, n_inside = inside + ins, n_inside + len(t)
     finally:
         session.close()
-    off, on = trimmed_mean(times["off"]), trimmed_mean(times["on"])
-    per_step_inside = inside / len(times["on"])
-    return {"config": label, "steps": len(times["on"]), "off_ms": off * 1e3, "on_ms": on * 1e3,
-            "off_med": np.median(times["off"]) * 1e3, "on_med": np.median(times["on"]) * 1e3,
-            "diff_pct": 100.0 * (on - off) / off, "inside_us": per_step_inside * 1e6,
-            "inside_pct": 100.0 * per_step_inside / off, "close_ms": float(np.mean(closes)) * 1e3,
-            "episode_steps": len(times["on"]) / max(len(closes), 1),
-            "child_us": child_cpu / len(times["on"]) * 1e6}
+    reps = np.asarray(reps)
+    off_ms = float(np.mean(off_steps)) * 1e3
+    return {"config": label, "reps": len(reps), "steps": len(on_steps), "off_ms": off_ms,
+            "on_ms": float(np.mean(on_steps)) * 1e3, "median": float(np.median(reps)),
+            "q25": float(np.percentile(reps, 25)), "q75": float(np.percentile(reps, 75)),
+            "min": float(reps.min()), "max": float(reps.max()),
+            "inside_us": inside / n_inside * 1e6, "inside_pct": 100.0 * inside / n_inside / (off_ms * 1e-3),
+            "close_ms": float(np.mean(closes)) * 1e3, "episode_steps": len(on_steps) / len(reps),
+            "child_us": child_cpu / len(on_steps) * 1e6}
 
 
 def seek_benchmark(spec, sample: dict, minutes: float, n_seeks: int, tmp: Path):
@@ -208,9 +220,9 @@ def seek_benchmark(spec, sample: dict, minutes: float, n_seeks: int, tmp: Path):
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenario", default="left-turn")
-    p.add_argument("--steps", type=int, default=300, help="simulation steps per episode run")
-    p.add_argument("--rounds", type=int, default=3)
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    p.add_argument("--steps", type=int, default=300, help="at most this many simulation steps per episode")
+    p.add_argument("--rounds", type=int, default=6, help="repetitions per seed")
+    p.add_argument("--seeds", type=int, nargs="+", default=list(range(10)))
     p.add_argument("--minutes", type=float, default=30.0, help="length of the seek benchmark's recording")
     p.add_argument("--seeks", type=int, default=200)
     args = p.parse_args()
@@ -219,24 +231,28 @@ def main() -> int:
 
     spec = get_spec(args.scenario)
     sample: dict = {"steps": [], "map": None}
+    load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        rows = [overhead(spec, config, args.steps, args.rounds, args.seeds, tmp, sample) for config in ("app", "bare")]
+        rows = [overhead(spec, "bare", args.steps, args.rounds, args.seeds, tmp),
+                overhead(spec, "app", args.steps, args.rounds, args.seeds, tmp, sample)]
         seek = seek_benchmark(spec, sample, args.minutes, args.seeks, tmp)
-    print(f"\n## Recording overhead on Session.step, {spec.name} (seeds {args.seeds}, {args.rounds} rounds, "
-          f"alternating)\n")
-    print("| step | steps | no recording ms (median) | recording ms (median) | difference | "
-          "in Recorder calls µs/step | share of step | close ms/episode | recording process CPU µs/step |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        print(f"| {r['config']} | {r['steps']} | {r['off_ms']:.3f} ({r['off_med']:.3f}) | {r['on_ms']:.3f} "
-              f"({r['on_med']:.3f}) | {r['diff_pct']:+.1f} % | {r['inside_us']:.0f} | {r['inside_pct']:.1f} % | "
-              f"{r['close_ms']:.1f} | {r['child_us']:.0f} |")
-    print("\nstep ms = mean without the slowest 1 % of steps; share of step = time in Recorder calls / step time "
-          "without recording (target <= 5 %); close = finishing the file at the episode's end (waits for the "
-          f"recording process), {rows[0]['episode_steps']:.0f} steps per episode here; recording process CPU = "
-          "what the other process spent per recorded step (building the Foxglove scene, compressing, writing), "
-          f"off the session's thread; this machine has {os.cpu_count()} cores")
+    print(f"\n## Recording overhead on Session.step, {spec.name} ({len(args.seeds)} seeds x {args.rounds} rounds, "
+          f"paired, alternating; load average {load:.2f} at the start on {os.cpu_count()} CPUs)\n")
+    print("| step time | repetitions | steps per arm | step ms, no recording | step ms, recording | "
+          "overhead, median | IQR | min .. max | in Recorder calls µs/step | close ms/episode | "
+          "recording process CPU µs/step |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for name, r in zip(("(a) bare step", "(b) app step"), rows):
+        print(f"| {name}: {r['config']} | {r['reps']} | {r['steps']} | {r['off_ms']:.3f} | {r['on_ms']:.3f} | "
+              f"**{r['median']:+.1f} %** | {r['q25']:+.1f} .. {r['q75']:+.1f} % | {r['min']:+.1f} .. {r['max']:+.1f} % | "
+              f"{r['inside_us']:.1f} ({r['inside_pct']:.1f} %) | {r['close_ms']:.1f} | {r['child_us']:.0f} |")
+    print("\noverhead = (mean step recording - mean step not) / mean step not, per repetition (one seed's episode "
+          f"both ways, {rows[0]['episode_steps']:.0f} / {rows[1]['episode_steps']:.0f} steps); step ms = mean over "
+          "all repetitions; in Recorder calls = the session thread's time inside write_* (separate pass); close = "
+          "finishing the file at the episode's end (waits for the recording process); recording process CPU = "
+          "what the other process (nice 19) spent per recorded step building the Foxglove scene, compressing "
+          "and writing, off the session's thread. Target: overhead <= 5 %.")
     print(f"\n## Replay seek, {args.minutes:g}-minute recording ({seek['frames']} frames, "
           f"{seek['actors']:.1f} road users per frame on average, {seek['size_mb']:.1f} MB)\n")
     print("| write s | load s | seek median ms | seek p99 ms | seek max ms |")
