@@ -13,6 +13,7 @@ layers shrink and the work stops being compute-bound (see --sweep).
 
     .venv/bin/python benchmarks/world_model.py            # N=5, K=2, batch 128, obs 29, act 2
     .venv/bin/python benchmarks/world_model.py --sweep     # + batch 16 and hidden 64 / 200
+    .venv/bin/python benchmarks/world_model.py --breakdown # + where each step's time goes, and the ceilings
 """
 from __future__ import annotations
 
@@ -20,6 +21,7 @@ import argparse
 import math
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -30,13 +32,17 @@ from torch import nn
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gtr2l.models import Barrier, StateSemantics, WorldModel, WorldModelConfig  # noqa: E402
-from gtr2l.models.ensemble import cost_nll, gaussian_nll  # noqa: E402
+from gtr2l.models import risk as R  # noqa: E402
+from gtr2l.models.ensemble import cost_nll, gaussian_nll, soft_bounded_variance  # noqa: E402
 
 TARGETS = {"training": 3.0, "rollout": 4.0}
 
 
 class MemberNet(nn.Module):
-    """One ensemble member as a standalone network: nn.Linear layers, SiLU, its own soft log-variance bounds."""
+    """One ensemble member as a standalone network: nn.Linear layers, SiLU, its own soft log-variance bounds.
+
+    The same formulas as GaussianEnsemble (closed-form soft-bounded variance, logvar = its log), one member.
+    """
 
     def __init__(self, in_dim: int, out_dim: int, hidden: tuple[int, ...]):
         super().__init__()
@@ -47,15 +53,18 @@ class MemberNet(nn.Module):
         self.max_logvar = nn.Parameter(torch.full((1, out_dim), 0.5))
         self.min_logvar = nn.Parameter(torch.full((1, out_dim), -10.0))
 
-    def forward(self, x: torch.Tensor):
+    def predict(self, x: torch.Tensor, variance: bool = True):
         h = x
         for layer in self.hidden:
-            h = F.silu(layer(h))
+            h = F.silu(layer(h), inplace=not torch.is_grad_enabled())
         out = self.head(h)
         d = self.out_dim
-        logvar = self.max_logvar - F.softplus(self.max_logvar - out[:, d : 2 * d])
-        logvar = self.min_logvar + F.softplus(logvar - self.min_logvar)
-        return out[:, :d], logvar, out[:, 2 * d]
+        var = soft_bounded_variance(out[:, d : 2 * d], self.max_logvar, self.min_logvar) if variance else None
+        return out[:, :d], var, out[:, 2 * d]
+
+    def forward(self, x: torch.Tensor):
+        mean, var, logit = self.predict(x)
+        return mean, var.log(), logit
 
     def bound_penalty(self) -> torch.Tensor:
         return (self.max_logvar - self.min_logvar).sum()
@@ -72,6 +81,11 @@ class LoopLevel(nn.Module):
         outs = [member(x[n] if x.dim() == 3 else x) for n, member in enumerate(self.members)]
         return tuple(torch.stack(parts) for parts in zip(*outs))
 
+    def predict(self, x: torch.Tensor, variance: bool = True):
+        outs = [member.predict(x[n] if x.dim() == 3 else x, variance) for n, member in enumerate(self.members)]
+        mean, var, logit = zip(*outs)
+        return torch.stack(mean), torch.stack(var) if variance else None, torch.stack(logit)
+
     def bound_penalty(self) -> torch.Tensor:
         return sum(m.bound_penalty() for m in self.members) / len(self.members)
 
@@ -79,8 +93,9 @@ class LoopLevel(nn.Module):
 class LoopWorldModel(WorldModel):
     """The same world model with each level's members as separate networks in a Python loop.
 
-    separate=True trains them as N independent networks are trained: per member its own loss, backward and
-    Adam step. separate=False sums all members' losses for one backward and one Adam over all parameters.
+    Trained the plain way, through autograd. separate=True trains them as N independent networks are
+    trained: per member its own loss, backward and Adam step. separate=False sums all members' losses for
+    one backward and one Adam over all parameters.
     """
 
     def __init__(self, obs_dim, act_dim, semantics, config, separate: bool):
@@ -95,9 +110,17 @@ class LoopWorldModel(WorldModel):
         self.member_optimizers = [[self.make_optimizer(m.parameters()) for m in level.members] for level in self.levels]
 
     def update_step(self, x, y, c):
+        cfg = self.config
         if not self.separate:
-            return super().update_step(x, y, c)
-        cfg, total, prev = self.config, torch.zeros(()), None
+            loss = x.new_zeros(())
+            for level, (mean, logvar, logit) in zip(self.levels, self.level_outputs(x, detach=True)):
+                loss = loss + (gaussian_nll(mean, logvar, y) + cfg.cost_weight * cost_nll(logit, c)).sum()
+                loss = loss + cfg.logvar_bound_weight * level.bound_penalty()
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            self.optimizer.step()
+            return loss.detach()
+        total, prev = torch.zeros(()), None
         for level, optims in zip(self.levels, self.member_optimizers):
             outputs = []
             for n, (member, opt) in enumerate(zip(level.members, optims)):
@@ -145,9 +168,35 @@ def interleaved(calls: dict[str, Callable[[int], int]], n: int, warmup: int = 3)
     return {name: units[name] / seconds[name] for name in names}
 
 
-def measure(members: int, levels: int, batch: int, hidden: tuple[int, ...], obs_dim: int, act_dim: int,
-            train_steps: int, rollouts: int) -> dict[str, dict[str, float]]:
-    """Training steps/s and imagination transitions/s of each arm on the same data, indices and states."""
+@dataclass
+class Bench:
+    """The three arms with fitted normalisers, and the shared data, indices, policy, barrier and start states."""
+
+    arms: dict[str, WorldModel]
+    x: torch.Tensor
+    y: torch.Tensor
+    c: torch.Tensor
+    idx: list[torch.Tensor]
+    policy: nn.Module
+    barrier: Barrier
+    starts: torch.Tensor
+
+    def train_call(self, arm: str) -> Callable[[int], int]:
+        model = self.arms[arm]
+
+        def call(i):
+            j = self.idx[i % len(self.idx)]
+            model.update_step(self.x[j], self.y[j], self.c[j])
+            return 1
+        return call
+
+    def rollout_call(self, arm: str) -> Callable[[int], int]:
+        model = self.arms[arm]
+        return lambda i: model.imagine(self.starts, self.policy, self.barrier).valid.numel()  # all padded rows run
+
+
+def build(members: int, levels: int, batch: int, hidden: tuple[int, ...], obs_dim: int, act_dim: int,
+          train_steps: int) -> Bench:
     torch.manual_seed(0)
     cfg = WorldModelConfig(ensemble_size=members, levels=levels, hidden=hidden, batch_size=batch,
                            adaptive_horizon=False, stop_on_cost=None)
@@ -161,25 +210,173 @@ def measure(members: int, levels: int, batch: int, hidden: tuple[int, ...], obs_
         model.fit(obs, act, nxt, cost, max_updates=1)
     ref = arms["batched"]
     x = ref.input_norm(torch.cat([obs, act], 1))
-    y, c = ref.target_norm(nxt - obs), cost
-    idx = [torch.randint(len(obs), (members, batch)) for _ in range(train_steps)]
     policy = nn.Sequential(nn.Linear(obs_dim, 64), nn.SiLU(), nn.Linear(64, act_dim), nn.Tanh())
-    barrier = Barrier(obs_dim, sem, cfg)
-    starts = obs[:batch]
+    return Bench(arms=arms, x=x, y=ref.target_norm(nxt - obs), c=cost,
+                 idx=[torch.randint(len(obs), (members, batch)) for _ in range(train_steps)],
+                 policy=policy, barrier=Barrier(obs_dim, sem, cfg), starts=obs[:batch])
 
-    def train_call(model):
+
+def measure(train_steps: int, rollouts: int, **sizes) -> dict[str, dict[str, float]]:
+    """Training steps/s and imagination transitions/s of each arm on the same data, indices and states."""
+    bench = build(train_steps=train_steps, **sizes)
+    training = interleaved({arm: bench.train_call(arm) for arm in bench.arms}, train_steps)
+    rollout = interleaved({arm: bench.rollout_call(arm) for arm in ("batched", "loop")}, rollouts)
+    return {arm: {"training": training[arm], "rollout": rollout.get(arm, math.nan)} for arm in bench.arms}
+
+
+# --- what bounds the ratios (--breakdown) ------------------------------------------------------------------------
+def layer_shapes(model: WorldModel) -> list[list[tuple[int, int]]]:
+    """(in, out) of every layer of one member, per level."""
+    cfg = model.config
+    shapes = []
+    for k in range(model.n_levels):
+        widths = [model.obs_dim + model.act_dim + (model.obs_dim + 1 if k else 0), *cfg.hidden, 2 * model.obs_dim + 1]
+        shapes.append(list(zip(widths[:-1], widths[1:])))
+    return shapes
+
+
+def member_flops(model: WorldModel, rows: int, training: bool) -> float:
+    """Matmul FLOPs of all members and levels for `rows` rows: forward, plus (training) the weight gradients
+    of every layer and the input gradients of every layer but the first."""
+    total = 0.0
+    for shapes in layer_shapes(model):
+        fwd = sum(2.0 * rows * i * o for i, o in shapes)
+        total += fwd if not training else 3 * fwd - 2.0 * rows * shapes[0][0] * shapes[0][1]
+    return total * model.config.ensemble_size
+
+
+def bare_gemms(model: WorldModel, rows: int, training: bool, batched: bool) -> Callable[[int], int]:
+    """The members' matmuls alone (no bias, activation or anything else) on random data of the real shapes:
+    one torch.bmm per layer over all members (batched) or one torch.mm per layer and member (loop)."""
+    n = model.config.ensemble_size
+    chains = [[(torch.randn(n, rows, i), torch.randn(n, i, o), torch.randn(n, rows, o)) for i, o in shapes]
+              for shapes in layer_shapes(model)]
+
+    def mm(a, b):
+        return torch.bmm(a, b) if batched else [torch.mm(a[m], b[m]) for m in range(n)]
+
+    def call(_):
+        for chain in chains:
+            for j, (h, w, g) in enumerate(chain):
+                mm(h, w)
+                if training:
+                    mm(h.transpose(1, 2), g)
+                    if j:
+                        mm(g, w.transpose(1, 2))
+        return 1
+    return call
+
+
+def peak_gflops() -> float:
+    """Single-thread fp32 GEMM rate of this CPU: best of 5 torch.mm at 1024³."""
+    a, b = torch.randn(1024, 1024), torch.randn(1024, 1024)
+    torch.mm(a, b)
+    best = min(timed(lambda: torch.mm(a, b)) for _ in range(5))
+    return 2 * 1024 ** 3 / best / 1e9
+
+
+def timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def per_call_us(calls: dict[str, Callable[[int], int]], n: int, block: int = 10) -> dict[str, float]:
+    """µs per call of each callable. Blocks of `block` calls of one part are interleaved with the other
+    parts' blocks: load falls on all parts alike, and within a block a part runs on warm caches, as it
+    does inside a whole step."""
+    def blocked(fn):
+        return lambda i: sum(fn(i * block + j) for j in range(block))
+    rates = interleaved({name: blocked(fn) for name, fn in calls.items()}, max(n // block, 3), warmup=1)
+    return {name: 1e6 / rate for name, rate in rates.items()}
+
+
+def breakdown(bench: Bench, n: int) -> str:
+    """Markdown tables: where one imagined step and one training step spend their time, per arm, and the
+    ratios the targets could reach at best if everything but the members' bare matmuls were free."""
+    batched, loop = bench.arms["batched"], bench.arms["loop"]
+    s, policy, barrier = bench.starts, bench.policy, bench.barrier
+    rows, steps = s.shape[0], int(batched.config.m_base)
+
+    def once(fn):
+        return lambda i: (fn(), 1)[1]
+
+    def infer(fn):  # a part of an imagined step, in inference mode as imagine() runs it
         def call(i):
-            j = idx[i % len(idx)]
-            model.update_step(x[j], y[j], c[j])
+            with torch.inference_mode():
+                fn()
             return 1
         return call
 
-    def rollout_call(model):
-        return lambda i: model.imagine(starts, policy, barrier).valid.numel()  # every padded row is computed
+    with torch.inference_mode():
+        a = policy(s)
+        members = batched._members(s, a)
+        agg = R.aggregate(*members)
+        _, s_hat, _ = batched._risk_parts(s, agg)
+    us = per_call_us({
+        "members batched": infer(lambda: batched._members(s, a)),
+        "members loop": infer(lambda: loop._members(s, a)),
+        "gemm batched": bare_gemms(batched, rows, False, True),
+        "gemm loop": bare_gemms(batched, rows, False, False),
+        "policy": infer(lambda: policy(s)),
+        "aggregate": infer(lambda: R.aggregate(*members)),
+        "risk": infer(lambda: batched._risk_parts(s, agg)),
+        "barrier": infer(lambda: barrier.adjust(s, barrier(s), s_hat)),
+        "whole batched": once(lambda: batched.imagine(s, policy, barrier)),
+        "whole loop": once(lambda: loop.imagine(s, policy, barrier)),
+    }, n)
+    whole = {arm: us[f"whole {arm}"] / steps for arm in ("batched", "loop")}  # µs per imagined step
+    shared = ("policy", "aggregate", "risk", "barrier")
+    rest = {arm: whole[arm] - us[f"members {arm}"] - sum(us[k] for k in shared) for arm in whole}
+    flops = member_flops(batched, rows, training=False)
+    peak = peak_gflops()
+    out = ["Parts timed in blocks of 10 calls (warm caches, as inside a step), blocks interleaved.\n",
+           f"Rollout: µs per imagined step ({rows} states, N={batched.config.ensemble_size}, K={batched.n_levels}; "
+           f"member matmuls {flops / 1e6:.1f} MFLOP per step; single-thread fp32 GEMM peak "
+           f"(torch.mm 1024³) {peak:.0f} GFLOP/s)\n",
+           "| part | batched | loop |", "|---|---:|---:|"]
 
-    training = interleaved({arm: train_call(m) for arm, m in arms.items()}, train_steps)
-    rollout = interleaved({arm: rollout_call(arms[arm]) for arm in ("batched", "loop")}, rollouts)
-    return {arm: {"training": training[arm], "rollout": rollout.get(arm, math.nan)} for arm in arms}
+    def gflops(f, t):
+        return f"{f / t / 1e3:.0f} GFLOP/s"
+    out.append(f"| member networks, K levels | {us['members batched']:.0f} ({gflops(flops, us['members batched'])}) | "
+               f"{us['members loop']:.0f} ({gflops(flops, us['members loop'])}) |")
+    out.append(f"| the same matmuls alone (bare bmm / mm chain) | {us['gemm batched']:.0f} "
+               f"({gflops(flops, us['gemm batched'])}) | {us['gemm loop']:.0f} ({gflops(flops, us['gemm loop'])}) |")
+    labels = {"policy": "policy π(s) (shared)", "aggregate": "mixture mean / sample / σ²_a, σ²_e (shared, Eq. 8, 13)",
+              "risk": "κ, σ̂, f (shared, Eq. 7-12)", "barrier": "barrier b(s) + distance adjustment (shared, Eq. 14-15)"}
+    for k in shared:
+        out.append(f"| {labels[k]} | {us[k]:.0f} | {us[k]:.0f} |")
+    out.append(f"| rest of the step (horizon, masks, stacking, clones) | {rest['batched']:.0f} | {rest['loop']:.0f} |")
+    out.append(f"| whole imagined step (imagine() / {steps}) | {whole['batched']:.0f} | {whole['loop']:.0f} |")
+    floor = whole["batched"] - us["members batched"] + us["gemm batched"]
+    out.append(f"\nRollout ratio now {whole['loop'] / whole['batched']:.2f}x. Ceiling if the batched members cost only "
+               f"their bare matmuls: {whole['loop'] / floor:.2f}x; if, in addition, every shared part were free in both "
+               f"arms: {us['members loop'] / us['gemm batched']:.2f}x; if even the batched matmuls ran at the "
+               f"{peak:.0f} GFLOP/s peak: {us['members loop'] / (flops / peak / 1e3):.2f}x.\n")
+
+    loop_optims = [o for level in loop.member_optimizers for o in level]
+    tflops = member_flops(batched, rows, training=True)
+    ut = per_call_us({
+        "step batched": bench.train_call("batched"),
+        "step loop": bench.train_call("loop"),
+        "adam batched": once(batched.optimizer.step),
+        "adam loop": once(lambda: [o.step() for o in loop_optims]),
+        "gemm batched": bare_gemms(batched, rows, True, True),
+        "gemm loop": bare_gemms(batched, rows, True, False),
+    }, n)
+    out += [f"Training: µs per step (batch {rows} per member; member matmuls {tflops / 1e6:.1f} MFLOP per step: "
+            "forward, weight and input gradients)\n",
+            "| part | batched | loop |", "|---|---:|---:|"]
+    grads = {arm: ut[f"step {arm}"] - ut[f"adam {arm}"] for arm in ("batched", "loop")}
+    out.append(f"| forward, loss and gradients | {grads['batched']:.0f} ({gflops(tflops, grads['batched'])}) | "
+               f"{grads['loop']:.0f} ({gflops(tflops, grads['loop'])}) |")
+    out.append(f"| the same matmuls alone | {ut['gemm batched']:.0f} ({gflops(tflops, ut['gemm batched'])}) | "
+               f"{ut['gemm loop']:.0f} ({gflops(tflops, ut['gemm loop'])}) |")
+    out.append(f"| Adam (1 fused step / {len(loop_optims)} fused steps) | {ut['adam batched']:.0f} | {ut['adam loop']:.0f} |")
+    out.append(f"| whole step | {ut['step batched']:.0f} | {ut['step loop']:.0f} |")
+    out.append(f"\nTraining ratio here {ut['step loop'] / ut['step batched']:.2f}x. Ceiling if the batched step were "
+               f"its bare matmuls + Adam: {ut['step loop'] / (ut['gemm batched'] + ut['adam batched']):.2f}x.")
+    return "\n".join(out)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -193,6 +390,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--train-steps", type=int, default=150, help="timed training steps per arm")
     p.add_argument("--rollouts", type=int, default=40, help="timed imagination calls per arm")
     p.add_argument("--sweep", action="store_true", help="also measure batch 16 and hidden 64 / 200")
+    p.add_argument("--breakdown", action="store_true",
+                   help="also time the parts of an imagined step and a training step, per arm, and the ceilings")
     args = p.parse_args(argv)
 
     torch.set_num_threads(1)  # both arms alike: the ratio measures batching, not threads
@@ -223,6 +422,9 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"| {batch} | {h} | {q['batched']['training'] / q['loop']['training']:.2f}x | "
                       f"{q['batched']['rollout'] / q['loop']['rollout']:.2f}x | {q['batched']['training']:,.0f} | "
                       f"{q['batched']['rollout']:,.0f} |")
+    if args.breakdown:
+        bench = build(batch=args.batch, hidden=hidden, **{k: v for k, v in common.items() if k != "rollouts"})
+        print("\n" + breakdown(bench, args.train_steps))
     return 0
 
 

@@ -55,11 +55,12 @@ class Barrier(nn.Module):
         if not self.config.reachability or not sem.distance_indices:
             return next_obs
         idx = sem.distance_index
-        metres = sem.distances_m(next_obs)
-        present = sem.occupied(next_obs, self.config.obstacle_range)
-        shrunk = torch.clamp(metres - self.margin(b, sigma_hat, noise).unsqueeze(-1), min=0.0)
+        dist = next_obs[..., idx]
+        # d <-> (d + 1) / 2 · range metres: m - b̄ floored at 0 m is d - 2·b̄ / range floored at -1
+        shift = self.margin(b, sigma_hat, noise).unsqueeze(-1) * (2.0 / sem.sensor_range)
+        shrunk = torch.clamp(dist - shift, min=-1.0)
         adjusted = next_obs.clone()
-        adjusted[..., idx] = torch.where(present, sem.metres_to_feature(shrunk), next_obs[..., idx])
+        adjusted[..., idx] = torch.where(sem.present(dist, self.config.obstacle_range), shrunk, dist)
         return adjusted
 
     def loss(self, obs: torch.Tensor, risk: torch.Tensor) -> torch.Tensor:

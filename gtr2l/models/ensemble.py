@@ -7,6 +7,15 @@ computes all members at once (no Python loop over members). Each member outputs,
 The log-variance is kept inside learned soft bounds (PETS, Chua et al. 2018):
   logvar = max_lv - softplus(max_lv - raw);  logvar = min_lv + softplus(logvar - min_lv),
 with (max_lv - min_lv) penalised in the loss so the bounds stay tight around the data.
+Taking exp of both lines (softplus(z) = log(1 + e^z)) gives the same variance in closed form,
+  exp(logvar) = e^min_lv + 1 / (e^-max_lv + e^-raw),
+which is what we compute: four cheap element-wise ops instead of two softplus (the slowest ops of a step),
+and it degrades to the right limits instead of overflowing for extreme raw outputs.
+
+Training does not go through autograd: `loss_and_grad` runs the forward pass, the loss and its hand-derived
+backward pass (a handful of batched matmuls and element-wise ops) and writes the gradients into `.grad`.
+The autograd graph of the same loss has ~40 nodes per level whose dispatch cost more than the arithmetic at
+these sizes; tests check the hand gradients against autograd on `forward` + `gaussian_nll` + `cost_nll`.
 """
 from __future__ import annotations
 
@@ -53,6 +62,21 @@ class EnsembleLinear(nn.Module):
         return torch.baddbmm(self.bias, x, self.weight)
 
 
+def soft_bounded_variance(raw: torch.Tensor, max_logvar: torch.Tensor, min_logvar: torch.Tensor) -> torch.Tensor:
+    """exp(logvar) of the soft bounds (module docstring): e^min_lv + 1 / (e^-max_lv + e^-raw)."""
+    if torch.is_grad_enabled():
+        return torch.exp(-raw).add(torch.exp(-max_logvar)).reciprocal().add(torch.exp(min_logvar))
+    # no graph to keep: one buffer, updated in place
+    return torch.neg(raw).exp_().add_(torch.exp(-max_logvar)).reciprocal_().add_(torch.exp(min_logvar))
+
+
+def _grad_buffer(p: nn.Parameter) -> torch.Tensor:
+    """p.grad, allocated once and then overwritten by `loss_and_grad` (so no zero_grad is needed)."""
+    if p.grad is None:
+        p.grad = torch.empty_like(p)
+    return p.grad
+
+
 class GaussianEnsemble(nn.Module):
     """N members mapping a standardised input to (mean, logvar) of a standardised target and a cost logit."""
 
@@ -65,20 +89,91 @@ class GaussianEnsemble(nn.Module):
         self.max_logvar = nn.Parameter(torch.full((1, 1, out_dim), 0.5))
         self.min_logvar = nn.Parameter(torch.full((1, 1, out_dim), -10.0))
 
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """x [B, in] (shared) or [N, B, in] -> mean [N, B, out], logvar [N, B, out], cost logit [N, B]."""
+    def _head_output(self, x: torch.Tensor) -> torch.Tensor:
+        """[N, B, 2·out + 1] raw head output (SiLU hidden layers; in place when no graph is recorded)."""
         h = x
         for layer in self.hidden:
-            h = F.silu(layer(h))
-        out = self.head(h)
+            h = F.silu(layer(h), inplace=not torch.is_grad_enabled())
+        return self.head(h)
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """x [B, in] (shared) or [N, B, in] -> mean [N, B, out], logvar [N, B, out], cost logit [N, B]."""
+        mean, var, logit = self.predict(x)
+        return mean, var.log(), logit
+
+    def predict(self, x: torch.Tensor, variance: bool = True):
+        """Like `forward` with the variance exp(logvar) instead of logvar, or None when not asked for
+        (a lower K level feeds only its mean and cost to the next one)."""
+        out = self._head_output(x)
         d = self.out_dim
-        mean, raw_logvar, logit = out[..., :d], out[..., d : 2 * d], out[..., 2 * d]
-        logvar = self.max_logvar - F.softplus(self.max_logvar - raw_logvar)
-        logvar = self.min_logvar + F.softplus(logvar - self.min_logvar)
-        return mean, logvar, logit
+        mean, logit = out[..., :d], out[..., 2 * d]
+        var = soft_bounded_variance(out[..., d : 2 * d], self.max_logvar, self.min_logvar) if variance else None
+        return mean, var, logit
 
     def bound_penalty(self) -> torch.Tensor:
         return (self.max_logvar - self.min_logvar).sum()
+
+    @torch.no_grad()
+    def loss_and_grad(self, x: torch.Tensor, y: torch.Tensor, c: torch.Tensor, cost_weight: float,
+                      bound_weight: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The training loss of all members and its gradient, by hand; gradients overwrite `.grad`.
+
+        x [N, B, in], y [N, B, out] standardised, c [N, B] (or [B]) in [0, 1]. Loss =
+        Σ_n (gaussian_nll + cost_weight·cost_nll) + bound_weight·bound_penalty, exactly as those functions
+        define it. Returns (loss, mean [N, B, out], cost probability [N, B]) for the level above.
+
+        With v = e^min + u, u = 1 / (e^-max + e^-raw), logvar = log v, q = (mean - y) / v,
+        w = (mean - y)·q, g = ∂L/∂logvar = (1 - w) / 2M (M = B·out), r = u / v, s = e^-max·u = σ(raw - max):
+          ∂L/∂mean = q / M,  ∂L/∂raw = g·r·(1 - s),  ∂L/∂max = Σ g·r·s + bound_weight,
+          ∂L/∂min = Σ g·(1 - r) - bound_weight,  ∂L/∂logit = cost_weight·(σ(logit) - c) / B,
+        then back through the layers: ∂W = hᵀ·δ, ∂b = Σ_rows δ, δ_below = (δ·Wᵀ)·silu'(z) with
+        silu'(z) = σ(z) + silu(z)·(1 - σ(z)).
+        """
+        layers = [*self.hidden, self.head]
+        inputs, gates = [x], []  # input of every layer; σ(z) of every hidden layer
+        h = x
+        for layer in self.hidden:
+            z = layer(h)
+            gate = torch.sigmoid(z)
+            h = z.mul_(gate)  # silu(z) = z·σ(z)
+            inputs.append(h)
+            gates.append(gate)
+        out = self.head(h)
+        b, d = out.shape[1], self.out_dim
+        m = b * d
+        mean, raw, logit = out[..., :d], out[..., d : 2 * d], out[..., 2 * d]
+        neg_max = torch.exp(-self.max_logvar)
+        u = torch.neg(raw).exp_().add_(neg_max).reciprocal_()
+        v = u + torch.exp(self.min_logvar)
+        err = mean - y
+        q = err / v
+        w = err.mul_(q)
+        prob = torch.sigmoid(logit)
+        c = c.expand_as(logit)
+        loss = (0.5 / m) * (w.sum() + v.log().sum()) \
+            + (cost_weight / b) * F.binary_cross_entropy_with_logits(logit, c, reduction="sum") \
+            + bound_weight * self.bound_penalty()
+
+        g_lv = w.sub_(1.0).mul_(-0.5 / m)  # ∂L/∂logvar
+        s = u * neg_max  # σ(raw - max)
+        r = u.div_(v)
+        g_sum = g_lv.sum((0, 1), keepdim=True)
+        g_r = g_lv.mul_(r)  # g·r
+        g_rs = g_r * s
+        _grad_buffer(self.max_logvar).copy_(g_rs.sum((0, 1), keepdim=True)).add_(bound_weight)
+        _grad_buffer(self.min_logvar).copy_(g_sum - g_r.sum((0, 1), keepdim=True)).sub_(bound_weight)
+        delta = torch.empty_like(out)
+        torch.mul(q, 1.0 / m, out=delta[..., :d])
+        torch.sub(g_r, g_rs, out=delta[..., d : 2 * d])
+        torch.mul(prob - c, cost_weight / b, out=delta[..., 2 * d])
+        for i in range(len(layers) - 1, -1, -1):
+            layer = layers[i]
+            torch.bmm(inputs[i].transpose(1, 2), delta, out=_grad_buffer(layer.weight))
+            torch.sum(delta, 1, keepdim=True, out=_grad_buffer(layer.bias))
+            if i:
+                gate, act = gates[i - 1], inputs[i]
+                delta = torch.bmm(delta, layer.weight.transpose(1, 2)).mul_(torch.addcmul(gate, act, 1.0 - gate))
+        return loss, mean, prob
 
 
 def gaussian_nll(mean: torch.Tensor, logvar: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

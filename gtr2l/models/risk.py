@@ -60,13 +60,15 @@ def kappa(obs: torch.Tensor, sem: StateSemantics, u1: float, speed_ref: float, o
     """Eq. 10: κ = min(u1·max_i |v_ego - v_i| / speed_ref, u1) over the road users present -> [B].
 
     No user present gives κ = 0 (no interaction to amplify); semantics without speeds give κ = u1.
+    Speed features f <-> (f + 1)·v_max m/s, so |v_ego - v_i| = v_max·|f_ego - f_i|: computed on the features.
     """
     if not sem.speed_indices or sem.ego_speed_index is None:
         return torch.full(obs.shape[:-1], float(u1), dtype=obs.dtype, device=obs.device)
-    dv = (sem.ego_speed_ms(obs).unsqueeze(-1) - sem.speeds_ms(obs)).abs()
+    ego = obs[..., sem.ego_speed_index : sem.ego_speed_index + 1]
+    dv = (ego - obs[..., sem.speed_index]).abs()
     if sem.distance_indices:
         dv = dv * sem.occupied(obs, obstacle_range)
-    return torch.clamp(u1 * dv.max(-1).values / speed_ref, max=u1)
+    return torch.clamp(dv.amax(-1) * (u1 * sem.v_max / speed_ref), max=u1)
 
 
 def sigma_hat(aleatoric: torch.Tensor, epistemic: torch.Tensor, kappa_: torch.Tensor, sigma_ref: float) -> torch.Tensor:

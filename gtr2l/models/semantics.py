@@ -65,7 +65,13 @@ class StateSemantics:
 
     def occupied(self, obs: torch.Tensor, range_fraction: float) -> torch.Tensor:
         """[B, users] bool: a road user is present (closer than range_fraction of the sensor range)."""
-        return self.distances_m(obs) < range_fraction * self.sensor_range
+        return self.present(obs[..., self.distance_index], range_fraction)
+
+    @staticmethod
+    def present(distance_features: torch.Tensor, range_fraction: float) -> torch.Tensor:
+        """`occupied` on the distance features themselves: d <-> (d + 1) / 2 · range metres, so "closer than
+        range_fraction · range" is d < 2·range_fraction - 1 (no conversion to metres needed)."""
+        return distance_features < 2.0 * range_fraction - 1.0
 
     def speeds_ms(self, obs: torch.Tensor) -> torch.Tensor:
         """[B, users] m/s of each sector's road user."""

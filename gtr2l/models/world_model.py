@@ -131,35 +131,47 @@ class WorldModel(nn.Module):
     # --- the K-level forward pass -------------------------------------------------------------------------
     def level_outputs(self, x: torch.Tensor, upto: int | None = None, detach: bool = False):
         """Standardised input [B, in] or [N, B, in] -> [(mean, logvar, logit)] for levels 0..upto (Eq. 4-6)."""
-        top = self.n_levels - 1 if upto is None else upto
-        if not 0 <= top < self.n_levels:
-            raise ValueError(f"level {upto} does not exist; this model has levels 0..{self.n_levels - 1}")
-        n = self.config.ensemble_size
-        base = x if x.dim() == 3 else x.unsqueeze(0).expand(n, -1, -1)
+        top = self._top(upto)
+        base = self._base(x)
         outs = [self.levels[0](x)]
         for k in range(1, top + 1):
             mean, _, logit = outs[-1]
-            prev = torch.cat([mean, (2.0 * torch.sigmoid(logit) - 1.0).unsqueeze(-1)], dim=-1)
-            if detach:
-                prev = prev.detach()
-            outs.append(self.levels[k](torch.cat([base, prev], dim=-1)))
+            prev = self._level_input(base, mean, torch.sigmoid(logit))
+            outs.append(self.levels[k](prev.detach() if detach else prev))
         return outs
+
+    def _top(self, upto: int | None) -> int:
+        top = self.n_levels - 1 if upto is None else upto
+        if not 0 <= top < self.n_levels:
+            raise ValueError(f"level {upto} does not exist; this model has levels 0..{self.n_levels - 1}")
+        return top
+
+    def _base(self, x: torch.Tensor) -> torch.Tensor:
+        """The (s, a) part of every level's input, one row block per member: [N, B, in]."""
+        return x if x.dim() == 3 else x.unsqueeze(0).expand(self.config.ensemble_size, -1, -1)
+
+    @staticmethod
+    def _level_input(base: torch.Tensor, mean: torch.Tensor, cost_prob: torch.Tensor) -> torch.Tensor:
+        """Input of level k ≥ 1: (s, a) with member n's level k-1 mean Δs and 2ĉ-1, [N, B, in + D + 1]."""
+        return torch.cat([base, mean, (2.0 * cost_prob - 1.0).unsqueeze(-1)], dim=-1)
 
     def update_step(self, x: torch.Tensor, y: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
         """One Adam step on all levels and members. x [N, B, in], y [N, B, D] standardised; c [N, B] in [0, 1].
 
         Each member gets its own rows (bootstrapped by the caller). Loss = Σ_levels Σ_members
-        (Gaussian NLL + cost_weight·BCE) + logvar_bound_weight·Σ_levels (max_lv - min_lv). Returns the loss.
+        (Gaussian NLL + cost_weight·BCE) + logvar_bound_weight·Σ_levels (max_lv - min_lv); a level's inputs
+        from the level below carry no gradient. Gradients come from `GaussianEnsemble.loss_and_grad` (by
+        hand, equal to autograd's on this loss). Returns the loss.
         """
         cfg = self.config
-        loss = x.new_zeros(())
-        for ens, (mean, logvar, logit) in zip(self.levels, self.level_outputs(x, detach=True)):
-            loss = loss + (gaussian_nll(mean, logvar, y) + cfg.cost_weight * cost_nll(logit, c)).sum()
-            loss = loss + cfg.logvar_bound_weight * ens.bound_penalty()
-        self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
+        loss, prev = None, x
+        for k, ens in enumerate(self.levels):
+            level_loss, mean, prob = ens.loss_and_grad(prev, y, c, cfg.cost_weight, cfg.logvar_bound_weight)
+            loss = level_loss if loss is None else loss + level_loss
+            if k + 1 < self.n_levels:
+                prev = self._level_input(x, mean, prob)
         self.optimizer.step()
-        return loss.detach()
+        return loss
 
     # --- training -----------------------------------------------------------------------------------------
     def fit(self, obs, act, next_obs, cost, max_updates: int | None = None, progress: bool = False) -> dict:
@@ -250,10 +262,16 @@ class WorldModel(nn.Module):
     # --- prediction and risk ------------------------------------------------------------------------------
     def _members(self, obs: torch.Tensor, act: torch.Tensor, level: int | None = None):
         """Member outputs of one level for [B, D] obs and [B, A] act: mean [N,B,D] (standardised Δs),
-        variance [N,B,D], cost probability [N,B]."""
+        variance [N,B,D], cost probability [N,B]. Levels below read no variance, so none is computed."""
+        top = self._top(level)
         x = self.input_norm(torch.cat([obs, act], dim=-1))
-        mean, logvar, logit = self.level_outputs(x, upto=level)[-1]
-        return mean, logvar.exp(), torch.sigmoid(logit)
+        base, inp = self._base(x), x
+        for k in range(top + 1):
+            mean, var, logit = self.levels[k].predict(inp, variance=k == top)
+            prob = torch.sigmoid(logit)
+            if k < top:
+                inp = self._level_input(base, mean, prob)
+        return mean, var, prob
 
     def _risk_parts(self, obs: torch.Tensor, agg: R.Aggregate):
         """κ, σ̂ and f for B states from their mixture summary (Eq. 7-10, 12)."""
@@ -311,20 +329,24 @@ class WorldModel(nn.Module):
         """
         start = torch.as_tensor(start_obs, dtype=torch.float32)
         if grad:
-            return self._imagine(start, policy, barrier)
-        with torch.inference_mode():
-            img = self._imagine(start, policy, barrier)
-        return Imagination(**{f.name: getattr(img, f.name).clone() for f in fields(Imagination)})
+            rows, m_star = self._imagine(start, policy, barrier)
+        else:
+            with torch.inference_mode():
+                rows, m_star = self._imagine(start, policy, barrier)
+            m_star = m_star.clone()  # out of inference mode: an ordinary tensor, as torch.stack makes the rest
+        return Imagination(m_star=m_star, **{name: torch.stack(steps) for name, steps in rows.items()})
 
-    def _imagine(self, obs: torch.Tensor, policy: Policy, barrier) -> Imagination:
+    def _imagine(self, obs: torch.Tensor, policy: Policy, barrier) -> tuple[dict[str, list[torch.Tensor]], torch.Tensor]:
+        """The rollout loop: each Imagination field as a list of per-step rows, and m*."""
         cfg = self.config
         use_barrier = barrier is not None and cfg.reachability
         n_start = obs.shape[0]
         zeros = obs.new_zeros(n_start)
+        never = torch.zeros(n_start, dtype=torch.bool)
         alive = torch.ones(n_start, dtype=torch.bool)
         names = ("obs", "act", "cost", "next_obs", "risk", "barrier", "done", "valid")
         rows: dict[str, list[torch.Tensor]] = {k: [] for k in names}
-        m_star, t, steps = None, 0, 1
+        m_star, in_horizon, t, steps = None, None, 0, 1
         while t < steps:
             act = torch.as_tensor(policy(obs), dtype=torch.float32).reshape(n_start, self.act_dim)
             agg = R.aggregate(*self._members(obs, act))
@@ -332,17 +354,18 @@ class WorldModel(nn.Module):
             if m_star is None:
                 m_star = self.horizon(s_hat.detach())
                 steps = int(m_star.max()) if n_start else 0
+                in_horizon = torch.arange(max(steps, 1)).unsqueeze(1) < m_star  # [M, B]: step t < m*_j
             nxt = obs + self.target_norm.inverse(agg.sample if cfg.imagine_sample else agg.mean)
             b = barrier(obs) if use_barrier else zeros
             if use_barrier:
                 nxt = barrier.adjust(nxt, b, s_hat)
-            valid = alive & (m_star > t)
-            done = agg.cost > cfg.stop_on_cost if cfg.stop_on_cost is not None else torch.zeros_like(valid)
+            valid = alive & in_horizon[t]
+            done = agg.cost > cfg.stop_on_cost if cfg.stop_on_cost is not None else never
             for name, value in zip(names, (obs, act, agg.cost, nxt, f, b, done, valid)):
                 rows[name].append(value)
             alive = valid & ~done
             obs, t = nxt, t + 1
-        return Imagination(m_star=m_star, **{k: torch.stack(v) for k, v in rows.items()})
+        return rows, m_star
 
     # --- persistence --------------------------------------------------------------------------------------
     def save(self, path: str | Path) -> None:

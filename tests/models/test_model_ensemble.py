@@ -1,8 +1,10 @@
-"""The batched ensemble: one program computes N independent members; soft log-variance bounds; training step."""
+"""The batched ensemble: one program computes N independent members; soft log-variance bounds; training step
+(hand-written gradients against autograd)."""
+import pytest
 import torch
 import torch.nn.functional as F
 
-from gtr2l.models.ensemble import GaussianEnsemble, Normaliser, cost_nll, gaussian_nll
+from gtr2l.models.ensemble import GaussianEnsemble, Normaliser, cost_nll, gaussian_nll, soft_bounded_variance
 
 torch.set_num_threads(1)
 
@@ -62,3 +64,69 @@ def test_normaliser_round_trip_and_constant_feature():
     z = norm(x)
     assert z[:, 0].tolist() == [-1.0, 1.0] and z[:, 1].tolist() == [0.0, 0.0]  # constant keeps unit scale
     assert torch.allclose(norm.inverse(z), x)
+
+
+# --- the fast paths compute the documented functions -----------------------------------------------------------
+def softplus_bounds(raw, max_lv, min_lv):
+    """The PETS soft bounds as the module docstring writes them."""
+    lv = max_lv - F.softplus(max_lv - raw)
+    return min_lv + F.softplus(lv - min_lv)
+
+
+def test_closed_form_variance_is_exp_of_the_softplus_bounds():
+    raw = torch.linspace(-60.0, 60.0, 2001, dtype=torch.float64).reshape(1, -1, 1)
+    for max_lv, min_lv in ((0.5, -10.0), (3.0, -2.0), (-1.0, -25.0)):
+        mx, mn = torch.tensor(max_lv, dtype=torch.float64), torch.tensor(min_lv, dtype=torch.float64)
+        expected = softplus_bounds(raw, mx, mn).exp()
+        # rtol: F.softplus returns x itself above x = 20, e^-20 ≈ 2e-9 short of log(1 + e^x)
+        assert torch.allclose(soft_bounded_variance(raw, mx, mn), expected, rtol=1e-8, atol=0)
+        with torch.no_grad():  # the in-place branch
+            assert torch.allclose(soft_bounded_variance(raw, mx, mn), expected, rtol=1e-8, atol=0)
+    # far outside the bounds it settles on them instead of overflowing
+    v = soft_bounded_variance(torch.tensor([-200.0, 200.0]), torch.tensor(0.5), torch.tensor(-10.0))
+    assert torch.allclose(v.log(), torch.tensor([-10.0, 0.5]), atol=1e-4)
+
+
+def reference_loss(ens, x, y, c, cost_weight, bound_weight):
+    """The training loss through autograd, with the softplus bounds and the public NLL functions."""
+    h = x
+    for layer in ens.hidden:
+        h = F.silu(torch.baddbmm(layer.bias, h, layer.weight))
+    out = torch.baddbmm(ens.head.bias, h, ens.head.weight)
+    d = ens.out_dim
+    logvar = softplus_bounds(out[..., d : 2 * d], ens.max_logvar, ens.min_logvar)
+    return ((gaussian_nll(out[..., :d], logvar, y) + cost_weight * cost_nll(out[..., 2 * d], c)).sum()
+            + bound_weight * ens.bound_penalty())
+
+
+def test_hand_written_gradients_equal_autograd():
+    torch.manual_seed(0)
+    for hidden in ((16, 8), (8,), ()):
+        ens = GaussianEnsemble(3, 6, 4, hidden).double()
+        with torch.no_grad():  # bounds the raw outputs really reach
+            ens.max_logvar.copy_(torch.tensor([0.5, -0.5, 1.0, 0.0]).reshape(1, 1, 4))
+            ens.min_logvar.copy_(torch.tensor([-1.0, -2.0, -0.5, -3.0]).reshape(1, 1, 4))
+        x, y = torch.randn(3, 10, 6, dtype=torch.float64) * 2, torch.randn(3, 10, 4, dtype=torch.float64)
+        c = (torch.rand(3, 10) < 0.3).double()
+        ref = reference_loss(ens, x, y, c, 0.7, 0.01)
+        ref.backward()
+        expected = {name: p.grad.clone() for name, p in ens.named_parameters()}
+        for _ in range(2):  # the second call overwrites .grad, it does not add to it
+            loss, mean, prob = ens.loss_and_grad(x, y, c, 0.7, 0.01)
+            assert loss.item() == pytest.approx(ref.item(), rel=1e-12)
+            for name, p in ens.named_parameters():
+                assert torch.allclose(p.grad, expected[name], rtol=1e-9, atol=1e-14), (hidden, name)
+        m, _, lg = ens(x)
+        assert torch.allclose(mean, m) and torch.allclose(prob, torch.sigmoid(lg))
+
+
+def test_predict_without_variance_and_without_a_graph_gives_the_same_outputs():
+    torch.manual_seed(0)
+    ens = GaussianEnsemble(4, 6, 3, (16, 8))
+    x = torch.randn(10, 6)
+    mean, logvar, logit = ens(x)
+    with torch.no_grad():  # in-place activations
+        m2, var2, lg2 = ens.predict(x)
+        m3, none, lg3 = ens.predict(x, variance=False)
+    assert none is None and torch.equal(m2, m3) and torch.equal(lg2, lg3)
+    assert torch.allclose(m2, mean) and torch.allclose(lg2, logit) and torch.allclose(var2, logvar.exp())

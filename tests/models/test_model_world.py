@@ -1,10 +1,13 @@
 """WorldModel as a whole: K-level wiring, imagination with per-state m*, ablation switches, save/load, inputs."""
+import copy
+
 import numpy as np
 import pytest
 import torch
 
 from gtr2l.errors import UserError
 from gtr2l.models import Barrier, WorldModel, WorldModelConfig
+from gtr2l.models.ensemble import cost_nll, gaussian_nll
 from gtr2l.models.world_model import Imagination
 from wm_helpers import ONE_USER, speed_feature, t
 
@@ -233,3 +236,38 @@ def test_load_rejects_a_damaged_state(tmp_path):
     torch.save(data, path)
     with pytest.raises(UserError, match="damaged"):
         WorldModel.load(path)
+
+
+def test_update_step_is_one_adam_step_on_the_documented_loss():
+    """update_step's hand gradients against autograd on Σ (Gaussian NLL + BCE) + bound penalty, level inputs
+    from the level below detached, the same Adam."""
+    torch.manual_seed(0)
+    wm = WorldModel(4, 1, ONE_USER, WorldModelConfig(**SMALL, levels=3)).double()
+    ref = copy.deepcopy(wm)
+    cfg = wm.config
+    for step in range(3):
+        x, y = torch.randn(3, 20, 5, dtype=torch.float64), torch.randn(3, 20, 4, dtype=torch.float64)
+        c = (torch.rand(3, 20) < 0.2).double()
+        loss = wm.update_step(x, y, c)
+        expected = sum((gaussian_nll(m, lv, y) + cfg.cost_weight * cost_nll(lg, c)).sum()
+                       + cfg.logvar_bound_weight * ens.bound_penalty()
+                       for ens, (m, lv, lg) in zip(ref.levels, ref.level_outputs(x, detach=True)))
+        ref.optimizer.zero_grad()
+        expected.backward()
+        ref.optimizer.step()
+        assert loss.item() == pytest.approx(expected.item(), rel=1e-12)
+        for (name, p), q in zip(wm.named_parameters(), ref.parameters()):
+            assert torch.allclose(p, q, rtol=0, atol=1e-12), (step, name)
+
+
+def test_members_compute_no_lower_level_variance_yet_match_the_level_outputs():
+    wm = fitted(levels=3)
+    obs, act, _, _ = traffic_data(8)
+    x = wm.input_norm(torch.cat([t(obs), t(act)], -1))
+    for level in range(3):
+        mean, logvar, logit = wm.level_outputs(x, upto=level)[-1]
+        for mode in (torch.enable_grad, torch.inference_mode):  # inference: in-place activations
+            with mode():
+                m, var, prob = wm._members(t(obs), t(act), level)
+            assert torch.allclose(m, mean, atol=1e-6) and torch.allclose(var, logvar.exp(), rtol=1e-5)
+            assert torch.allclose(prob, torch.sigmoid(logit), atol=1e-6)
