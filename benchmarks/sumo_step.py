@@ -1,18 +1,23 @@
 """Decision steps per second of our SUMO environments vs raw `libsumo.simulationStep()`, side by side.
 
-For each of Scenarios 1-5 and each seed, the same episode (same net, route file, seed, warm-up and ego
-insertion: `SumoBackend.launch`) is run twice: once through `DrivingEnv.step` (ego control, events, Frames,
-observation, reward and cost), driven by the IDM baseline, and once by calling `libsumo.simulationStep()` for
-the same number of simulation steps, the ego replaying the speeds the environment gave it (one setSpeed a
-step, recorded in an untimed run first), so both runs simulate the same traffic. Only the `env.step` calls and
-the raw steps are
-timed (not resets, not the driver), in CPU seconds of this process (`time.process_time`; libsumo runs inside
-it), which other processes on a shared machine inflate far less than wall-clock time. The two runs alternate,
-in both orders.
+For each of Scenarios 1-5 and each seed, one untimed run of `DrivingEnv` driven by the IDM baseline records
+the actions it took and the speed the environment set for the ego each simulation step. The same episode (same
+net, route file, seed, warm-up and ego insertion: `SumoBackend.launch`) is then run twice per round:
+- env: `DrivingEnv.step` on the recorded actions (ego control, events, Frames, observation, reward and cost);
+- raw: `libsumo.simulationStep()` for the same number of simulation steps, the ego (same speed and lane-change
+  modes as in the environment) replaying the recorded speeds, one setSpeed call a step,
+so both arms simulate the same traffic (checked: same steps, same vehicles at the end). Each arm's loop is
+timed as a whole (not resets, not the driver), in CPU seconds of this process (`time.process_time`; libsumo
+runs inside it), which other processes on a shared machine inflate far less than wall-clock time. The two arms
+alternate, in both orders. Replaying the actions keeps the driver's own work out from between the timed env
+steps, as the raw arm has none; `--live-driver` runs the driver between them instead (the env arm is then
+timed per env.step, as before).
 
-    python benchmarks/sumo_step.py [--decisions 80] [--seeds 4] [--rounds 2] [--flow 2]
+    python benchmarks/sumo_step.py [--scenarios ...] [--decisions 80] [--seeds 4] [--min-steps 1500] [--rounds 3]
 
-Ratio = env rate / raw rate; the target is >= 0.7 (our overhead at most 30% of raw stepping).
+Seeds 0, 1, ... are added until a round holds at least --min-steps simulation steps (S1 and S5 episodes are
+short). Ratio = env rate / raw rate over all rounds; the target is >= 0.7 (our overhead at most 30% of raw
+stepping). The per-round ratios show the spread.
 """
 from __future__ import annotations
 
@@ -24,14 +29,46 @@ from tqdm import tqdm
 
 from gtr2l.agents.idm import IDMDriver
 from gtr2l.scenarios.registry import check_flow, get_spec, make_env
-from gtr2l.scenarios.sumo.backend import SPEED_MODE_NO_CHECKS
+from gtr2l.scenarios.sumo.backend import LANE_CHANGE_MODE_NONE, SPEED_MODE_NO_CHECKS
 from gtr2l.scenarios.sumo.demand import EGO_ID
 
 SCENARIOS = ("left-turn", "crossing", "two-signals", "composite", "ped-left-turn")
 
 
-def run_env(env, driver, seed: int, decisions: int) -> tuple[float, int]:
-    """CPU seconds spent in env.step over up to `decisions` steps, and the simulation steps they took."""
+def record(env, driver, seed: int, decisions: int) -> tuple[list[np.ndarray], list[float]]:
+    """The actions the driver takes in this episode and the ego speed the environment sets each simulation
+    step (an untimed run)."""
+    backend, speeds, actions = env.backend, [], []
+    set_speed = backend._set_speed
+    backend._set_speed = lambda vid, v: (speeds.append(v), set_speed(vid, v))[1]
+    try:
+        _, info = env.reset(seed=seed)
+        for _ in range(decisions):
+            action = driver.act(info["frame"])
+            actions.append(action)
+            _, _, term, trunc, info = env.step(action)
+            if term or trunc:
+                break
+    finally:
+        backend._set_speed = set_speed
+    if env.scenario.lane_change:
+        assert all(abs(a[1]) <= 1.0 / 3.0 for a in actions), "the raw arm replays no lane changes"
+    return actions, speeds
+
+
+def run_env(env, seed: int, actions: list[np.ndarray]) -> tuple[float, int]:
+    """CPU seconds spent in env.step over the recorded actions, and the simulation steps they took."""
+    env.reset(seed=seed)
+    step = env.step
+    t = time.process_time()
+    for action in actions:
+        step(action)
+    spent = time.process_time() - t
+    return spent, env.frame.step
+
+
+def run_env_live(env, driver, seed: int, decisions: int) -> tuple[float, int]:
+    """As run_env, but with the driver choosing each action between the (individually timed) env steps."""
     _, info = env.reset(seed=seed)
     frame, spent = info["frame"], 0.0
     for _ in range(decisions):
@@ -45,71 +82,77 @@ def run_env(env, driver, seed: int, decisions: int) -> tuple[float, int]:
     return spent, frame.step
 
 
-def ego_speeds(env, driver, seed: int, decisions: int) -> list[float]:
-    """The speed the environment sets for the ego each simulation step of this episode (an untimed run)."""
-    backend, speeds = env.backend, []
-    set_speed = backend._set_speed
-    backend._set_speed = lambda vid, v: (speeds.append(v), set_speed(vid, v))[1]
-    try:
-        run_env(env, driver, seed, decisions)
-    finally:
-        backend._set_speed = set_speed
-    return speeds
-
-
-def run_raw(env, seed: int, speeds: list[float]) -> tuple[float, int]:
+def run_raw(env, seed: int, speeds: list[float]) -> float:
     """CPU seconds for the same episode stepped raw: `libsumo.simulationStep()` once per recorded ego speed, the
     ego replaying those speeds (one setSpeed call a step) so that the traffic evolves as in the env run."""
     backend = env.backend
     backend.launch(seed)
     sumo = backend._sumo
     sumo.vehicle.setSpeedMode(EGO_ID, SPEED_MODE_NO_CHECKS)
+    sumo.vehicle.setLaneChangeMode(EGO_ID, LANE_CHANGE_MODE_NONE)
     set_speed, step = sumo.vehicle.setSpeed, sumo.simulationStep
     t = time.process_time()
     for v in speeds:
         set_speed(EGO_ID, v)
         step()
-    spent = time.process_time() - t
-    return spent, sumo.vehicle.getIDCount()
+    return time.process_time() - t
 
 
-def measure(name: str, flow: str | None, seeds: int, rounds: int, decisions: int, bar) -> dict:
+def seeds_for(env, driver, decisions: int, seeds: int, min_steps: int) -> dict[int, tuple[list, list]]:
+    """Recorded episodes for seeds 0, 1, ...: at least `seeds` of them and at least `min_steps` sim steps."""
+    episodes, seed = {}, 0
+    while seed < seeds or sum(len(s) for _, s in episodes.values()) < min_steps:
+        episodes[seed] = record(env, driver, seed, decisions)
+        seed += 1
+    return episodes
+
+
+def measure(name: str, flow: str | None, seeds: int, min_steps: int, rounds: int, decisions: int,
+            live_driver: bool, bar) -> dict:
     spec = get_spec(name)
     flow = check_flow(spec, flow if flow in spec.flows else None)
     env = make_env(name, flow=flow)
     driver = IDMDriver(spec)
     per_decision = env._sim_steps_per_decision
-    env_time = raw_time = 0.0
-    sim_steps = vehicles = runs = 0
+    sumo = env.backend._sumo
+    per_round = []
     try:
-        speeds = {seed: ego_speeds(env, driver, seed, decisions) for seed in range(seeds)}
+        episodes = seeds_for(env, driver, decisions, seeds, min_steps)
+        bar.total += rounds * len(episodes) - rounds * seeds
         for r in range(rounds):
-            for seed in range(seeds):
-                if (r + seed) % 2:
-                    w, v = run_raw(env, seed, speeds[seed])
-                    e, n = run_env(env, driver, seed, decisions)
-                else:
-                    e, n = run_env(env, driver, seed, decisions)
-                    w, v = run_raw(env, seed, speeds[seed])
-                assert n == len(speeds[seed]), "the environment is not deterministic"
-                env_time, raw_time, sim_steps = env_time + e, raw_time + w, sim_steps + n
-                vehicles, runs = vehicles + v, runs + 1
+            env_time = raw_time = 0.0
+            for seed, (actions, speeds) in episodes.items():
+                for arm in (("raw", "env") if (r + seed) % 2 else ("env", "raw")):
+                    if arm == "env":
+                        e, n = (run_env_live(env, driver, seed, decisions) if live_driver
+                                else run_env(env, seed, actions))
+                        assert n == len(speeds), "the environment is not deterministic"
+                        env_vehicles = set(sumo.vehicle.getIDList())
+                        env_time += e
+                    else:
+                        raw_time += run_raw(env, seed, speeds)
+                        raw_vehicles = set(sumo.vehicle.getIDList())
+                assert env_vehicles == raw_vehicles, f"{name} seed {seed}: the raw arm's traffic differs"
                 bar.update(1)
+            per_round.append((env_time, raw_time))
     finally:
         env.close()
-    env_rate = sim_steps / per_decision / env_time
-    raw_rate = sim_steps / per_decision / raw_time
-    return dict(scenario=f"S{spec.paper_index} {name}", flow=flow, vehicles=vehicles / runs, sim_steps=sim_steps,
-                env=env_rate, raw=raw_rate, ratio=env_rate / raw_rate)
+    sim_steps = sum(len(s) for _, s in episodes.values())
+    env_time, raw_time = (sum(t[k] for t in per_round) for k in (0, 1))
+    env_rate = rounds * sim_steps / per_decision / env_time
+    raw_rate = rounds * sim_steps / per_decision / raw_time
+    return dict(scenario=f"S{spec.paper_index} {name}", flow=flow, seeds=len(episodes), sim_steps=sim_steps,
+                env=env_rate, raw=raw_rate, ratio=env_rate / raw_rate,
+                rounds=[raw / env for env, raw in per_round])
 
 
 def table(rows: list[dict], per_decision: int) -> str:
-    head = (f"| scenario | flow | vehicles in sim | sim steps | env decision steps per CPU-s | raw, per CPU-s "
-            f"({per_decision} sim steps each) | ratio env/raw |")
-    lines = [head, "|---|---|---|---|---|---|---|"]
+    head = (f"| scenario | flow | seeds | sim steps per round | env decision steps per CPU-s | raw, per CPU-s "
+            f"({per_decision} sim steps each) | ratio env/raw | per round |")
+    lines = [head, "|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['scenario']} | {r['flow']} | {r['vehicles']:.0f} | {r['sim_steps']} | {r['env']:.0f} | "
-                     f"{r['raw']:.0f} | {r['ratio']:.2f} |")
+        lines.append(f"| {r['scenario']} | {r['flow']} | {r['seeds']} | {r['sim_steps']} | {r['env']:.0f} | "
+                     f"{r['raw']:.0f} | {r['ratio']:.2f} | {' '.join(f'{x:.2f}' for x in r['rounds'])} |")
     return "\n".join(lines)
 
 
@@ -117,19 +160,25 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
     parser.add_argument("--flow", default=None, help="flow option where the scenario has it (default: its first)")
-    parser.add_argument("--seeds", type=int, default=4)
-    parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--seeds", type=int, default=4, help="at least this many seeds per scenario")
+    parser.add_argument("--min-steps", type=int, default=1500,
+                        help="more seeds until a round holds at least this many simulation steps")
+    parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--decisions", type=int, default=80, help="decision steps per episode (0.5 s each)")
+    parser.add_argument("--live-driver", action="store_true",
+                        help="run the IDM driver between the env steps instead of replaying its recorded actions")
     args = parser.parse_args()
     rows = []
     with tqdm(total=len(args.scenarios) * args.seeds * args.rounds, desc="sumo_step") as bar:
         for name in args.scenarios:
-            rows.append(measure(name, args.flow, args.seeds, args.rounds, args.decisions, bar))
+            rows.append(measure(name, args.flow, args.seeds, args.min_steps, args.rounds, args.decisions,
+                                args.live_driver, bar))
     per_decision = round(get_spec(args.scenarios[0]).decision_interval / 0.1)
     print()
     print(table(rows, per_decision))
-    print(f"\nmean ratio {np.mean([r['ratio'] for r in rows]):.2f} (target >= 0.7); "
-          f"{args.seeds} seeds x {args.rounds} rounds x up to {args.decisions} decision steps per scenario")
+    print(f"\nmean ratio {np.mean([r['ratio'] for r in rows]):.2f} (target >= 0.7); {args.rounds} rounds x up to "
+          f"{args.decisions} decision steps per episode; env arm "
+          f"{'with the live driver' if args.live_driver else 'replaying the recorded actions'}")
 
 
 if __name__ == "__main__":

@@ -7,11 +7,11 @@ import pytest
 
 from gtr2l.errors import UserError
 from gtr2l.scenarios import ScenarioError, make_env
-from gtr2l.scenarios.frame import COLLISION, PEDESTRIAN, RED_LIGHT, Control, Frame, RoadUser
+from gtr2l.scenarios.frame import COLLISION, PEDESTRIAN, RED_LIGHT, VEHICLE, Control, Frame, RoadUser
 from gtr2l.scenarios.geometry import rectangles_overlap
 from gtr2l.scenarios.sumo import backend as backend_module
 from gtr2l.scenarios.sumo import binaries
-from gtr2l.scenarios.sumo.backend import EGO_LENGTH, SumoBackend, SumoCrashError, road_user
+from gtr2l.scenarios.sumo.backend import EGO_LENGTH, SumoBackend, SumoCrashError
 from gtr2l.scenarios.sumo.netbuild import NETS_DIR, build_net
 
 
@@ -29,20 +29,43 @@ def test_rectangles_overlap_hand_cases():
     assert not rectangles_overlap(car, (2.4, 1.4, 0.0, 0.5, 0.5))
 
 
-def test_fast_road_user_is_the_same_object():
-    values = dict(id="v", kind="vehicle", x=1.0, y=2.0, speed=3.0, heading=0.5, length=4.5, width=1.8, accel=0.2)
-    assert road_user(**values) == RoadUser(**values)
-    assert set(values) == {f.name for f in dataclasses.fields(RoadUser)}  # a new field must reach road_user too
-
-
 def test_backend_frames_have_every_field():
-    """Frames are built with frozen_instance, which skips __init__: a field it missed would break to_dict."""
-    b = SumoBackend("two-signals")
+    """Frames and road users are built without __init__ (frozen_instance): a field missed would break to_dict."""
+    fields = {f.name for f in dataclasses.fields(RoadUser)}
+    for name, flow in (("two-signals", "1"), ("ped-left-turn", "default")):
+        b = SumoBackend(name, flow=flow)
+        try:
+            frames = [b.reset(0)] + [b.step(Control(1.0), observe=k % 2 == 0) for k in range(6)]
+            for frame in frames:
+                assert Frame.from_dict(frame.to_dict()) == frame
+                assert all(set(a.__dict__) == fields for a in frame.actors)
+            assert frames[0].actors and frames[-2].actors and not frames[-1].actors
+            if name == "two-signals":
+                assert frames[-1].lights
+            else:
+                assert {a.kind for a in frames[0].actors} == {VEHICLE, PEDESTRIAN}
+        finally:
+            b.close()
+
+
+def test_advance_is_the_steps_it_replaces():
+    """advance(control, n) ends where n step() calls end, with their events, and stops at a collision."""
+    b = SumoBackend("left-turn", flow="2")
     try:
-        frames = [b.reset(0)] + [b.step(Control(1.0), observe=k % 2 == 0) for k in range(6)]
-        for frame in frames:
-            assert Frame.from_dict(frame.to_dict()) == frame
-        assert frames[-1].lights and frames[0].actors and frames[-2].actors and not frames[-1].actors
+        by_step = []
+        b.reset(6)
+        while not by_step or not by_step[-1][0].collided:
+            events = []
+            for k in range(5):  # as DrivingEnv stepped an interval before advance
+                frame = b.step(Control(2.5), observe=k == 4)
+                events += frame.events
+                if frame.collided or frame.reached_goal:
+                    break
+            by_step.append((frame, tuple(events)))
+        b.reset(6)
+        by_advance = [b.advance(Control(2.5), 5) for _ in by_step]
+        assert by_advance == by_step
+        assert by_step[-1][0].actors and by_step[-1][0].step % 5  # it stopped mid-interval, a complete Frame
     finally:
         b.close()
 
@@ -220,6 +243,36 @@ def test_pedestrians_are_road_users_and_crossings_are_mapped():
         for _ in range(30):
             frame = b.step(Control(0.0, lane_change=-1))
         assert frame.ego.lane_index == 1
+        # The walkers listed (tracked from departures and arrivals) are those person.getIDList has in range, in order.
+        person = b._sumo.person
+        e = frame.ego
+        front = e.x + math.cos(e.heading) * EGO_LENGTH / 2, e.y + math.sin(e.heading) * EGO_LENGTH / 2
+        in_range = [p for p in person.getIDList() if math.dist(person.getPosition(p), front) <= 200.0]
+        assert [a.id for a in frame.actors if a.kind == PEDESTRIAN] == in_range and len(in_range) > 3
+    finally:
+        b.close()
+
+
+def test_pedestrians_move_within_the_watch_bound():
+    """The geometric check skips a watched walker while it cannot have closed on the ego: that needs every walker
+    to stay within PEDESTRIAN_JUMP + k * PEDESTRIAN_STEP of where it was k steps before (they jump ~2 m when
+    stepping onto a walking area or crossing)."""
+    b = SumoBackend("ped-left-turn", flow="default")
+    try:
+        worst = 0.0
+        for seed in (1, 11):
+            b.reset(seed)
+            tracks: dict[str, list] = {}
+            for _ in range(400):
+                b.step(Control(-3.0), observe=False)  # the ego waits; the walkers walk
+                for p in b._sumo.person.getIDList():
+                    tracks.setdefault(p, []).append(b._sumo.person.getPosition(p))
+            for track in tracks.values():
+                for k in range(1, 11):
+                    for a, z in zip(track, track[k:]):
+                        worst = max(worst, math.dist(a, z) / (backend_module.PEDESTRIAN_JUMP
+                                                              + k * backend_module.PEDESTRIAN_STEP))
+        assert 0.2 < worst < 1.0  # some walkers jumped, none beyond the bound
     finally:
         b.close()
 

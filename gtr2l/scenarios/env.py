@@ -24,12 +24,16 @@ from gtr2l.scenarios.spec import Backend, ScenarioSpec
 
 def action_to_control(action: np.ndarray, spec: ScenarioSpec) -> Control:
     """Map a normalised action in [-1, 1]^d to physical units: acc = a0 * a_max; L from a1 in thirds."""
-    a = np.asarray(action, dtype=np.float64).reshape(-1)
+    # As Python floats (exactly the float64 values; tolist skips building a float64 array for a float action).
+    if isinstance(action, np.ndarray) and action.dtype.kind == "f":
+        a = action.ravel().tolist()
+    else:
+        a = np.asarray(action, dtype=np.float64).ravel().tolist()
     lane = 0
     if spec.lane_change:  # clipping a1 to [-1, 1] would not change these comparisons
         lane = 1 if a[1] > 1.0 / 3.0 else (-1 if a[1] < -1.0 / 3.0 else 0)
     # Python's min/max on the one scalar clip as np.clip does (NaN stays NaN) at a fraction of its cost.
-    return Control(accel=min(max(float(a[0]), -1.0), 1.0) * spec.a_max, lane_change=lane)
+    return Control(accel=min(max(a[0], -1.0), 1.0) * spec.a_max, lane_change=lane)
 
 
 def control_to_action(control: Control, spec: ScenarioSpec) -> np.ndarray:
@@ -61,7 +65,7 @@ def close_interval(frame: Frame, events, spec: ScenarioSpec, episode: dict[str, 
 
     Shared by DrivingEnv and the app's step-by-step session so both score a drive the same way.
     """
-    kinds = {e.kind for e in events}
+    kinds = [e.kind for e in events] if events else ()  # most intervals have none
     collision, violation, goal = COLLISION in kinds, RED_LIGHT in kinds, GOAL in kinds
     result = outcome(frame, spec, collision, violation, goal)
     episode["collision"] |= collision
@@ -103,18 +107,12 @@ class DrivingEnv(gym.Env):
     def step(self, action):
         assert self.frame is not None, "call reset() first"
         control = action_to_control(action, self.scenario)
-        events: list[Event] = []
-        frame = self.frame
         n = self._sim_steps_per_decision
-        partial = getattr(self.backend, "partial_frames", False)
-        for k in range(n):
-            # Frames inside the interval are read only for their events: a backend with `partial_frames` may
-            # then skip listing the road users far from the ego (see Backend in spec.py).
-            frame = self.backend.step(control, observe=False) if partial and k < n - 1 else self.backend.step(control)
-            if frame.events:  # most steps have none, and then nothing below can be true
-                events.extend(frame.events)
-                if frame.collided or frame.reached_goal:
-                    break
+        advance = getattr(self.backend, "advance", None)
+        if advance is not None:  # the whole interval in one call (see Backend in spec.py)
+            frame, events = advance(control, n)
+        else:
+            frame, events = self._step_interval(control, n)
         self.frame = frame
         res = close_interval(frame, events, self.scenario, self._episode)
         info = self._info(frame, events, res.outcome.cost, res.collision, res.violation, res.goal)
@@ -125,6 +123,21 @@ class DrivingEnv(gym.Env):
         self.backend.close()
 
     # -- helpers ---------------------------------------------------------------------------------------
+    def _step_interval(self, control: Control, n: int) -> tuple[Frame, list[Event]]:
+        """Up to n backend steps (fewer after a collision or the goal): the last Frame and every event."""
+        events: list[Event] = []
+        frame = self.frame
+        partial = getattr(self.backend, "partial_frames", False)
+        for k in range(n):
+            # Frames inside the interval are read only for their events: a backend with `partial_frames` may
+            # then skip listing the road users far from the ego (see Backend in spec.py).
+            frame = self.backend.step(control, observe=False) if partial and k < n - 1 else self.backend.step(control)
+            if frame.events:  # most steps have none, and then nothing below can be true
+                events.extend(frame.events)
+                if frame.collided or frame.reached_goal:
+                    break
+        return frame, events
+
     def observe(self, frame: Frame) -> np.ndarray:
         return build_observation(frame, self.scenario)
 

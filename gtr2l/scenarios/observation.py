@@ -81,17 +81,12 @@ def _speed_feature(speed: float, v_max: float) -> float:
     return 2.0 * min(max(speed, 0.0), top) / top - 1.0
 
 
-def sector_of(dx: float, dy: float) -> int:
-    """Sector index of a point (dx forward, dy left) in the ego frame."""
-    if abs(dy) <= LANE_BAND:
-        return 0 if dx >= 0.0 else 1
-    if dy > 0.0:
-        return 2 if dx >= 0.0 else 3
-    return 4 if dx >= 0.0 else 5
-
-
 def nearest_by_sector(frame: Frame) -> list[tuple[int, float] | None]:
-    """For each sector, (actor index, distance) of the nearest road user within range, or None."""
+    """For each sector, (actor index, distance) of the nearest road user within range, or None.
+
+    A road user (dx forward, dy left of the ego's centre) is front/rear within LANE_BAND of the ego's centre
+    line, else front-left/rear-left (dy > 0) or front-right/rear-right; front when dx >= 0.
+    """
     ego = frame.ego
     ex, ey = ego.x, ego.y
     c, s = math.cos(ego.heading), math.sin(ego.heading)
@@ -102,7 +97,13 @@ def nearest_by_sector(frame: Frame) -> list[tuple[int, float] | None]:
         dist = hypot(rx, ry)
         if dist > SENSOR_RANGE:
             continue
-        k = sector_of(c * rx + s * ry, -s * rx + c * ry)
+        dx, dy = c * rx + s * ry, -s * rx + c * ry
+        if abs(dy) <= LANE_BAND:
+            k = 0 if dx >= 0.0 else 1
+        elif dy > 0.0:
+            k = 2 if dx >= 0.0 else 3
+        else:
+            k = 4 if dx >= 0.0 else 5
         b = best[k]
         if b is None or dist < b[1]:
             best[k] = (i, dist)

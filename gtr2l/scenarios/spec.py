@@ -17,6 +17,11 @@ class Backend(Protocol):
     after which the Frame may list only the road users near the ego (a Frame with an event stays complete).
     DrivingEnv uses it for the steps inside a decision interval, whose Frames it reads only for their events, so
     that the backend need not list every road user in range every simulation step.
+
+    Optional: a backend with ``advance(control, steps) -> (Frame, events)`` runs a whole decision interval in
+    one call: ``steps`` simulation steps, or fewer when one has a collision or the goal, returning the last
+    step's complete Frame and the events of all of them, in order (what DrivingEnv would collect from the
+    Frames of ``step``). DrivingEnv then uses it instead of calling ``step`` per simulation step.
     """
 
     dt: float

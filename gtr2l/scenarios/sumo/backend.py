@@ -12,13 +12,16 @@ Events each step:
 - red-light violation: the ego's front crosses the stop line of its signalised lane while its signal is red;
 - goal: the ego's centre reaches the goal point on its route (Frame distances are from the ego's centre).
 
-Speed: per step, the vehicles near the ego come from a libsumo context subscription (within `NEAR_RADIUS`)
-and the pedestrians from getters on those within `PERSON_WATCH` at the last observed step, for the geometric
-collision check. The full list of road users within `SENSOR_RANGE` is read with getters only for frames that are
-observed (`step(control, observe=True)`, the default; DrivingEnv observes every fifth step). Measured with
-libsumo 1.28: a 200 m context subscription costs SUMO about 1 µs per vehicle in range per step plus the Python
-conversion, more than SUMO's own stepping of small scenarios; a person context subscription ~8 µs per step
-even at 12 m.
+Speed: DrivingEnv runs each decision interval as one `advance` call, which builds a Frame only for its last
+step. Per step, the vehicles near the ego come from a libsumo context subscription (positions within
+`NEAR_RADIUS`) and the pedestrians from getters on those within `PERSON_WATCH` at the last listing that may have
+come close enough since, for the geometric collision check; the pedestrians walking are kept from each step's
+departures and arrivals. The full list of road users within `SENSOR_RANGE` is read with getters only for the
+Frames that are observed. Measured with libsumo 1.28 (benchmarks/results/sumo_step.md): the ego's 9-value
+subscription (filled by SUMO every step, read in one call) costs about what 9 getters cost, ~4 µs a step; a
+200 m context subscription ~1 µs per vehicle in range per step, more than SUMO's own stepping of small
+scenarios; a person context subscription ~10 µs per step even at 25 m, where getters on the few pedestrians
+that may touch the ego cost well under 1 µs.
 """
 from __future__ import annotations
 
@@ -51,8 +54,15 @@ PEDESTRIAN_SIZE = 0.5  # footprint side used for pedestrians in the geometric ch
 # Centre-to-centre distance beyond which `rectangles_overlap` rejects a pedestrian by its bounding-circle test (the
 # same expression), checked first so that most watched pedestrians cost one getter and no call.
 PEDESTRIAN_TOUCH = 0.5 * (math.hypot(EGO_LENGTH, EGO_WIDTH) + math.hypot(PEDESTRIAN_SIZE, PEDESTRIAN_SIZE))
-PERSON_WATCH = 25.0  # m: pedestrians this close at an observed step are checked each step until the next one
-# (the ego covers <= 12.5 m in a 0.5 s decision interval at 25 m/s, a pedestrian <= 0.75 m)
+PERSON_WATCH = 25.0  # m: pedestrians this close at a listing are checked each step until the next one
+# (the ego covers <= 12.5 m in a 0.5 s decision interval at 25 m/s, a pedestrian <= 2.5 m, see below)
+# How far a SUMO pedestrian can get from where it was listed k steps before: at most PEDESTRIAN_JUMP +
+# k * PEDESTRIAN_STEP. Walkers go <= 1.5 m/s (0.15 m a step) but jump sideways when they step onto the next lane
+# or walking area: over 60 Scenario 5 episodes the largest displacement was 1.91 m in one step and 2.34 m in
+# five (benchmarks/results/sumo_step.md; test_pedestrians_move_within_the_watch_bound). A watched pedestrian
+# farther at the listing than the ego and it can have closed since is not read: it cannot touch the ego yet.
+PEDESTRIAN_JUMP = 4.0
+PEDESTRIAN_STEP = 0.5  # m per simulation step (5 m/s)
 SPEED_MODE_NO_CHECKS = 32  # no safe speed, no accel/decel bounds, ignore right of way and red lights
 LANE_CHANGE_MODE_NONE = 0  # no lane changes of its own; ours are executed without regard to others
 LANE_CHANGE_TIMEOUT = 5.0  # s: give up waiting for a requested lane change to finish
@@ -70,19 +80,12 @@ SUMO_OPTIONS = (
 def frozen_instance(cls, fields: dict):
     """An instance of the frozen dataclass `cls` (no __post_init__) whose __dict__ is `fields`, all of its fields,
     built several times faster than through its __init__, which pays an object.__setattr__ per field; the result
-    is the identical object. The backend builds a Frame, an EgoState and a RoadUser per road user in range every
-    observed step, which through __init__ is the largest part of its overhead. Callers pass a dict display:
-    quicker than keyword arguments, and `fields` becomes the instance's own __dict__ (so pass a fresh one)."""
+    is the identical object. The backend builds a Frame and an EgoState per decision this way, and a RoadUser per
+    road user in range (`_all_users` does the same inline). Callers pass a dict display: quicker than keyword
+    arguments, and `fields` becomes the instance's own __dict__ (so pass a fresh one)."""
     obj = object.__new__(cls)
     object.__setattr__(obj, "__dict__", fields)
     return obj
-
-
-def road_user(id: str, kind: str, x: float, y: float, speed: float, heading: float, length: float, width: float,
-              accel: float = 0.0) -> RoadUser:
-    """A RoadUser through `frozen_instance`, with positional arguments for the per-road-user loop."""
-    return frozen_instance(RoadUser, {"id": id, "kind": kind, "x": x, "y": y, "speed": speed, "heading": heading,
-                                      "length": length, "width": width, "accel": accel})
 
 
 class SumoCrashError(UserError, RuntimeError):
@@ -135,7 +138,7 @@ class SumoBackend:
         v.setSpeedMode(EGO_ID, SPEED_MODE_NO_CHECKS)
         v.setLaneChangeMode(EGO_ID, LANE_CHANGE_MODE_NONE)
         v.subscribe(EGO_ID, list(self._v))
-        v.subscribeContext(EGO_ID, tc.CMD_GET_VEHICLE_VARIABLE, NEAR_RADIUS, list(self._v[:3]))
+        v.subscribeContext(EGO_ID, tc.CMD_GET_VEHICLE_VARIABLE, NEAR_RADIUS, [tc.VAR_POSITION])
         self._step = 0
         self._speed = 0.0
         self._lane_change = 0
@@ -147,27 +150,53 @@ class SumoBackend:
         self._odometer = 0.0
         self._lengths = {}
         self._listed: dict[str, tuple[tuple[float, float], RoadUser]] = {}  # standing vehicles of the last listing
-        self._watched_persons: list[str] = []  # pedestrians near enough to touch the ego before the next listing
+        # pedestrians near enough to touch the ego before the next listing: (id, listed distance from the ego's
+        # centre minus PEDESTRIAN_TOUCH), with the ego's centre and step at that listing
+        self._watched_persons: list[tuple[str, float]] = []
+        self._watch_slack = math.inf  # the least of those distances
+        self._watch_origin = (0.0, 0.0, 0)
+        self._light_links: dict[int, int] = {}
+        # The pedestrians walking now, kept up to date from each step's departures and arrivals: person.getIDList
+        # walks every person loaded (S5 loads its 10 minutes of walkers up front, ~250), which cost more per
+        # decision than these two short lists per step. Sorted, it is the list getIDList returns (by id).
+        self._persons: set[str] = set(self._person_getters[3]()) if self.layout.walkers else set()
         ego = self._read_ego()
         self._s_start = self._s
-        return self._frame(ego, (), observe=True)
+        return self._frame(ego, self._track(ego), (), observe=True)
 
     def step(self, control: Control, observe: bool = True) -> Frame:
         """Apply the ego control for one simulation step. With observe=False the Frame lists no road users
-        (unless an event happened): DrivingEnv passes it for the steps inside a decision interval, whose Frames
-        it reads only for their events."""
+        (unless an event happened): for steps whose Frames are read only for their events."""
+        return self.advance(control, 1, observe)[0]
+
+    def advance(self, control: Control, steps: int, observe: bool = True) -> tuple[Frame, tuple[Event, ...]]:
+        """Hold `control` for `steps` simulation steps, or until one with a collision or the goal: the Frame of
+        the last of them (listing road users if `observe` or if it had an event) and the events of them all, in
+        order. DrivingEnv runs a decision interval as one call, so the steps before the last build no Frame."""
         if not self._running:
             raise SumoCrashError(self._not_running_reason())
-        target = max(0.0, self._speed + float(control.accel) * DT)
+        accel = float(control.accel)
+        lane_change = int(np.sign(control.lane_change)) if control.lane_change and self.layout.lane_change else 0
+        events: list[Event] = []
+        walkers = bool(self.layout.walkers)
         try:
-            self._set_speed(EGO_ID, target)
-            if control.lane_change and self.layout.lane_change:
-                self._request_lane_change(int(np.sign(control.lane_change)))
-            self._simulation_step()
-            self._step += 1
-            ego = self._read_ego()
-            events = self._events(ego)
-            frame = self._frame(ego, events, observe or bool(events))
+            for _ in range(steps):
+                target = self._speed + accel * DT
+                self._set_speed(EGO_ID, target if target > 0.0 else 0.0)  # max(0.0, target), NaN included
+                if lane_change:
+                    self._request_lane_change(lane_change)
+                self._simulation_step()
+                self._step += 1
+                if walkers:
+                    self._track_persons()
+                ego = self._read_ego()
+                new = self._events(ego)
+                prev_speed = self._track(ego)
+                if new:
+                    events += new
+                    if any(e.kind == COLLISION or e.kind == GOAL for e in new):
+                        break
+            frame = self._frame(ego, prev_speed, new, observe or bool(new))
         except _sumo_errors(self._sumo) as err:
             self._abandon()
             if self._goal_reached:  # the ego drove on past its goal to the end of its route and left
@@ -175,7 +204,7 @@ class SumoBackend:
                                      "call reset() to start a new one") from err
             raise SumoCrashError(f"SUMO failed at t={self._step * DT:.1f}s of the {self.layout.name!r} episode "
                                  f"({err}); call reset() to start a new episode") from err
-        return frame
+        return frame, tuple(events)
 
     def road_map(self) -> RoadMap:
         if self._road_map is None:
@@ -291,8 +320,10 @@ class SumoBackend:
         self._vehicle_getters = tuple(bind("vehicle", name)
                                       for name in ("getPosition", "getAngle", "getSpeed", "getAcceleration", "getIDList"))
         self._person_getters = tuple(bind("person", name) for name in ("getPosition", "getAngle", "getSpeed", "getIDList"))
+        self._persons_departed = bind("simulation", "getDepartedPersonIDList")
+        self._persons_arrived = bind("simulation", "getArrivedPersonIDList")
         tc = s.constants
-        # The ego's subscription (the first three are also read for the vehicles near it).
+        # The ego's subscription (the first, position, is also read for the vehicles near it).
         self._v = (tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED, tc.VAR_LANE_ID, tc.VAR_LANE_INDEX,
                    tc.VAR_LANEPOSITION, tc.VAR_ROUTE_INDEX, tc.VAR_DISTANCE, tc.VAR_LANEPOSITION_LAT)
 
@@ -318,6 +349,14 @@ class SumoBackend:
                 "speed": r[spd_k], "lane_id": lane_id, "lane_index": r[idx_k], "route_index": r[ridx_k],
                 "lat": r[lat_k]}
 
+    def _track_persons(self) -> None:
+        departed = self._persons_departed()
+        if departed:
+            self._persons.update(departed)
+        arrived = self._persons_arrived()
+        if arrived:
+            self._persons.difference_update(arrived)
+
     def _request_lane_change(self, direction: int) -> None:
         if self._lane_change:
             return
@@ -340,14 +379,15 @@ class SumoBackend:
 
     def _geometric_hits(self, ego: dict, skip: set[str]) -> list[tuple[str, str]]:
         """(id, kind) of the road users whose footprint overlaps the ego's: the vehicles within NEAR_RADIUS (the
-        ego's context subscription) and the pedestrians that were within PERSON_WATCH at the last observed step
-        (read with getters: a person context subscription costs SUMO ~8 µs a step, several times more). Vehicle
-        positions are front bumpers; most users are rejected on the distance alone (pedestrians by
-        rectangles_overlap's own first test, done before building their footprint)."""
+        ego's context subscription, positions only) and the pedestrians that were within PERSON_WATCH at the last
+        listing and may have come close enough since (read with getters: a person context subscription costs
+        SUMO ~8 µs a step, several times more). Vehicle positions are front bumpers; most users are rejected on
+        the distance alone (pedestrians by rectangles_overlap's own first test, done before building their
+        footprint)."""
         fx, fy = ego["front"]
         me = (ego["x"], ego["y"], ego["heading"], EGO_LENGTH, EGO_WIDTH)
         hits = []
-        pos_k, ang_k = self._v[:2]
+        pos_k = self._v[0]
         sizes = self._lengths
         for vid, r in self._near_results(EGO_ID).items():
             if vid == EGO_ID or vid in skip:
@@ -357,34 +397,52 @@ class SumoBackend:
             reach = EGO_LENGTH + length + 0.5 * (EGO_WIDTH + width)  # front-to-front distance that can touch
             if (x - fx) ** 2 + (y - fy) ** 2 > reach * reach:
                 continue
-            h = math.radians(90.0 - r[ang_k])
+            h = math.radians(90.0 - self._vehicle_getters[1](vid))  # its angle, read only when this close
             footprint = (x - math.cos(h) * 0.5 * length, y - math.sin(h) * 0.5 * length, h, length, width)
             if rectangles_overlap(me, footprint):
                 hits.append((vid, VEHICLE))
         if self._watched_persons:
-            get_pos, get_angle = self._person_getters[:2]
             cx, cy = me[0], me[1]
-            touch2 = PEDESTRIAN_TOUCH * PEDESTRIAN_TOUCH
-            for pid in self._watched_persons:
-                try:
-                    x, y = get_pos(pid)
-                except self._sumo.TraCIException:  # arrived since the last listing
-                    continue
-                dx, dy = x - cx, y - cy
-                if dx * dx + dy * dy > touch2 or pid in skip:
-                    continue
-                footprint = (x, y, math.radians(90.0 - get_angle(pid)), PEDESTRIAN_SIZE, PEDESTRIAN_SIZE)
-                if rectangles_overlap(me, footprint):
-                    hits.append((pid, PEDESTRIAN))
+            ox, oy, listed_at = self._watch_origin
+            # how much closer a pedestrian can be than it was at the listing (ego's and its own displacement)
+            reach = math.hypot(cx - ox, cy - oy) + PEDESTRIAN_JUMP + (self._step - listed_at) * PEDESTRIAN_STEP + 1e-6
+            if self._watch_slack <= reach:
+                hits += self._pedestrian_hits(me, reach, skip)
         return hits
 
-    def _all_users(self, ex: float, ey: float) -> list[RoadUser]:
-        """Every road user within SENSOR_RANGE of the ego's front (ex, ey), read with getters (observed frames
-        only). Written for speed: it runs over every vehicle of the simulation. A vehicle standing still at the
-        same spot as in the last listing is the same RoadUser (same position means it did not move this step,
-        so its speed is 0 and its heading unchanged): queues cost one getter per vehicle, not four."""
+    def _pedestrian_hits(self, me: tuple, reach: float, skip: set[str]) -> list[tuple[str, str]]:
+        """The watched pedestrians (read with getters) whose footprint overlaps the ego's `me`, of those within
+        `reach` of touching it at the listing."""
+        get_pos, get_angle = self._person_getters[:2]
+        cx, cy = me[0], me[1]
+        touch2 = PEDESTRIAN_TOUCH * PEDESTRIAN_TOUCH
+        hits = []
+        for pid, slack in self._watched_persons:
+            if slack > reach:
+                continue
+            try:
+                x, y = get_pos(pid)
+            except self._sumo.TraCIException:  # arrived since the last listing
+                continue
+            dx, dy = x - cx, y - cy
+            if dx * dx + dy * dy > touch2 or pid in skip:
+                continue
+            footprint = (x, y, math.radians(90.0 - get_angle(pid)), PEDESTRIAN_SIZE, PEDESTRIAN_SIZE)
+            if rectangles_overlap(me, footprint):
+                hits.append((pid, PEDESTRIAN))
+        return hits
+
+    def _all_users(self, ego: dict) -> list[RoadUser]:
+        """Every road user within SENSOR_RANGE of the ego's front, read with getters (observed frames only).
+        Written for speed: it runs over every vehicle of the simulation, and builds each RoadUser as
+        `frozen_instance` does, inline. A vehicle standing still at the same spot as in the last listing is the
+        same RoadUser (same position means it did not move since, so its speed is 0 and its heading unchanged):
+        queues cost one getter per vehicle, not four. Pedestrians within PERSON_WATCH are watched until the
+        next listing (see _geometric_hits)."""
+        ex, ey = ego["front"]
         get_pos, get_angle, get_speed, get_acc, get_ids = self._vehicle_getters
         sizes, cos, sin, rad = self._lengths, math.cos, math.sin, math.radians
+        new, set_fields = object.__new__, object.__setattr__
         r2 = SENSOR_RANGE * SENSOR_RANGE
         last, standing = self._listed, {}
         out = []
@@ -403,24 +461,40 @@ class SumoBackend:
             length, width, half = sizes.get(vid) or self._size(vid)
             h = rad(90.0 - get_angle(vid))
             speed, acc = get_speed(vid), get_acc(vid)
-            user = road_user(vid, VEHICLE, x - cos(h) * half, y - sin(h) * half, speed, h, length, width, acc)
+            user = new(RoadUser)
+            set_fields(user, "__dict__", {"id": vid, "kind": VEHICLE, "x": x - cos(h) * half, "y": y - sin(h) * half,
+                                          "speed": speed, "heading": h, "length": length, "width": width,
+                                          "accel": acc})
             if speed == 0.0 and acc == 0.0:
                 standing[vid] = (front, user)
             append(user)
         self._listed = standing
         if self.layout.walkers:
-            get_pos, get_angle, get_speed, get_ids = self._person_getters
-            watch2, watched = PERSON_WATCH * PERSON_WATCH, []
-            for pid in get_ids():
-                x, y = get_pos(pid)
+            get_pos, get_angle, get_speed, _ = self._person_getters
+            watch2, watched, least = PERSON_WATCH * PERSON_WATCH, [], math.inf
+            cx, cy, hypot = ego["x"], ego["y"], math.hypot
+            for pid in sorted(self._persons):
+                try:
+                    x, y = get_pos(pid)
+                except self._sumo.TraCIException:  # removed (not arrived) since: gone from getIDList too
+                    self._persons.discard(pid)
+                    continue
                 dx, dy = x - ex, y - ey
                 d2 = dx * dx + dy * dy
                 if d2 <= r2:
-                    append(road_user(pid, PEDESTRIAN, x, y, get_speed(pid), rad(90.0 - get_angle(pid)),
-                                     PEDESTRIAN_SIZE, PEDESTRIAN_SIZE))
+                    user = new(RoadUser)
+                    set_fields(user, "__dict__", {"id": pid, "kind": PEDESTRIAN, "x": x, "y": y, "speed": get_speed(pid),
+                                                  "heading": rad(90.0 - get_angle(pid)), "length": PEDESTRIAN_SIZE,
+                                                  "width": PEDESTRIAN_SIZE, "accel": 0.0})
+                    append(user)
                     if d2 <= watch2:
-                        watched.append(pid)
+                        slack = hypot(x - cx, y - cy) - PEDESTRIAN_TOUCH
+                        watched.append((pid, slack))
+                        if slack < least:
+                            least = slack
             self._watched_persons = watched
+            self._watch_slack = least
+            self._watch_origin = (cx, cy, self._step)
         return out
 
     def _size(self, vid: str) -> tuple[float, float, float]:
@@ -433,42 +507,50 @@ class SumoBackend:
     def _events(self, ego: dict) -> tuple[Event, ...]:
         events: list[Event] = []
         hit: set[str] = set()
-        for c in self._collisions():
+        for c in self._collisions():  # an empty tuple nearly every step
             if c.collider == EGO_ID or c.victim == EGO_ID:
                 other = c.victim if c.collider == EGO_ID else c.collider
                 hit.add(other)
                 events.append(Event(COLLISION, f"sumo:{c.type}", other))
         for uid, kind in self._geometric_hits(ego, hit):
             events.append(Event(COLLISION, f"geometry:{kind}", uid))
-        s_prev = self._s_prev
-        for k, stop in enumerate(self.route.stops):
-            if s_prev < stop.s <= self._s and self._light_states.get(k) == "r":
-                events.append(Event(RED_LIGHT, stop.tls_id, stop.light_id(self._stop_link(stop, self._last_ego))))
+        if self.route.stops:
+            s_prev = self._s_prev
+            for k, stop in enumerate(self.route.stops):
+                if s_prev < stop.s <= self._s and self._light_states.get(k) == "r":
+                    events.append(Event(RED_LIGHT, stop.tls_id, stop.light_id(self._stop_link(stop, self._last_ego))))
         if not self._goal_reached and self._s - EGO_LENGTH / 2 >= self.route.goal_s:
             self._goal_reached = True
             events.append(Event(GOAL))
-        return tuple(events)
+        return tuple(events) if events else ()
 
     def _stop_link(self, stop, ego: dict) -> int:
         on_approach = ego["route_index"] == stop.edge_index and not ego["lane_id"].startswith(":")
         return stop.link_for_lane(ego["lane_index"]) if on_approach else stop.nominal_link
 
     # -- the Frame -------------------------------------------------------------------------------------------
-    def _frame(self, ego: dict, events: tuple[Event, ...], observe: bool) -> Frame:
-        actors = tuple(self._all_users(*ego["front"])) if observe else ()
-        centre = self._s - EGO_LENGTH / 2  # distances in the Frame are from the ego's centre, like its x, y
-        lights = []
+    def _track(self, ego: dict) -> float:
+        """Per-step bookkeeping after the events: each light's state (the red-light check of the next step
+        reads it), the ego's speed, lane change and last state. Returns the previous step's speed."""
         for k, stop in enumerate(self.route.stops):
-            link = self._stop_link(stop, ego)
-            state = LIGHT_STATE.get(self._light_state(stop.tls_id)[link], "g")
-            self._light_states[k] = state
-            lights.append(frozen_instance(LightState, {"id": stop.light_id(link), "x": stop.point[0], "y": stop.point[1],
-                                                       "state": state, "distance": stop.s - centre}))
-        prev_speed, speed = self._speed, ego["speed"]
-        self._speed = speed
+            link = self._light_links[k] = self._stop_link(stop, ego)
+            self._light_states[k] = LIGHT_STATE.get(self._light_state(stop.tls_id)[link], "g")
+        prev_speed = self._speed
+        self._speed = ego["speed"]
         self._update_lane_change(ego)
         self._last_ego = ego
         self._s_prev = self._s
+        return prev_speed
+
+    def _frame(self, ego: dict, prev_speed: float, events: tuple[Event, ...], observe: bool) -> Frame:
+        """The Frame of this step (after `_track`), listing the road users in range if `observe`."""
+        actors = tuple(self._all_users(ego)) if observe else ()
+        centre = self._s - EGO_LENGTH / 2  # distances in the Frame are from the ego's centre, like its x, y
+        lights = tuple([frozen_instance(LightState, {"id": stop.light_id(self._light_links[k]), "x": stop.point[0],
+                                                     "y": stop.point[1], "state": self._light_states[k],
+                                                     "distance": stop.s - centre})
+                        for k, stop in enumerate(self.route.stops)])
+        speed = self._speed
         state = frozen_instance(EgoState, {
             "x": ego["x"], "y": ego["y"], "speed": speed, "accel": (speed - prev_speed) / DT if self._step else 0.0,
             "heading": ego["heading"], "length": EGO_LENGTH, "width": EGO_WIDTH, "lane_id": ego["lane_id"],
@@ -476,5 +558,5 @@ class SumoBackend:
         })
         return frozen_instance(Frame, {
             "time": self._step / STEPS_PER_SECOND, "step": self._step, "ego": state, "actors": actors,
-            "lights": tuple(lights), "goal_distance": max(self.route.goal_s - centre, 0.0), "events": events,
+            "lights": lights, "goal_distance": max(self.route.goal_s - centre, 0.0), "events": events,
         })
