@@ -1,15 +1,19 @@
 """Batched ensemble vs a plain Python loop over N separate member networks, side by side in one run.
 
-Both arms are the same `WorldModel` code (same losses, Adam, normalisers, K-level wiring, risk, imagination,
-barrier); the loop arm only replaces each level's batched [N, in, out] ensemble by N separate member MLPs
-(nn.Linear layers) called one after another in a Python loop. Same sizes, same data, same mini-batch indices,
-same start states and policy, the same (fused) Adam settings. The arms are timed call by call in a rotating
-order, so load from other jobs on this shared machine falls on every arm alike.
+The batched arm is the real `WorldModel`. The loop arm is the same `WorldModel` code (normalisers, K-level
+wiring, risk, imagination, barrier, the same fused Adam settings) with each level's batched [N, in, out]
+ensemble replaced by N separate member MLPs (nn.Linear layers, the same formulas) called one after another
+in a Python loop, and trained the plain way, through autograd: per member its own loss, backward and Adam
+step (or, `loop_shared`, one summed loss and one Adam). The batched arm trains with its hand-written
+gradients (ensemble.py, tested equal to autograd's). Same sizes, same data, same mini-batch indices, same
+start states and policy. The arms are timed in a rotating order, call by call (and, for training, also in
+turns of consecutive steps as fit() runs them), so load from other jobs on this shared machine falls on
+every arm alike.
 
 Both arms run with torch.set_num_threads(1), so neither gains from intra-op threads on this shared 2-core
-machine and the ratio measures the batching alone. Both arms do the same arithmetic; batching saves the
-per-member dispatch (Python, autograd and optimiser overhead per op), so the ratio grows as batches and
-layers shrink and the work stops being compute-bound (see --sweep).
+machine. Both arms do the same arithmetic; batching saves the per-member dispatch (Python, autograd and
+optimiser overhead per op), so the ratio grows as batches and layers shrink and the work stops being
+compute-bound (see --sweep); --breakdown shows what bounds it at the default sizes.
 
     .venv/bin/python benchmarks/world_model.py            # N=5, K=2, batch 128, obs 29, act 2
     .venv/bin/python benchmarks/world_model.py --sweep     # + batch 16 and hidden 64 / 200
@@ -35,7 +39,8 @@ from gtr2l.models import Barrier, StateSemantics, WorldModel, WorldModelConfig  
 from gtr2l.models import risk as R  # noqa: E402
 from gtr2l.models.ensemble import cost_nll, gaussian_nll, soft_bounded_variance  # noqa: E402
 
-TARGETS = {"training": 3.0, "rollout": 4.0}
+TARGETS = {"training": 3.0, "training_consecutive": 3.0, "rollout": 4.0}
+CONSECUTIVE = 10  # training steps an arm runs in a row in the "consecutive" measurement
 
 
 class MemberNet(nn.Module):
@@ -148,20 +153,23 @@ def synthetic_data(n: int, obs_dim: int, act_dim: int, seed: int = 0):
     return obs, act, nxt, cost
 
 
-def interleaved(calls: dict[str, Callable[[int], int]], n: int, warmup: int = 3) -> dict[str, float]:
-    """Rate (units/s) of each arm, timing one call per arm in turn, n times, in a rotating order.
+def interleaved(calls: dict[str, Callable[[int], int]], n: int, warmup: int = 3, block: int = 1) -> dict[str, float]:
+    """Rate (units/s) of each arm, timing `block` consecutive calls per arm in turn, in a rotating order,
+    until each arm made about n calls.
 
-    The machine is shared, so the arms are interleaved call by call: a burst of someone else's work slows
-    all arms alike instead of one whole block. Each call returns how many units (steps, transitions) it did.
+    The machine is shared, so the arms are interleaved: a burst of someone else's work slows all arms alike
+    instead of one arm's whole run. block=1 alternates call by call, so every call starts on caches the
+    other arms have just used; block > 1 lets an arm run consecutive calls, as WorldModel.fit runs its
+    update steps. Each call returns how many units (steps, transitions) it did.
     """
     names = list(calls)
     seconds = dict.fromkeys(names, 0.0)
     units = dict.fromkeys(names, 0)
-    for i in range(-warmup, n):
+    for i in range(-warmup, max(n // block, 1)):
         shift = i % len(names)
         for name in names[shift:] + names[:shift]:
             t0 = time.perf_counter()
-            done = calls[name](i)
+            done = sum(calls[name](i * block + j) for j in range(block))
             if i >= 0:
                 seconds[name] += time.perf_counter() - t0
                 units[name] += done
@@ -220,8 +228,11 @@ def measure(train_steps: int, rollouts: int, **sizes) -> dict[str, dict[str, flo
     """Training steps/s and imagination transitions/s of each arm on the same data, indices and states."""
     bench = build(train_steps=train_steps, **sizes)
     training = interleaved({arm: bench.train_call(arm) for arm in bench.arms}, train_steps)
+    consecutive = interleaved({arm: bench.train_call(arm) for arm in ("batched", "loop")}, train_steps,
+                              warmup=1, block=CONSECUTIVE)
     rollout = interleaved({arm: bench.rollout_call(arm) for arm in ("batched", "loop")}, rollouts)
-    return {arm: {"training": training[arm], "rollout": rollout.get(arm, math.nan)} for arm in bench.arms}
+    return {arm: {"training": training[arm], "training_consecutive": consecutive.get(arm, math.nan),
+                  "rollout": rollout.get(arm, math.nan)} for arm in bench.arms}
 
 
 # --- what bounds the ratios (--breakdown) ------------------------------------------------------------------------
@@ -282,13 +293,9 @@ def timed(fn) -> float:
 
 
 def per_call_us(calls: dict[str, Callable[[int], int]], n: int, block: int = 10) -> dict[str, float]:
-    """µs per call of each callable. Blocks of `block` calls of one part are interleaved with the other
-    parts' blocks: load falls on all parts alike, and within a block a part runs on warm caches, as it
-    does inside a whole step."""
-    def blocked(fn):
-        return lambda i: sum(fn(i * block + j) for j in range(block))
-    rates = interleaved({name: blocked(fn) for name, fn in calls.items()}, max(n // block, 3), warmup=1)
-    return {name: 1e6 / rate for name, rate in rates.items()}
+    """µs per call of each callable (each returns 1), in interleaved blocks of `block` calls: within a block
+    a part runs on warm caches, as it does inside a whole step."""
+    return {name: 1e6 / rate for name, rate in interleaved(calls, n, warmup=1, block=block).items()}
 
 
 def breakdown(bench: Bench, n: int) -> str:
@@ -346,13 +353,14 @@ def breakdown(bench: Bench, n: int) -> str:
               "risk": "κ, σ̂, f (shared, Eq. 7-12)", "barrier": "barrier b(s) + distance adjustment (shared, Eq. 14-15)"}
     for k in shared:
         out.append(f"| {labels[k]} | {us[k]:.0f} | {us[k]:.0f} |")
-    out.append(f"| rest of the step (horizon, masks, stacking, clones) | {rest['batched']:.0f} | {rest['loop']:.0f} |")
+    out.append(f"| rest of the step (horizon, masks, stacking; < 0: parts ran faster alone) | {rest['batched']:.0f} | "
+               f"{rest['loop']:.0f} |")
     out.append(f"| whole imagined step (imagine() / {steps}) | {whole['batched']:.0f} | {whole['loop']:.0f} |")
     floor = whole["batched"] - us["members batched"] + us["gemm batched"]
-    out.append(f"\nRollout ratio now {whole['loop'] / whole['batched']:.2f}x. Ceiling if the batched members cost only "
-               f"their bare matmuls: {whole['loop'] / floor:.2f}x; if, in addition, every shared part were free in both "
-               f"arms: {us['members loop'] / us['gemm batched']:.2f}x; if even the batched matmuls ran at the "
-               f"{peak:.0f} GFLOP/s peak: {us['members loop'] / (flops / peak / 1e3):.2f}x.\n")
+    out.append(f"\nRollout ratio here {whole['loop'] / whole['batched']:.2f}x. Ceiling if the batched members cost "
+               f"nothing but their bare matmuls (everything else as measured): {whole['loop'] / floor:.2f}x; if, in "
+               f"addition, every shared part were free in both arms (members alone): "
+               f"{us['members loop'] / us['gemm batched']:.2f}x.\n")
 
     loop_optims = [o for level in loop.member_optimizers for o in level]
     tflops = member_flops(batched, rows, training=True)
@@ -403,11 +411,13 @@ def main(argv: list[str] | None = None) -> int:
           f"N={args.members}, K={args.levels} levels, batch {args.batch}, hidden {hidden}, obs {args.obs_dim}, "
           f"act {args.act_dim}, rollout {int(WorldModelConfig().m_base)} steps with policy + barrier; "
           f"torch {torch.__version__}, torch.set_num_threads(1) in every arm; arms interleaved call by call "
-          f"({args.train_steps} training steps, {args.rollouts} rollouts each)\n")
+          f"unless stated ({args.train_steps} training steps, {args.rollouts} rollouts each)\n")
     print("| measure | batched | loop | ratio | target |")
     print("|---|---:|---:|---:|---:|")
     rows = (("training", "loop", "training steps/s, loop = N networks each with own backward + Adam"),
             ("training", "loop_shared", "training steps/s, loop = N networks, one summed loss + one Adam"),
+            ("training_consecutive", "loop", f"training steps/s, own backward + Adam, {CONSECUTIVE} consecutive "
+             "steps per turn (as fit() runs them)"),
             ("rollout", "loop", "imagination transitions/s"))
     for key, arm, label in rows:
         b, loop = r["batched"][key], r[arm][key]

@@ -12,10 +12,12 @@ Taking exp of both lines (softplus(z) = log(1 + e^z)) gives the same variance in
 which is what we compute: four cheap element-wise ops instead of two softplus (the slowest ops of a step),
 and it degrades to the right limits instead of overflowing for extreme raw outputs.
 
-Training does not go through autograd: `loss_and_grad` runs the forward pass, the loss and its hand-derived
-backward pass (a handful of batched matmuls and element-wise ops) and writes the gradients into `.grad`.
-The autograd graph of the same loss has ~40 nodes per level whose dispatch cost more than the arithmetic at
-these sizes; tests check the hand gradients against autograd on `forward` + `gaussian_nll` + `cost_nll`.
+Training does not go through autograd: `forward_train`, `training_loss_and_grad` and `backward_layers` are
+the forward pass, the loss with its hand-derived gradient, and the backward pass (a handful of batched
+matmuls and element-wise ops); gradients are written into `.grad`. The autograd graph of the same loss has
+~40 nodes per level whose dispatch costs more than their arithmetic at these sizes, and the loss part runs
+once for all K levels of the world model. Tests check the gradients against autograd on `forward` +
+`gaussian_nll` + `cost_nll`.
 """
 from __future__ import annotations
 
@@ -114,66 +116,86 @@ class GaussianEnsemble(nn.Module):
         return (self.max_logvar - self.min_logvar).sum()
 
     @torch.no_grad()
-    def loss_and_grad(self, x: torch.Tensor, y: torch.Tensor, c: torch.Tensor, cost_weight: float,
-                      bound_weight: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """The training loss of all members and its gradient, by hand; gradients overwrite `.grad`.
-
-        x [N, B, in], y [N, B, out] standardised, c [N, B] (or [B]) in [0, 1]. Loss =
-        Σ_n (gaussian_nll + cost_weight·cost_nll) + bound_weight·bound_penalty, exactly as those functions
-        define it. Returns (loss, mean [N, B, out], cost probability [N, B]) for the level above.
-
-        With v = e^min + u, u = 1 / (e^-max + e^-raw), logvar = log v, q = (mean - y) / v,
-        w = (mean - y)·q, g = ∂L/∂logvar = (1 - w) / 2M (M = B·out), r = u / v, s = e^-max·u = σ(raw - max):
-          ∂L/∂mean = q / M,  ∂L/∂raw = g·r·(1 - s),  ∂L/∂max = Σ g·r·s + bound_weight,
-          ∂L/∂min = Σ g·(1 - r) - bound_weight,  ∂L/∂logit = cost_weight·(σ(logit) - c) / B,
-        then back through the layers: ∂W = hᵀ·δ, ∂b = Σ_rows δ, δ_below = (δ·Wᵀ)·silu'(z) with
-        silu'(z) = σ(z) + silu(z)·(1 - σ(z)).
-        """
-        layers = [*self.hidden, self.head]
-        inputs, gates = [x], []  # input of every layer; σ(z) of every hidden layer
+    def forward_train(self, x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor], list[torch.Tensor]]:
+        """x [N, B, in] -> head output [N, B, 2·out + 1], with what `backward_layers` reads: the input of
+        every layer and silu'(z) of every hidden layer (formed now, while z and σ(z) are in cache)."""
+        inputs, slopes = [x], []
         h = x
         for layer in self.hidden:
             z = layer(h)
             gate = torch.sigmoid(z)
             h = z.mul_(gate)  # silu(z) = z·σ(z)
+            slopes.append(torch.rsub(gate, 1.0).mul_(h).add_(gate))  # silu'(z) = σ(z) + silu(z)·(1 - σ(z))
             inputs.append(h)
-            gates.append(gate)
-        out = self.head(h)
-        b, d = out.shape[1], self.out_dim
-        m = b * d
-        mean, raw, logit = out[..., :d], out[..., d : 2 * d], out[..., 2 * d]
-        neg_max = torch.exp(-self.max_logvar)
-        u = torch.neg(raw).exp_().add_(neg_max).reciprocal_()
-        v = u + torch.exp(self.min_logvar)
-        err = mean - y
-        q = err / v
-        w = err.mul_(q)
-        prob = torch.sigmoid(logit)
-        c = c.expand_as(logit)
-        loss = (0.5 / m) * (w.sum() + v.log().sum()) \
-            + (cost_weight / b) * F.binary_cross_entropy_with_logits(logit, c, reduction="sum") \
-            + bound_weight * self.bound_penalty()
+        return self.head(h), inputs, slopes
 
-        g_lv = w.sub_(1.0).mul_(-0.5 / m)  # ∂L/∂logvar
-        s = u * neg_max  # σ(raw - max)
-        r = u.div_(v)
-        g_sum = g_lv.sum((0, 1), keepdim=True)
-        g_r = g_lv.mul_(r)  # g·r
-        g_rs = g_r * s
-        _grad_buffer(self.max_logvar).copy_(g_rs.sum((0, 1), keepdim=True)).add_(bound_weight)
-        _grad_buffer(self.min_logvar).copy_(g_sum - g_r.sum((0, 1), keepdim=True)).sub_(bound_weight)
-        delta = torch.empty_like(out)
-        torch.mul(q, 1.0 / m, out=delta[..., :d])
-        torch.sub(g_r, g_rs, out=delta[..., d : 2 * d])
-        torch.mul(prob - c, cost_weight / b, out=delta[..., 2 * d])
+    @torch.no_grad()
+    def backward_layers(self, delta: torch.Tensor, inputs: list[torch.Tensor], slopes: list[torch.Tensor]) -> None:
+        """δ = ∂L/∂(head output) [N, B, 2·out + 1] -> every layer's weight and bias gradient, into `.grad`:
+        ∂W = hᵀ·δ, ∂b = Σ_rows δ, δ_below = (δ·Wᵀ)·silu'(z)."""
+        layers = [*self.hidden, self.head]
         for i in range(len(layers) - 1, -1, -1):
             layer = layers[i]
             torch.bmm(inputs[i].transpose(1, 2), delta, out=_grad_buffer(layer.weight))
             torch.sum(delta, 1, keepdim=True, out=_grad_buffer(layer.bias))
             if i:
-                gate, act = gates[i - 1], inputs[i]
-                delta = torch.bmm(delta, layer.weight.transpose(1, 2)).mul_(torch.addcmul(gate, act, 1.0 - gate))
-        return loss, mean, prob
+                delta = torch.bmm(delta, layer.weight.transpose(1, 2)).mul_(slopes[i - 1])
+
+    def loss_and_grad(self, x: torch.Tensor, y: torch.Tensor, c: torch.Tensor, cost_weight: float,
+                      bound_weight: float) -> torch.Tensor:
+        """This ensemble's training loss (see `training_loss_and_grad`); its gradients overwrite `.grad`."""
+        out, inputs, slopes = self.forward_train(x)
+        loss, delta = training_loss_and_grad([self], out.unsqueeze(0), y, c, cost_weight, bound_weight)
+        self.backward_layers(delta[0], inputs, slopes)
+        return loss
+
+
+@torch.no_grad()
+def training_loss_and_grad(ensembles: list[GaussianEnsemble], out: torch.Tensor, y: torch.Tensor, c: torch.Tensor,
+                           cost_weight: float, bound_weight: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """The training loss of K ensembles with the same output size, and its gradient, by hand.
+
+    out [K, N, B, 2D+1]: the head outputs of the K ensembles (one tensor program for all of them); y [N, B, D]
+    standardised targets, c [N, B] (or [B]) in [0, 1]. Loss = Σ_k Σ_n (gaussian_nll + cost_weight·cost_nll)
+    + bound_weight·Σ_k bound_penalty, exactly as those functions define it. Writes the log-variance bounds'
+    gradients into `.grad` and returns (loss, ∂L/∂out [K, N, B, 2D+1]) for `backward_layers`.
+
+    With v = e^min + u, u = 1 / (e^-max + e^-raw), logvar = log v, q = (mean - y) / v,
+    w = (mean - y)·q, g = ∂L/∂logvar = (1 - w) / 2M (M = B·D), r = u / v, s = e^-max·u = σ(raw - max):
+      ∂L/∂mean = q / M,  ∂L/∂raw = g·r·(1 - s),  ∂L/∂max = Σ g·r·s + bound_weight,
+      ∂L/∂min = Σ g·(1 - r) - bound_weight,  ∂L/∂logit = cost_weight·(σ(logit) - c) / B.
+    """
+    d, b = ensembles[0].out_dim, out.shape[-2]
+    m = b * d
+    max_lv = torch.stack([e.max_logvar for e in ensembles])  # [K, 1, 1, D]
+    min_lv = torch.stack([e.min_logvar for e in ensembles])
+    mean, raw, logit = out[..., :d], out[..., d : 2 * d], out[..., 2 * d]
+    neg_max = torch.exp(-max_lv)
+    u = torch.neg(raw).exp_().add_(neg_max).reciprocal_()
+    v = u + torch.exp(min_lv)
+    err = mean - y
+    q = err / v
+    w = err.mul_(q)
+    c = c.expand_as(logit)
+    loss = (0.5 / m) * (w.sum() + v.log().sum()) \
+        + (cost_weight / b) * F.binary_cross_entropy_with_logits(logit, c, reduction="sum") \
+        + bound_weight * (max_lv - min_lv).sum()
+
+    g = w.sub_(1.0).mul_(-0.5 / m)  # ∂L/∂logvar
+    s = u * neg_max
+    r = u.div_(v)
+    g_r = g * r
+    g_rs = g_r * s
+    g_max = g_rs.sum((1, 2), keepdim=True).add_(bound_weight)
+    g_min = g.sub_(g_r).sum((1, 2), keepdim=True).sub_(bound_weight)
+    for k, ens in enumerate(ensembles):
+        _grad_buffer(ens.max_logvar).copy_(g_max[k])
+        _grad_buffer(ens.min_logvar).copy_(g_min[k])
+    delta = torch.empty_like(out)
+    torch.mul(q, 1.0 / m, out=delta[..., :d])
+    torch.sub(g_r, g_rs, out=delta[..., d : 2 * d])
+    torch.sub(torch.sigmoid(logit), c, out=delta[..., 2 * d]).mul_(cost_weight / b)
+    return loss, delta
 
 
 def gaussian_nll(mean: torch.Tensor, logvar: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

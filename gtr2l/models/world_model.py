@@ -21,7 +21,7 @@ from gtr2l.checkpoints import read_marked_checkpoint
 from gtr2l.errors import UserError
 from gtr2l.models import risk as R
 from gtr2l.models.config import WorldModelConfig
-from gtr2l.models.ensemble import GaussianEnsemble, Normaliser, cost_nll, gaussian_nll
+from gtr2l.models.ensemble import GaussianEnsemble, Normaliser, cost_nll, gaussian_nll, training_loss_and_grad
 from gtr2l.models.semantics import StateSemantics
 
 CHECKPOINT_FORMAT = "gtr2l-world-model"
@@ -160,16 +160,21 @@ class WorldModel(nn.Module):
 
         Each member gets its own rows (bootstrapped by the caller). Loss = Σ_levels Σ_members
         (Gaussian NLL + cost_weight·BCE) + logvar_bound_weight·Σ_levels (max_lv - min_lv); a level's inputs
-        from the level below carry no gradient. Gradients come from `GaussianEnsemble.loss_and_grad` (by
-        hand, equal to autograd's on this loss). Returns the loss.
+        from the level below carry no gradient. Gradients by hand (ensemble.py; equal to autograd's on
+        this loss), the loss part once for all levels. Returns the loss.
         """
-        cfg = self.config
-        loss, prev = None, x
+        cfg, d = self.config, self.obs_dim
+        outs, saved, inp = [], [], x
         for k, ens in enumerate(self.levels):
-            level_loss, mean, prob = ens.loss_and_grad(prev, y, c, cfg.cost_weight, cfg.logvar_bound_weight)
-            loss = level_loss if loss is None else loss + level_loss
+            out, inputs, slopes = ens.forward_train(inp)
+            outs.append(out)
+            saved.append((inputs, slopes))
             if k + 1 < self.n_levels:
-                prev = self._level_input(x, mean, prob)
+                inp = self._level_input(x, out[..., :d], torch.sigmoid(out[..., 2 * d]))
+        loss, delta = training_loss_and_grad(list(self.levels), torch.stack(outs), y, c, cfg.cost_weight,
+                                             cfg.logvar_bound_weight)
+        for ens, grad_out, (inputs, slopes) in zip(self.levels, delta, saved):
+            ens.backward_layers(grad_out, inputs, slopes)
         self.optimizer.step()
         return loss
 

@@ -112,12 +112,10 @@ def test_hand_written_gradients_equal_autograd():
         ref.backward()
         expected = {name: p.grad.clone() for name, p in ens.named_parameters()}
         for _ in range(2):  # the second call overwrites .grad, it does not add to it
-            loss, mean, prob = ens.loss_and_grad(x, y, c, 0.7, 0.01)
+            loss = ens.loss_and_grad(x, y, c, 0.7, 0.01)
             assert loss.item() == pytest.approx(ref.item(), rel=1e-12)
             for name, p in ens.named_parameters():
                 assert torch.allclose(p.grad, expected[name], rtol=1e-9, atol=1e-14), (hidden, name)
-        m, _, lg = ens(x)
-        assert torch.allclose(mean, m) and torch.allclose(prob, torch.sigmoid(lg))
 
 
 def test_predict_without_variance_and_without_a_graph_gives_the_same_outputs():
