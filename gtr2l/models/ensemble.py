@@ -125,7 +125,7 @@ class GaussianEnsemble(nn.Module):
             z = layer(h)
             gate = torch.sigmoid(z)
             h = z.mul_(gate)  # silu(z) = z·σ(z)
-            slopes.append(torch.rsub(gate, 1.0).mul_(h).add_(gate))  # silu'(z) = σ(z) + silu(z)·(1 - σ(z))
+            slopes.append(torch.addcmul(h, h, gate, value=-1.0).add_(gate))  # silu'(z) = σ(z) + silu(z)·(1 - σ(z))
             inputs.append(h)
         return self.head(h), inputs, slopes
 
