@@ -29,7 +29,8 @@ from tqdm import tqdm
 
 from gtr2l.agents.idm import IDMDriver
 from gtr2l.scenarios.registry import check_flow, get_spec, make_env
-from gtr2l.scenarios.sumo.backend import LANE_CHANGE_MODE_NONE, SPEED_MODE_NO_CHECKS
+from gtr2l.scenarios.observation import SENSOR_RANGE
+from gtr2l.scenarios.sumo.backend import LANE_CHANGE_MODE_NONE, NEAR_RADIUS, SPEED_MODE_NO_CHECKS
 from gtr2l.scenarios.sumo.demand import EGO_ID
 
 SCENARIOS = ("left-turn", "crossing", "two-signals", "composite", "ped-left-turn")
@@ -98,6 +99,51 @@ def run_raw(env, seed: int, speeds: list[float]) -> float:
     return time.process_time() - t
 
 
+def run_calls(env, seed: int, speeds: list[float]) -> float:
+    """CPU seconds for the raw episode plus the libsumo calls the environment makes, and nothing else: the
+    ego's subscription and the context subscription around it, read every step with SUMO's collision list (and
+    the pedestrians' departures and arrivals, the lights on the route); every fifth step the getters of each road
+    user in range. No Frame, observation, reward or event logic: what our environment would cost if its own
+    Python were free, so raw / calls bounds the ratio reachable with these libsumo calls. It calls the same
+    (native) functions the backend binds."""
+    b = env.backend
+    b.launch(seed)
+    sumo = b._sumo
+    tc = sumo.constants
+    sumo.vehicle.setSpeedMode(EGO_ID, SPEED_MODE_NO_CHECKS)
+    sumo.vehicle.setLaneChangeMode(EGO_ID, LANE_CHANGE_MODE_NONE)
+    sumo.vehicle.subscribe(EGO_ID, list(b._v))
+    sumo.vehicle.subscribeContext(EGO_ID, tc.CMD_GET_VEHICLE_VARIABLE, NEAR_RADIUS, [tc.VAR_POSITION])
+    walkers, tls = bool(b.layout.walkers), [stop.tls_id for stop in b.route.stops]
+    v_pos, v_angle, v_speed, v_acc, v_ids = b._vehicle_getters
+    p_pos, p_angle, p_speed, p_ids = b._person_getters
+    persons = set(p_ids())
+    set_speed, step, pos_k = b._set_speed, b._simulation_step, tc.VAR_POSITION
+    r2 = SENSOR_RANGE * SENSOR_RANGE
+    t = time.process_time()
+    for k, v in enumerate(speeds):
+        set_speed(EGO_ID, v)
+        step()
+        ex, ey = b._ego_results(EGO_ID)[pos_k]
+        b._near_results(EGO_ID)
+        b._collisions()
+        if walkers:
+            persons.update(b._persons_departed())
+            persons.difference_update(b._persons_arrived())
+        for tls_id in tls:
+            b._light_state(tls_id)
+        if k % 5 == 4:
+            for vid in v_ids():
+                x, y = v_pos(vid)
+                if (x - ex) ** 2 + (y - ey) ** 2 <= r2:
+                    v_angle(vid), v_speed(vid), v_acc(vid)
+            for pid in sorted(persons):
+                x, y = p_pos(pid)
+                if (x - ex) ** 2 + (y - ey) ** 2 <= r2:
+                    p_speed(pid), p_angle(pid)
+    return time.process_time() - t
+
+
 def seeds_for(env, driver, decisions: int, seeds: int, min_steps: int) -> dict[int, tuple[list, list]]:
     """Recorded episodes for seeds 0, 1, ...: at least `seeds` of them and at least `min_steps` sim steps."""
     episodes, seed = {}, 0
@@ -108,7 +154,7 @@ def seeds_for(env, driver, decisions: int, seeds: int, min_steps: int) -> dict[i
 
 
 def measure(name: str, flow: str | None, seeds: int, min_steps: int, rounds: int, decisions: int,
-            live_driver: bool, bar) -> dict:
+            live_driver: bool, calls: bool, bar) -> dict:
     spec = get_spec(name)
     flow = check_flow(spec, flow if flow in spec.flows else None)
     env = make_env(name, flow=flow)
@@ -119,19 +165,23 @@ def measure(name: str, flow: str | None, seeds: int, min_steps: int, rounds: int
     try:
         episodes = seeds_for(env, driver, decisions, seeds, min_steps)
         bar.total += rounds * len(episodes) - rounds * seeds
+        calls_time = 0.0
         for r in range(rounds):
             env_time = raw_time = 0.0
             for seed, (actions, speeds) in episodes.items():
-                for arm in (("raw", "env") if (r + seed) % 2 else ("env", "raw")):
+                arms = ("raw", "env", "calls") if (r + seed) % 2 else ("env", "calls", "raw")
+                for arm in arms if calls else [a for a in arms if a != "calls"]:
                     if arm == "env":
                         e, n = (run_env_live(env, driver, seed, decisions) if live_driver
                                 else run_env(env, seed, actions))
                         assert n == len(speeds), "the environment is not deterministic"
                         env_vehicles = set(sumo.vehicle.getIDList())
                         env_time += e
-                    else:
+                    elif arm == "raw":
                         raw_time += run_raw(env, seed, speeds)
                         raw_vehicles = set(sumo.vehicle.getIDList())
+                    else:
+                        calls_time += run_calls(env, seed, speeds)
                 assert env_vehicles == raw_vehicles, f"{name} seed {seed}: the raw arm's traffic differs"
                 bar.update(1)
             per_round.append((env_time, raw_time))
@@ -143,16 +193,18 @@ def measure(name: str, flow: str | None, seeds: int, min_steps: int, rounds: int
     raw_rate = rounds * sim_steps / per_decision / raw_time
     return dict(scenario=f"S{spec.paper_index} {name}", flow=flow, seeds=len(episodes), sim_steps=sim_steps,
                 env=env_rate, raw=raw_rate, ratio=env_rate / raw_rate,
-                rounds=[raw / env for env, raw in per_round])
+                rounds=[raw / env for env, raw in per_round], calls=raw_time / calls_time if calls else None)
 
 
 def table(rows: list[dict], per_decision: int) -> str:
+    calls = rows[0]["calls"] is not None
     head = (f"| scenario | flow | seeds | sim steps per round | env decision steps per CPU-s | raw, per CPU-s "
-            f"({per_decision} sim steps each) | ratio env/raw | per round |")
-    lines = [head, "|---|---|---|---|---|---|---|---|"]
+            f"({per_decision} sim steps each) | ratio env/raw | per round |" + (" bound: libsumo calls only |" if calls else ""))
+    lines = [head, "|---|---|---|---|---|---|---|---|" + ("---|" if calls else "")]
     for r in rows:
         lines.append(f"| {r['scenario']} | {r['flow']} | {r['seeds']} | {r['sim_steps']} | {r['env']:.0f} | "
-                     f"{r['raw']:.0f} | {r['ratio']:.2f} | {' '.join(f'{x:.2f}' for x in r['rounds'])} |")
+                     f"{r['raw']:.0f} | {r['ratio']:.2f} | {' '.join(f'{x:.2f}' for x in r['rounds'])} |"
+                     + (f" {r['calls']:.2f} |" if calls else ""))
     return "\n".join(lines)
 
 
@@ -167,12 +219,15 @@ def main() -> None:
     parser.add_argument("--decisions", type=int, default=80, help="decision steps per episode (0.5 s each)")
     parser.add_argument("--live-driver", action="store_true",
                         help="run the IDM driver between the env steps instead of replaying its recorded actions")
+    parser.add_argument("--calls", action="store_true",
+                        help="also time a third arm: the raw episode plus only the libsumo calls the environment "
+                             "makes (the bound on the ratio while our own Python costs nothing)")
     args = parser.parse_args()
     rows = []
     with tqdm(total=len(args.scenarios) * args.seeds * args.rounds, desc="sumo_step") as bar:
         for name in args.scenarios:
             rows.append(measure(name, args.flow, args.seeds, args.min_steps, args.rounds, args.decisions,
-                                args.live_driver, bar))
+                                args.live_driver, args.calls, bar))
     per_decision = round(get_spec(args.scenarios[0]).decision_interval / 0.1)
     print()
     print(table(rows, per_decision))

@@ -26,6 +26,7 @@ that may touch the ego cost well under 1 µs.
 from __future__ import annotations
 
 import math
+import operator
 import shutil
 import tempfile
 import weakref
@@ -179,17 +180,18 @@ class SumoBackend:
         lane_change = int(np.sign(control.lane_change)) if control.lane_change and self.layout.lane_change else 0
         events: list[Event] = []
         walkers = bool(self.layout.walkers)
+        set_speed, simulation_step, read_ego = self._set_speed, self._simulation_step, self._read_ego
         try:
             for _ in range(steps):
                 target = self._speed + accel * DT
-                self._set_speed(EGO_ID, target if target > 0.0 else 0.0)  # max(0.0, target), NaN included
+                set_speed(EGO_ID, target if target > 0.0 else 0.0)  # max(0.0, target), NaN included
                 if lane_change:
                     self._request_lane_change(lane_change)
-                self._simulation_step()
+                simulation_step()
                 self._step += 1
                 if walkers:
                     self._track_persons()
-                ego = self._read_ego()
+                ego = read_ego()
                 new = self._events(ego)
                 prev_speed = self._track(ego)
                 if new:
@@ -312,6 +314,16 @@ class SumoBackend:
             return getattr(native, f"{domain}_{name}", getattr(getattr(s, domain), name))
 
         self._simulation_step = s.simulationStep  # the wrapper, which also runs any step listeners
+        # libsumo.simulationStep is two Python calls around the native step plus a pass over the step listeners
+        # (libsumo.addStepListener); with none registered, the native step alone does the same.
+        manager, native_step = getattr(s, "_stepManager", None), getattr(native, "simulation_step", None)
+        listeners = getattr(manager, "_stepListeners", None)
+        if native_step is not None and isinstance(listeners, dict):
+            def simulation_step(native_step=native_step, listeners=listeners, run=manager.manageStepListeners):
+                native_step(0.0)
+                if listeners:
+                    run(0.0)
+            self._simulation_step = simulation_step
         self._set_speed = bind("vehicle", "setSpeed")
         self._ego_results = bind("vehicle", "getSubscriptionResults")
         self._near_results = bind("vehicle", "getContextSubscriptionResults")
@@ -326,6 +338,7 @@ class SumoBackend:
         # The ego's subscription (the first, position, is also read for the vehicles near it).
         self._v = (tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED, tc.VAR_LANE_ID, tc.VAR_LANE_INDEX,
                    tc.VAR_LANEPOSITION, tc.VAR_ROUTE_INDEX, tc.VAR_DISTANCE, tc.VAR_LANEPOSITION_LAT)
+        self._ego_values = operator.itemgetter(*self._v)
 
     # -- per-step reading ----------------------------------------------------------------------------------
     def _read_ego(self) -> dict:
@@ -333,21 +346,17 @@ class SumoBackend:
         r = self._ego_results(EGO_ID)
         if not r:  # gone: arrived at the end of its route (after the goal) or removed
             raise self._sumo.TraCIException("the ego vehicle left the simulation")
-        pos_k, ang_k, spd_k, lane_k, idx_k, lpos_k, ridx_k, dist_k, lat_k = self._v
-        angle = r[ang_k]
+        front, angle, speed, lane_id, lane_index, lane_pos, route_index, odometer, lat = self._ego_values(r)
         heading = math.radians(90.0 - angle)
-        fx, fy = r[pos_k]
+        fx, fy = front
         c, s = math.cos(heading), math.sin(heading)
-        lane_id = r[lane_k]
-        odometer = r[dist_k]
         if lane_id.startswith(":") and self._s is not None:  # inside a junction: continue by the odometer
             self._s += odometer - self._odometer
         else:
-            self._s = self.route.starts[r[ridx_k]] + r[lpos_k]
+            self._s = self.route.starts[route_index] + lane_pos
         self._odometer = odometer
-        return {"front": (fx, fy), "x": fx - c * EGO_LENGTH / 2, "y": fy - s * EGO_LENGTH / 2, "heading": heading,
-                "speed": r[spd_k], "lane_id": lane_id, "lane_index": r[idx_k], "route_index": r[ridx_k],
-                "lat": r[lat_k]}
+        return {"front": front, "x": fx - c * EGO_LENGTH / 2, "y": fy - s * EGO_LENGTH / 2, "heading": heading,
+                "speed": speed, "lane_id": lane_id, "lane_index": lane_index, "route_index": route_index, "lat": lat}
 
     def _track_persons(self) -> None:
         departed = self._persons_departed()
@@ -371,8 +380,6 @@ class SumoBackend:
             self._lane_change_since = self._step * DT
 
     def _update_lane_change(self, ego: dict) -> None:
-        if not self._lane_change:
-            return
         done = ego["lane_index"] == self._lane_change_target and abs(ego["lat"]) < 0.05
         if done or self._step * DT - self._lane_change_since > LANE_CHANGE_TIMEOUT:
             self._lane_change, self._lane_change_target = 0, -1
@@ -385,7 +392,7 @@ class SumoBackend:
         the distance alone (pedestrians by rectangles_overlap's own first test, done before building their
         footprint)."""
         fx, fy = ego["front"]
-        me = (ego["x"], ego["y"], ego["heading"], EGO_LENGTH, EGO_WIDTH)
+        me = (ego["x"], ego["y"], ego["heading"], EGO_LENGTH, EGO_WIDTH)  # the ego's footprint
         hits = []
         pos_k = self._v[0]
         sizes = self._lengths
@@ -537,7 +544,8 @@ class SumoBackend:
             self._light_states[k] = LIGHT_STATE.get(self._light_state(stop.tls_id)[link], "g")
         prev_speed = self._speed
         self._speed = ego["speed"]
-        self._update_lane_change(ego)
+        if self._lane_change:
+            self._update_lane_change(ego)
         self._last_ego = ego
         self._s_prev = self._s
         return prev_speed
