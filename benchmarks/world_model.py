@@ -18,6 +18,7 @@ compute-bound (see --sweep); --breakdown shows what bounds it at the default siz
     .venv/bin/python benchmarks/world_model.py            # N=5, K=2, batch 128, obs 29, act 2
     .venv/bin/python benchmarks/world_model.py --sweep     # + batch 16 and hidden 64 / 200
     .venv/bin/python benchmarks/world_model.py --breakdown # + where each step's time goes, and the ceilings
+    .venv/bin/python benchmarks/world_model.py --cpu-time  # thread CPU time instead of wall clock (loaded box)
 """
 from __future__ import annotations
 
@@ -39,6 +40,7 @@ from gtr2l.models import Barrier, StateSemantics, WorldModel, WorldModelConfig  
 from gtr2l.models import risk as R  # noqa: E402
 from gtr2l.models.ensemble import cost_nll, gaussian_nll, soft_bounded_variance  # noqa: E402
 
+clock = time.perf_counter  # wall clock; --cpu-time switches to this thread's CPU clock
 TARGETS = {"training": 3.0, "training_consecutive": 3.0, "rollout": 4.0}
 CONSECUTIVE = 10  # training steps an arm runs in a row in the "consecutive" measurement
 
@@ -168,10 +170,10 @@ def interleaved(calls: dict[str, Callable[[int], int]], n: int, warmup: int = 3,
     for i in range(-warmup, max(n // block, 1)):
         shift = i % len(names)
         for name in names[shift:] + names[:shift]:
-            t0 = time.perf_counter()
+            t0 = clock()
             done = sum(calls[name](i * block + j) for j in range(block))
             if i >= 0:
-                seconds[name] += time.perf_counter() - t0
+                seconds[name] += clock() - t0
                 units[name] += done
     return {name: units[name] / seconds[name] for name in names}
 
@@ -287,9 +289,9 @@ def peak_gflops() -> float:
 
 
 def timed(fn) -> float:
-    t0 = time.perf_counter()
+    t0 = clock()
     fn()
-    return time.perf_counter() - t0
+    return clock() - t0
 
 
 def per_call_us(calls: dict[str, Callable[[int], int]], n: int, block: int = 10) -> dict[str, float]:
@@ -348,9 +350,12 @@ def breakdown(bench: Bench, n: int) -> str:
     out.append(f"| member networks, K levels | {us['members batched']:.0f} ({gflops(flops, us['members batched'])}) | "
                f"{us['members loop']:.0f} ({gflops(flops, us['members loop'])}) |")
     out.append(f"| the same matmuls alone (bare bmm / mm chain) | {us['gemm batched']:.0f} "
-               f"({gflops(flops, us['gemm batched'])}) | {us['gemm loop']:.0f} ({gflops(flops, us['gemm loop'])}) |")
-    labels = {"policy": "policy π(s) (shared)", "aggregate": "mixture mean / sample / σ²_a, σ²_e (shared, Eq. 8, 13)",
-              "risk": "κ, σ̂, f (shared, Eq. 7-12)", "barrier": "barrier b(s) + distance adjustment (shared, Eq. 14-15)"}
+               f"({gflops(flops, us['gemm batched'])}) | {us['gemm loop']:.0f} "
+               f"({gflops(flops, us['gemm loop'])}) |")
+    labels = {"policy": "policy π(s) (shared)",
+              "aggregate": "mixture mean / sample / σ²_a, σ²_e (shared, Eq. 8, 13)",
+              "risk": "κ, σ̂, f (shared, Eq. 7-12)",
+              "barrier": "barrier b(s) + distance adjustment (shared, Eq. 14-15)"}
     for k in shared:
         out.append(f"| {labels[k]} | {us[k]:.0f} | {us[k]:.0f} |")
     out.append(f"| rest of the step (horizon, masks, stacking; < 0: parts ran faster alone) | {rest['batched']:.0f} | "
@@ -380,7 +385,8 @@ def breakdown(bench: Bench, n: int) -> str:
                f"{grads['loop']:.0f} ({gflops(tflops, grads['loop'])}) |")
     out.append(f"| the same matmuls alone | {ut['gemm batched']:.0f} ({gflops(tflops, ut['gemm batched'])}) | "
                f"{ut['gemm loop']:.0f} ({gflops(tflops, ut['gemm loop'])}) |")
-    out.append(f"| Adam (1 fused step / {len(loop_optims)} fused steps) | {ut['adam batched']:.0f} | {ut['adam loop']:.0f} |")
+    out.append(f"| Adam (1 fused step / {len(loop_optims)} fused steps) | {ut['adam batched']:.0f} | "
+               f"{ut['adam loop']:.0f} |")
     out.append(f"| whole step | {ut['step batched']:.0f} | {ut['step loop']:.0f} |")
     out.append(f"\nTraining ratio here {ut['step loop'] / ut['step batched']:.2f}x. Ceiling if the batched step were "
                f"its bare matmuls + Adam: {ut['step loop'] / (ut['gemm batched'] + ut['adam batched']):.2f}x.")
@@ -398,11 +404,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--train-steps", type=int, default=150, help="timed training steps per arm")
     p.add_argument("--rollouts", type=int, default=40, help="timed imagination calls per arm")
     p.add_argument("--sweep", action="store_true", help="also measure batch 16 and hidden 64 / 200")
+    p.add_argument("--cpu-time", action="store_true",
+                   help="time with this thread's CPU clock instead of the wall clock (descheduled time on the "
+                        "shared machine then does not count)")
     p.add_argument("--breakdown", action="store_true",
                    help="also time the parts of an imagined step and a training step, per arm, and the ceilings")
     args = p.parse_args(argv)
 
     torch.set_num_threads(1)  # both arms alike: the ratio measures batching, not threads
+    global clock
+    clock = time.thread_time if args.cpu_time else time.perf_counter
     common = dict(members=args.members, levels=args.levels, obs_dim=args.obs_dim, act_dim=args.act_dim,
                   train_steps=args.train_steps, rollouts=args.rollouts)
     hidden = tuple(args.hidden)
@@ -411,7 +422,8 @@ def main(argv: list[str] | None = None) -> int:
           f"N={args.members}, K={args.levels} levels, batch {args.batch}, hidden {hidden}, obs {args.obs_dim}, "
           f"act {args.act_dim}, rollout {int(WorldModelConfig().m_base)} steps with policy + barrier; "
           f"torch {torch.__version__}, torch.set_num_threads(1) in every arm; arms interleaved call by call "
-          f"unless stated ({args.train_steps} training steps, {args.rollouts} rollouts each)\n")
+          f"unless stated ({args.train_steps} training steps, {args.rollouts} rollouts each); "
+          f"{'thread CPU time' if args.cpu_time else 'wall-clock time'}\n")
     print("| measure | batched | loop | ratio | target |")
     print("|---|---:|---:|---:|---:|")
     rows = (("training", "loop", "training steps/s, loop = N networks each with own backward + Adam"),

@@ -14,9 +14,10 @@ and it degrades to the right limits instead of overflowing for extreme raw outpu
 
 Training does not go through autograd: `forward_train`, `training_loss_and_grad` and `backward_layers` are
 the forward pass, the loss with its hand-derived gradient, and the backward pass (a handful of batched
-matmuls and element-wise ops); gradients are written into `.grad`. The autograd graph of the same loss has
-~40 nodes per level whose dispatch costs more than their arithmetic at these sizes, and the loss part runs
-once for all K levels of the world model. Tests check the gradients against autograd on `forward` +
+matmuls and element-wise ops). Each gradient is a new tensor set as `.grad`, replacing the last one (no
+zero_grad needed; new tensors reuse memory just freed, still in cache). The autograd graph of the same loss
+has ~40 nodes per level whose dispatch costs more than their arithmetic at these sizes, and the loss part
+runs once for all K levels of the world model. Tests check the gradients against autograd on `forward` +
 `gaussian_nll` + `cost_nll`.
 """
 from __future__ import annotations
@@ -72,13 +73,6 @@ def soft_bounded_variance(raw: torch.Tensor, max_logvar: torch.Tensor, min_logva
     return torch.neg(raw).exp_().add_(torch.exp(-max_logvar)).reciprocal_().add_(torch.exp(min_logvar))
 
 
-def _grad_buffer(p: nn.Parameter) -> torch.Tensor:
-    """p.grad, allocated once and then overwritten by `loss_and_grad` (so no zero_grad is needed)."""
-    if p.grad is None:
-        p.grad = torch.empty_like(p)
-    return p.grad
-
-
 class GaussianEnsemble(nn.Module):
     """N members mapping a standardised input to (mean, logvar) of a standardised target and a cost logit."""
 
@@ -131,19 +125,19 @@ class GaussianEnsemble(nn.Module):
 
     @torch.no_grad()
     def backward_layers(self, delta: torch.Tensor, inputs: list[torch.Tensor], slopes: list[torch.Tensor]) -> None:
-        """δ = ∂L/∂(head output) [N, B, 2·out + 1] -> every layer's weight and bias gradient, into `.grad`:
+        """δ = ∂L/∂(head output) [N, B, 2·out + 1] -> every layer's weight and bias gradient, set as `.grad`:
         ∂W = hᵀ·δ, ∂b = Σ_rows δ, δ_below = (δ·Wᵀ)·silu'(z)."""
         layers = [*self.hidden, self.head]
         for i in range(len(layers) - 1, -1, -1):
             layer = layers[i]
-            torch.bmm(inputs[i].transpose(1, 2), delta, out=_grad_buffer(layer.weight))
-            torch.sum(delta, 1, keepdim=True, out=_grad_buffer(layer.bias))
+            layer.weight.grad = torch.bmm(inputs[i].transpose(1, 2), delta)
+            layer.bias.grad = delta.sum(1, keepdim=True)
             if i:
                 delta = torch.bmm(delta, layer.weight.transpose(1, 2)).mul_(slopes[i - 1])
 
     def loss_and_grad(self, x: torch.Tensor, y: torch.Tensor, c: torch.Tensor, cost_weight: float,
                       bound_weight: float) -> torch.Tensor:
-        """This ensemble's training loss (see `training_loss_and_grad`); its gradients overwrite `.grad`."""
+        """This ensemble's training loss (see `training_loss_and_grad`); its gradients replace `.grad`."""
         out, inputs, slopes = self.forward_train(x)
         loss, delta = training_loss_and_grad([self], out.unsqueeze(0), y, c, cost_weight, bound_weight)
         self.backward_layers(delta[0], inputs, slopes)
@@ -157,8 +151,8 @@ def training_loss_and_grad(ensembles: list[GaussianEnsemble], out: torch.Tensor,
 
     out [K, N, B, 2D+1]: the head outputs of the K ensembles (one tensor program for all of them); y [N, B, D]
     standardised targets, c [N, B] (or [B]) in [0, 1]. Loss = Σ_k Σ_n (gaussian_nll + cost_weight·cost_nll)
-    + bound_weight·Σ_k bound_penalty, exactly as those functions define it. Writes the log-variance bounds'
-    gradients into `.grad` and returns (loss, ∂L/∂out [K, N, B, 2D+1]) for `backward_layers`.
+    + bound_weight·Σ_k bound_penalty, exactly as those functions define it. Sets the log-variance bounds'
+    gradients as `.grad` and returns (loss, ∂L/∂out [K, N, B, 2D+1]) for `backward_layers`.
 
     With v = e^min + u, u = 1 / (e^-max + e^-raw), logvar = log v, q = (mean - y) / v,
     w = (mean - y)·q, g = ∂L/∂logvar = (1 - w) / 2M (M = B·D), r = u / v, s = e^-max·u = σ(raw - max):
@@ -189,8 +183,7 @@ def training_loss_and_grad(ensembles: list[GaussianEnsemble], out: torch.Tensor,
     g_max = g_rs.sum((1, 2), keepdim=True).add_(bound_weight)
     g_min = g.sub_(g_r).sum((1, 2), keepdim=True).sub_(bound_weight)
     for k, ens in enumerate(ensembles):
-        _grad_buffer(ens.max_logvar).copy_(g_max[k])
-        _grad_buffer(ens.min_logvar).copy_(g_min[k])
+        ens.max_logvar.grad, ens.min_logvar.grad = g_max[k], g_min[k]
     delta = torch.empty_like(out)
     torch.mul(q, 1.0 / m, out=delta[..., :d])
     torch.sub(g_r, g_rs, out=delta[..., d : 2 * d])

@@ -341,7 +341,8 @@ class WorldModel(nn.Module):
             m_star = m_star.clone()  # out of inference mode: an ordinary tensor, as torch.stack makes the rest
         return Imagination(m_star=m_star, **{name: torch.stack(steps) for name, steps in rows.items()})
 
-    def _imagine(self, obs: torch.Tensor, policy: Policy, barrier) -> tuple[dict[str, list[torch.Tensor]], torch.Tensor]:
+    def _imagine(self, obs: torch.Tensor, policy: Policy,
+                 barrier) -> tuple[dict[str, list[torch.Tensor]], torch.Tensor]:
         """The rollout loop: each Imagination field as a list of per-step rows, and m*."""
         cfg = self.config
         use_barrier = barrier is not None and cfg.reachability
