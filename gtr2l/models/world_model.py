@@ -173,8 +173,8 @@ class WorldModel(nn.Module):
                 inp = self._level_input(x, out[..., :d], torch.sigmoid(out[..., 2 * d]))
         loss, delta = training_loss_and_grad(list(self.levels), torch.stack(outs), y, c, cfg.cost_weight,
                                              cfg.logvar_bound_weight)
-        for ens, grad_out, (inputs, slopes) in zip(self.levels, delta, saved):
-            ens.backward_layers(grad_out, inputs, slopes)
+        for k in reversed(range(self.n_levels)):  # the last level's activations are the most recent in cache
+            self.levels[k].backward_layers(delta[k], *saved.pop())
         self.optimizer.step()
         return loss
 
