@@ -67,8 +67,14 @@ class ObservationLayout:
         )
 
 
+def _clip(x: float, top: float) -> float:
+    """min(max(x, 0.0), top), written out (the same value for every float, NaN and -0.0 included, without
+    two builtin calls: the observation clips a dozen values per step)."""
+    return 0.0 if x < 0.0 else (top if x > top else x)
+
+
 def normalised_distance(metres: float) -> float:
-    return 2.0 * min(max(metres, 0.0), SENSOR_RANGE) / SENSOR_RANGE - 1.0
+    return 2.0 * _clip(metres, SENSOR_RANGE) / SENSOR_RANGE - 1.0
 
 
 def distance_to_metres(feature: np.ndarray | float) -> np.ndarray | float:
@@ -78,7 +84,7 @@ def distance_to_metres(feature: np.ndarray | float) -> np.ndarray | float:
 
 def _speed_feature(speed: float, v_max: float) -> float:
     top = 2.0 * v_max
-    return 2.0 * min(max(speed, 0.0), top) / top - 1.0
+    return 2.0 * _clip(speed, top) / top - 1.0
 
 
 def nearest_by_sector(frame: Frame) -> list[tuple[int, float] | None]:
@@ -90,15 +96,16 @@ def nearest_by_sector(frame: Frame) -> list[tuple[int, float] | None]:
     ego = frame.ego
     ex, ey = ego.x, ego.y
     c, s = math.cos(ego.heading), math.sin(ego.heading)
-    hypot = math.hypot
+    ns = -s
+    hypot, sensor_range, band = math.hypot, SENSOR_RANGE, LANE_BAND  # locals: this loop runs per road user
     best: list[tuple[int, float] | None] = [None] * len(SECTORS)
     for i, a in enumerate(frame.actors):
         rx, ry = a.x - ex, a.y - ey
         dist = hypot(rx, ry)
-        if dist > SENSOR_RANGE:
+        if dist > sensor_range:
             continue
-        dx, dy = c * rx + s * ry, -s * rx + c * ry
-        if abs(dy) <= LANE_BAND:
+        dx, dy = c * rx + s * ry, ns * rx + c * ry
+        if -band <= dy <= band:
             k = 0 if dx >= 0.0 else 1
         elif dy > 0.0:
             k = 2 if dx >= 0.0 else 3
@@ -113,22 +120,23 @@ def nearest_by_sector(frame: Frame) -> list[tuple[int, float] | None]:
 def build_observation(frame: Frame, spec: ScenarioSpec) -> np.ndarray:
     """The state vector of the paper for this frame (float32, shape (spec.obs_dim,))."""
     ego = frame.ego
-    c, s = math.cos(ego.heading), math.sin(ego.heading)
-    v_max, pi = spec.v_max, math.pi
+    ex, ey, heading = ego.x, ego.y, ego.heading
+    c, s = math.cos(heading), math.sin(heading)
+    v_max, pi, atan2, actors = spec.v_max, math.pi, math.atan2, frame.actors
     values: list[float] = []  # in layout order; one conversion to float32 costs less than a numpy write per value
     for hit in nearest_by_sector(frame):
         if hit is None:
             values += EMPTY_SECTOR
             continue
         i, dist = hit
-        a = frame.actors[i]
-        rx, ry = a.x - ego.x, a.y - ego.y
-        bearing = math.atan2(-s * rx + c * ry, c * rx + s * ry)
+        a = actors[i]
+        rx, ry = a.x - ex, a.y - ey
+        bearing = atan2(-s * rx + c * ry, c * rx + s * ry)
         values += (normalised_distance(dist), bearing / pi, _speed_feature(a.speed, v_max),
-                   wrap_angle(a.heading - ego.heading) / pi)
-    values += (_speed_feature(ego.speed, v_max), wrap_angle(ego.heading) / pi)
+                   wrap_angle(a.heading - heading) / pi)
+    values += (_speed_feature(ego.speed, v_max), wrap_angle(heading) / pi)
     if spec.has_goal_feature:
-        gd = min(max(frame.goal_distance, 0.0), spec.d_max)
+        gd = _clip(frame.goal_distance, spec.d_max)
         values.append(2.0 * gd / spec.d_max - 1.0)
     if spec.has_light_feature:
         light = frame.next_light()
