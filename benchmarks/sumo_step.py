@@ -8,16 +8,18 @@ net, route file, seed, warm-up and ego insertion: `SumoBackend.launch`) is then 
   modes as in the environment) replaying the recorded speeds, one setSpeed call a step,
 so both arms simulate the same traffic (checked: same steps, same vehicles at the end). Each arm's loop is
 timed as a whole (not resets, not the driver), in CPU seconds of this process (`time.process_time`; libsumo
-runs inside it), which other processes on a shared machine inflate far less than wall-clock time. The two arms
+runs inside it), which other processes on a shared machine inflate far less than wall-clock time. The arms
 alternate, in both orders. Replaying the actions keeps the driver's own work out from between the timed env
 steps, as the raw arm has none; `--live-driver` runs the driver between them instead (the env arm is then
-timed per env.step, as before).
+timed per env.step). `--calls` adds a third arm, the raw episode plus only the libsumo calls the environment
+makes: the ratio our environment would reach if its own Python cost nothing.
 
     python benchmarks/sumo_step.py [--scenarios ...] [--decisions 80] [--seeds 4] [--min-steps 1500] [--rounds 3]
 
 Seeds 0, 1, ... are added until a round holds at least --min-steps simulation steps (S1 and S5 episodes are
-short). Ratio = env rate / raw rate over all rounds; the target is >= 0.7 (our overhead at most 30% of raw
-stepping). The per-round ratios show the spread.
+short). Ratio = env rate / raw rate, each arm's time the sum over seeds of its fastest round (interference
+from other processes only adds time); the target is >= 0.7 (our overhead at most 30% of raw stepping). The
+pooled ratio (all rounds) and each round's ratio show the spread.
 """
 from __future__ import annotations
 
@@ -155,56 +157,59 @@ def seeds_for(env, driver, decisions: int, seeds: int, min_steps: int) -> dict[i
 
 def measure(name: str, flow: str | None, seeds: int, min_steps: int, rounds: int, decisions: int,
             live_driver: bool, calls: bool, bar) -> dict:
+    """Every arm's CPU seconds per seed and round for this scenario, and the rates and ratios they give."""
     spec = get_spec(name)
     flow = check_flow(spec, flow if flow in spec.flows else None)
     env = make_env(name, flow=flow)
     driver = IDMDriver(spec)
     per_decision = env._sim_steps_per_decision
     sumo = env.backend._sumo
-    per_round = []
+    arms = ("env", "raw", "calls") if calls else ("env", "raw")
     try:
         episodes = seeds_for(env, driver, decisions, seeds, min_steps)
         bar.total += rounds * len(episodes) - rounds * seeds
-        calls_time = 0.0
+        times = {arm: {seed: [] for seed in episodes} for arm in arms}  # CPU seconds, one per round
         for r in range(rounds):
-            env_time = raw_time = 0.0
             for seed, (actions, speeds) in episodes.items():
-                arms = ("raw", "env", "calls") if (r + seed) % 2 else ("env", "calls", "raw")
-                for arm in arms if calls else [a for a in arms if a != "calls"]:
+                for arm in arms if (r + seed) % 2 else arms[::-1]:
                     if arm == "env":
                         e, n = (run_env_live(env, driver, seed, decisions) if live_driver
                                 else run_env(env, seed, actions))
                         assert n == len(speeds), "the environment is not deterministic"
                         env_vehicles = set(sumo.vehicle.getIDList())
-                        env_time += e
                     elif arm == "raw":
-                        raw_time += run_raw(env, seed, speeds)
+                        e = run_raw(env, seed, speeds)
                         raw_vehicles = set(sumo.vehicle.getIDList())
                     else:
-                        calls_time += run_calls(env, seed, speeds)
+                        e = run_calls(env, seed, speeds)
+                    times[arm][seed].append(e)
                 assert env_vehicles == raw_vehicles, f"{name} seed {seed}: the raw arm's traffic differs"
                 bar.update(1)
-            per_round.append((env_time, raw_time))
     finally:
         env.close()
     sim_steps = sum(len(s) for _, s in episodes.values())
-    env_time, raw_time = (sum(t[k] for t in per_round) for k in (0, 1))
-    env_rate = rounds * sim_steps / per_decision / env_time
-    raw_rate = rounds * sim_steps / per_decision / raw_time
+    # Other processes on a shared machine only ever add CPU time (cache and core contention), so each arm's
+    # time is the sum over seeds of its fastest round; the pooled ratio over all rounds and each round's
+    # ratio show the spread.
+    fastest = {arm: sum(min(t) for t in times[arm].values()) for arm in arms}
+    pooled = {arm: sum(sum(t) for t in times[arm].values()) for arm in arms}
+    per_round = [sum(t[r] for t in times["raw"].values()) / sum(t[r] for t in times["env"].values())
+                 for r in range(rounds)]
     return dict(scenario=f"S{spec.paper_index} {name}", flow=flow, seeds=len(episodes), sim_steps=sim_steps,
-                env=env_rate, raw=raw_rate, ratio=env_rate / raw_rate,
-                rounds=[raw / env for env, raw in per_round], calls=raw_time / calls_time if calls else None)
+                env=sim_steps / per_decision / fastest["env"], raw=sim_steps / per_decision / fastest["raw"],
+                ratio=fastest["raw"] / fastest["env"], pooled=pooled["raw"] / pooled["env"], rounds=per_round,
+                calls=fastest["raw"] / fastest["calls"] if calls else None)
 
 
 def table(rows: list[dict], per_decision: int) -> str:
     calls = rows[0]["calls"] is not None
-    head = (f"| scenario | flow | seeds | sim steps per round | env decision steps per CPU-s | raw, per CPU-s "
-            f"({per_decision} sim steps each) | ratio env/raw | per round |" + (" bound: libsumo calls only |" if calls else ""))
-    lines = [head, "|---|---|---|---|---|---|---|---|" + ("---|" if calls else "")]
+    head = (f"| scenario | flow | seeds | sim steps | env decision steps per CPU-s | raw, per CPU-s ({per_decision} "
+            f"sim steps each) | ratio env/raw | pooled | per round |" + (" bound: libsumo calls only |" if calls else ""))
+    lines = [head, "|---|---|---|---|---|---|---|---|---|" + ("---|" if calls else "")]
     for r in rows:
         lines.append(f"| {r['scenario']} | {r['flow']} | {r['seeds']} | {r['sim_steps']} | {r['env']:.0f} | "
-                     f"{r['raw']:.0f} | {r['ratio']:.2f} | {' '.join(f'{x:.2f}' for x in r['rounds'])} |"
-                     + (f" {r['calls']:.2f} |" if calls else ""))
+                     f"{r['raw']:.0f} | **{r['ratio']:.2f}** | {r['pooled']:.2f} | "
+                     f"{' '.join(f'{x:.2f}' for x in r['rounds'])} |" + (f" {r['calls']:.2f} |" if calls else ""))
     return "\n".join(lines)
 
 
@@ -231,9 +236,9 @@ def main() -> None:
     per_decision = round(get_spec(args.scenarios[0]).decision_interval / 0.1)
     print()
     print(table(rows, per_decision))
-    print(f"\nmean ratio {np.mean([r['ratio'] for r in rows]):.2f} (target >= 0.7); {args.rounds} rounds x up to "
-          f"{args.decisions} decision steps per episode; env arm "
-          f"{'with the live driver' if args.live_driver else 'replaying the recorded actions'}")
+    print(f"\nratio: fastest of {args.rounds} rounds per seed, each arm (target >= 0.7; lowest "
+          f"{min(r['ratio'] for r in rows):.2f}); pooled: all rounds; up to {args.decisions} decision steps per "
+          f"episode; env arm {'with the live driver' if args.live_driver else 'replaying the recorded actions'}")
 
 
 if __name__ == "__main__":
