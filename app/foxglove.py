@@ -167,12 +167,18 @@ class SceneWriter:
     """Builds the per-frame SceneUpdate, remembering which entities were shown so leavers are deleted by id."""
 
     def __init__(self) -> None:
-        self.shown: set[str] = set()
+        self.shown_users: set[str] = set()  # road-user ids (not the ego) in the last frame
+        self.shown_lights: set[str] = set()  # "light/<id>" entity ids in the last frame
         self.actor_risk: dict[str, float] = {}
-        self._parts: dict[tuple, str] = {}  # entity key -> its JSON with %-slots for timestamp and pose
+        self._parts: dict[tuple, str] = {}  # (id, kind, length, width, risk) -> JSON with %-slots (timestamp, pose)
 
-    def _template(self, key: tuple, eid: str, kind: str, length, width, height, c) -> str:
-        """A cube entity's JSON with %-slots for the timestamp and the pose (built once per road user)."""
+    def _template(self, key: tuple) -> str:
+        """A road user's cube entity as JSON with %-slots for the timestamp and the pose (once per look)."""
+        user_id, kind, length, width, risk = key
+        if kind == "ego":
+            eid, c, height = "ego", EGO_COLOR, VEHICLE_HEIGHT
+        else:
+            eid, (c, height) = "actor/" + user_id, _user_style(kind, risk)
         e = entity(0.0, eid, {"kind": kind}, cubes=[{"pose": None, "size": {"x": length, "y": width, "z": height},
                                                      "color": color(c)}])
         del e["timestamp"]
@@ -187,35 +193,35 @@ class SceneWriter:
     def frame_scene(self, frame: dict[str, Any], t: float) -> bytes:
         """The SceneUpdate for one frame, given as its JSON dict (Frame.to_dict(), as on the /frame channel).
 
-        Each entity's fixed JSON is cached (`_template`); per frame only the timestamp and the pose are
+        Each road user's fixed JSON is cached (`_template`); per frame only the timestamp and the pose are
         printed, at fixed precision (mm, 1e-5 for the quaternion): shortest-repr floats cost 7x more and a
-        viewer needs no more (the /frame channel keeps full precision).
+        viewer needs no more (the /frame channel keeps full precision). This runs for every road user every
+        simulation step, so the loop does no more than look the template up and fill it in.
         """
         ts = orjson.dumps(stamp(t)).decode()
-        parts, now, cache, risk = [], set(), self._parts, self.actor_risk
+        cache, risk, template_for = self._parts, self.actor_risk, self._template
         sin, cos = math.sin, math.cos
         ego = frame["ego"]
-        users = [("ego", "ego", ego)] + [("actor/" + a["id"], a["kind"], a) for a in frame.get("actors", ())]
-        for eid, kind, a in users:
-            if kind == "ego":
-                c, height = EGO_COLOR, VEHICLE_HEIGHT
-            else:
-                c, height = _user_style(kind, risk.get(a["id"]))
-            key = (eid, a["length"], a["width"], c)
-            template = cache.get(key) or self._template(key, eid, kind, a["length"], a["width"], height, c)
+        key = ("ego", "ego", ego["length"], ego["width"], None)
+        h = 0.5 * ego["heading"]
+        parts = [(cache.get(key) or template_for(key)) % (ts, ego["x"], ego["y"], sin(h), cos(h))]
+        ids = []
+        for a in frame.get("actors", ()):
+            user_id = a["id"]
+            key = (user_id, a["kind"], a["length"], a["width"], risk.get(user_id))
             h = 0.5 * a["heading"]
-            parts.append(template % (ts, a["x"], a["y"], sin(h), cos(h)))
-            now.add(eid)
-        lights = []
+            parts.append((cache.get(key) or template_for(key)) % (ts, a["x"], a["y"], sin(h), cos(h)))
+            ids.append(user_id)
+        users, lights_now, lights = set(ids), set(), []
         for lt in frame.get("lights", ()):
             eid = "light/" + lt["id"]
-            now.add(eid)
+            lights_now.add(eid)
             lights.append(entity(t, eid, {"state": lt["state"]}, spheres=[
                 ball(lt["x"], lt["y"], 3.0, 1.0, LIGHT_COLOR.get(lt["state"], (0.5, 0.5, 0.5, 1.0)))]))
         if lights:
             parts.append(orjson.dumps(lights).decode()[1:-1])
-        gone = sorted(self.shown - now)
-        self.shown = now
+        gone = sorted(["actor/" + i for i in self.shown_users - users] + list(self.shown_lights - lights_now))
+        self.shown_users, self.shown_lights = users, lights_now
         deletions = orjson.dumps([{"timestamp": stamp(t), "type": 0, "id": eid} for eid in gone]).decode()
         return f'{{"deletions":{deletions},"entities":[{",".join(parts)}]}}'.encode()
 
