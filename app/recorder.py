@@ -6,11 +6,14 @@ goes backwards (the session restarted the episode into the same file) later log 
 increasing and a `/events` "episode_start" marks the seam.
 
 Where the work happens: the session's thread only turns each Frame / action / input / risk into JSON bytes
-(orjson, ~15 us for a frame with 40 road users) and hands them over, ten times a second, to a recording
-process (one per app, started on first use). That process builds the Foxglove
-scene, writes the MCAP (`McapSink`) and compresses -- the bulk of the cost, a quarter of a bare SUMO step --
-on the other core, so recording stays within 5 % of a step. `Recorder(..., background=False)` writes in
-the calling thread instead.
+(orjson: ~10 us for a frame with 45 road users in a tight loop, ~25 us inside a session step) and appends
+them to a list that it hands over, ten times a second, to a recording process (one per app, started on first
+use, at nice 19 so that it yields the CPU to everything else; in real time it needs ~0.3 % of a core). That
+process builds the Foxglove scene, writes the MCAP (`McapSink`) and compresses: ~0.2 ms of CPU per step,
+about a bare SUMO step, off the session's thread. The JSON encoding is the floor of what recording costs the
+step: it holds the GIL wherever in the session's process it runs, and no faster encoder of a Frame exists
+here (pickle takes ~3x as long). benchmarks/recording.py measures both against the step.
+`Recorder(..., background=False)` writes in the calling thread instead.
 
 Crash safety: the sink writes small zstd chunks and, at least every `flush_interval` wall seconds (0.5 s),
 finishes the open chunk, writes it and fsyncs. If the app is killed with SIGKILL the recording process sees

@@ -3,14 +3,18 @@
     .venv/bin/python benchmarks/recording.py [--scenario left-turn] [--seeds 0 1 ... 9] [--rounds 6] [--minutes 30]
 
 1. Overhead. One Session drives the same seeds with and without a Recorder. A repetition is one seed's episode
-   driven twice, once recording and once not, in alternating order (same traffic, same machine load, a few
-   milliseconds apart); its overhead is (mean step time recording - mean step time not) / mean step time not.
-   Reported: the median over all repetitions with its spread (interquartile range, min and max), for two step
-   times: (a) the bare simulation step (IDM driving, no RiskMonitor: the cheapest step, so the recorder's
-   largest share) and (b) the app's step (the shipped GTR2L agent driving with its risk shield, RiskMonitor
-   scoring every decision step on the stepping thread, risk recorded; averaged over the decision interval).
-   Step times are taken with the plain Recorder; the time inside its calls (the session thread's direct
-   cost) is measured in a separate, untimed-for-overhead pass. Target: overhead <= 5 % of the step time.
+   driven in three arms in rotating order (same traffic, same machine load, milliseconds apart): no recording,
+   the Recorder, and `EncodeOnly` -- a recorder that only JSON-encodes each message and keeps nothing, the
+   share of recording that cannot leave the session's process (the frame has to become bytes before another
+   process can write it, and encoding holds the GIL wherever it runs). Per repetition, overhead = (mean step
+   time with - without) / mean step time without; reported: the median over all repetitions with its spread
+   (interquartile range, min .. max), for two step times: (a) the bare simulation step (IDM driving, no
+   RiskMonitor: the cheapest step, so the recorder's largest share) and (b) the app's decision step as the
+   headless app runs it: the simulation steps of one decision interval, the shipped GTR2L agent's policy with
+   its risk shield and the RiskMonitor scoring on the stepping thread, risk recorded (the same ratio as per
+   simulation step, since both arms run the same steps). Also per episode end to end (reset .. file closed), which
+   adds opening the file and waiting for the recording process to finish it. The time inside the Recorder's
+   calls (the session thread's direct cost) is measured in a separate pass. Target: overhead <= 5 % of a step.
 2. Seek. Frames of one recorded episode are re-timed into a `--minutes` long recording (10 Hz frames,
    actions, inputs, a risk every decision step), written with the Recorder, loaded with `load_recording`,
    then a ReplayPlayer seeks to `--seeks` random times; each seek = seek + the two frames and the Risk to
@@ -58,6 +62,36 @@ class TimedRecorder:
         return timed
 
 
+class EncodeOnly:
+    """The floor: what any recorder fed from the session's thread does at least -- orjson-encode each message
+    as the Recorder does (the fastest encoder of a Frame we found; pickle takes ~3x as long) -- and nothing else."""
+
+    path = None
+
+    def __init__(self) -> None:
+        from app.recorder import dumps
+
+        self.dumps = dumps
+
+    def write_frame(self, frame) -> None:
+        self.dumps(frame)
+
+    def write_action(self, t, action, driver) -> None:
+        self.dumps({"time": t, "action": action, "driver": driver})
+
+    def write_input(self, t, raw) -> None:
+        self.dumps({"time": t, "raw": raw})
+
+    def write_risk(self, t, risk) -> None:
+        self.dumps({**risk, "time": t})
+
+    def write_event(self, t, event) -> None:
+        self.dumps({"time": t, **event})
+
+    def close(self) -> None:
+        pass
+
+
 def make_session(spec, config: str):
     from app.cli import PRETRAINED
     from app.risk_monitor import RiskMonitor
@@ -77,10 +111,12 @@ def make_session(spec, config: str):
 
 
 def drive(session, seed: int, steps: int, factory, keep: dict | None = None):
-    """Run one episode (at most `steps`): (per-step seconds, seconds inside recorder writes, close seconds).
+    """Run one episode (at most `steps`): (per-step seconds, seconds inside recorder writes, close seconds,
+    episode seconds from reset to the file closed).
 
     With `keep`, the episode's (frame, risk dict, action) per step and its road map are kept for the seek test.
     """
+    t_start = time.perf_counter()
     session.recorder_factory = factory
     session.reset(seed)
     if keep is not None:
@@ -102,7 +138,7 @@ def drive(session, seed: int, steps: int, factory, keep: dict | None = None):
         t0 = time.perf_counter()
         session._close_recorder()  # waits until the recording process has finished the file
         close = time.perf_counter() - t0
-    return times, inside, close
+    return times, inside, close, time.perf_counter() - t_start
 
 
 def process_cpu(pid: int) -> float:
@@ -121,8 +157,14 @@ def recording_process_cpu() -> float:
     return process_cpu(service.proc.pid) if service is not None else float("nan")
 
 
+def spread(xs) -> dict:
+    xs = np.asarray(xs)
+    return {"median": float(np.median(xs)), "q25": float(np.percentile(xs, 25)),
+            "q75": float(np.percentile(xs, 75)), "min": float(xs.min()), "max": float(xs.max())}
+
+
 def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep: dict | None = None):
-    """Paired repetitions (same seed, recording on / off, alternating order): see the module docstring.
+    """Paired repetitions (same seed; off / recording / encode-only in rotating order): see the module docstring.
 
     With `keep`, the first recorded episode's steps are kept there for the seek benchmark.
     """
@@ -136,43 +178,43 @@ def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep:
         md = {"scenario": spec_.name, "flow": flow, "seed": seed, "driver": driver, "checkpoint": str(ckpt or "")}
         return Recorder(tmp / f"{config}-{counter[0]}.mcap", road_map, md)
 
-    def timed(*args):
-        return TimedRecorder(plain(*args))
-
-    reps, on_steps, off_steps, closes = [], [], [], []
+    factories = {"off": None, "on": plain, "floor": lambda *args: EncodeOnly()}
+    reps = {"on": [], "floor": [], "episode": []}
+    step_ms = {arm: [] for arm in factories}
+    closes = []
     try:
         for seed in seeds[:2]:  # warm-up: imports, the recording process, first model calls
-            for factory in (plain, None):
+            for factory in factories.values():
                 drive(session, seed, steps, factory)
         cpu0 = recording_process_cpu()
         for r in range(rounds):
-            for seed in seeds:
-                arms = {}
-                for mode in (("on", "off") if (r + seed) % 2 == 0 else ("off", "on")):
-                    want = keep if (keep is not None and mode == "on" and not keep["steps"]) else None
-                    arms[mode], _, close = drive(session, seed, steps, plain if mode == "on" else None, want)
-                    if mode == "on":
-                        closes.append(close)
-                on, off = np.mean(arms["on"]), np.mean(arms["off"])
-                reps.append(100.0 * (on - off) / off)
-                on_steps += arms["on"]
-                off_steps += arms["off"]
+            for i, seed in enumerate(seeds):
+                arms = list(factories)[(r + i) % 3:] + list(factories)[:(r + i) % 3]
+                got = {}
+                for arm in arms:
+                    want = keep if (keep is not None and arm == "on" and not keep["steps"]) else None
+                    got[arm] = drive(session, seed, steps, factories[arm], want)
+                off = np.mean(got["off"][0])
+                for arm in ("on", "floor"):
+                    reps[arm].append(100.0 * (np.mean(got[arm][0]) - off) / off)
+                reps["episode"].append(100.0 * (got["on"][3] - got["off"][3]) / got["off"][3])
+                closes.append(got["on"][2])
+                for arm in factories:
+                    step_ms[arm] += got[arm][0]
         child_cpu = recording_process_cpu() - cpu0
         inside, n_inside = 0.0, 0
         for seed in seeds:  # the session thread's time inside the Recorder's calls (wrapped: not in the above)
-            t, ins, _ = drive(session, seed, steps, timed)
+            t, ins, _, _ = drive(session, seed, steps, lambda *args: TimedRecorder(plain(*args)))
             inside, n_inside = inside + ins, n_inside + len(t)
     finally:
         session.close()
-    reps = np.asarray(reps)
-    off_ms = float(np.mean(off_steps)) * 1e3
-    return {"config": label, "reps": len(reps), "steps": len(on_steps), "off_ms": off_ms,
-            "on_ms": float(np.mean(on_steps)) * 1e3, "median": float(np.median(reps)),
-            "q25": float(np.percentile(reps, 25)), "q75": float(np.percentile(reps, 75)),
-            "min": float(reps.min()), "max": float(reps.max()),
-            "inside_us": inside / n_inside * 1e6, "inside_pct": 100.0 * inside / n_inside / (off_ms * 1e-3),
-            "close_ms": float(np.mean(closes)) * 1e3, "episode_steps": len(on_steps) / len(reps),
-            "child_us": child_cpu / len(on_steps) * 1e6}
+    off_s = float(np.mean(step_ms["off"]))
+    return {"config": label, "reps": len(reps["on"]), "steps": len(step_ms["on"]),
+            "episode_steps": len(step_ms["on"]) / len(reps["on"]),
+            **{f"{arm}_ms": float(np.mean(v)) * 1e3 for arm, v in step_ms.items()},
+            **{arm: spread(v) for arm, v in reps.items()},
+            "inside_us": inside / n_inside * 1e6, "inside_pct": 100.0 * inside / n_inside / off_s,
+            "close_ms": float(np.mean(closes)) * 1e3, "child_us": child_cpu / len(step_ms["on"]) * 1e6}
 
 
 def seek_benchmark(spec, sample: dict, minutes: float, n_seeks: int, tmp: Path):
@@ -217,6 +259,9 @@ def seek_benchmark(spec, sample: dict, minutes: float, n_seeks: int, tmp: Path):
             "max_ms": float(ms.max()), "actors": float(np.mean([len(f.actors) for f, _, _ in episode]))}
 
 
+NAMES = ("(a) bare simulation step", "(b) app decision step")
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenario", default="left-turn")
@@ -238,21 +283,30 @@ def main() -> int:
                 overhead(spec, "app", args.steps, args.rounds, args.seeds, tmp, sample)]
         seek = seek_benchmark(spec, sample, args.minutes, args.seeks, tmp)
     print(f"\n## Recording overhead on Session.step, {spec.name} ({len(args.seeds)} seeds x {args.rounds} rounds, "
-          f"paired, alternating; load average {load:.2f} at the start on {os.cpu_count()} CPUs)\n")
-    print("| step time | repetitions | steps per arm | step ms, no recording | step ms, recording | "
-          "overhead, median | IQR | min .. max | in Recorder calls µs/step | close ms/episode | "
+          f"paired; load average {load:.2f} at the start on {os.cpu_count()} CPUs)\n")
+
+    def cell(d: dict) -> str:
+        return f"**{d['median']:+.1f} %** | {d['q25']:+.1f} .. {d['q75']:+.1f} | {d['min']:+.1f} .. {d['max']:+.1f}"
+
+    print("| step time | repetitions | ms per step, no recording | ms per step, recording | recording overhead, median "
+          "| IQR % | min .. max % | floor (encode only), median | IQR % | min .. max % | episode end to end, median "
+          "| IQR % | min .. max % |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for name, r in zip(NAMES, rows):
+        print(f"| {name}: {r['config']} | {r['reps']} | {r['off_ms']:.3f} | {r['on_ms']:.3f} | {cell(r['on'])} | "
+              f"{cell(r['floor'])} | {cell(r['episode'])} |")
+    print("\n| step time | steps per episode | in Recorder calls µs/step (share of step) | close ms/episode | "
           "recording process CPU µs/step |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for name, r in zip(("(a) bare step", "(b) app step"), rows):
-        print(f"| {name}: {r['config']} | {r['reps']} | {r['steps']} | {r['off_ms']:.3f} | {r['on_ms']:.3f} | "
-              f"**{r['median']:+.1f} %** | {r['q25']:+.1f} .. {r['q75']:+.1f} % | {r['min']:+.1f} .. {r['max']:+.1f} % | "
-              f"{r['inside_us']:.1f} ({r['inside_pct']:.1f} %) | {r['close_ms']:.1f} | {r['child_us']:.0f} |")
-    print("\noverhead = (mean step recording - mean step not) / mean step not, per repetition (one seed's episode "
-          f"both ways, {rows[0]['episode_steps']:.0f} / {rows[1]['episode_steps']:.0f} steps); step ms = mean over "
-          "all repetitions; in Recorder calls = the session thread's time inside write_* (separate pass); close = "
-          "finishing the file at the episode's end (waits for the recording process); recording process CPU = "
-          "what the other process (nice 19) spent per recorded step building the Foxglove scene, compressing "
-          "and writing, off the session's thread. Target: overhead <= 5 %.")
+    print("|---|---:|---:|---:|---:|")
+    for name, r in zip(NAMES, rows):
+        print(f"| {name} | {r['episode_steps']:.0f} | {r['inside_us']:.1f} ({r['inside_pct']:.1f} %) | "
+              f"{r['close_ms']:.1f} | {r['child_us']:.0f} |")
+    print("\noverhead = (mean step recording - mean step not) / mean step not, per repetition (one seed's episode in "
+          "each arm); floor = the same for EncodeOnly (orjson-encoding each message, nothing kept or sent); episode "
+          "end to end = reset .. file closed, including opening the file and waiting for the recording process to "
+          "finish it; in Recorder calls = the session thread's time inside write_* (separate pass); recording "
+          "process CPU = what the other process (nice 19) spent per recorded step: Foxglove scene, compression, "
+          "writes. Target: overhead <= 5 %.")
     print(f"\n## Replay seek, {args.minutes:g}-minute recording ({seek['frames']} frames, "
           f"{seek['actors']:.1f} road users per frame on average, {seek['size_mb']:.1f} MB)\n")
     print("| write s | load s | seek median ms | seek p99 ms | seek max ms |")
