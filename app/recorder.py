@@ -6,14 +6,15 @@ goes backwards (the session restarted the episode into the same file) later log 
 increasing and a `/events` "episode_start" marks the seam.
 
 Where the work happens: the session's thread only turns each Frame / action / input / risk into JSON bytes
-(orjson: ~10 us for a frame with 45 road users in a tight loop, ~25 us inside a session step) and appends
-them to a list that it hands over, ten times a second, to a recording process (one per app, started on first
-use, at nice 19 so that it yields the CPU to everything else; in real time it needs ~0.3 % of a core). That
-process builds the Foxglove scene, writes the MCAP (`McapSink`) and compresses: ~0.2 ms of CPU per step,
-about a bare SUMO step, off the session's thread. The JSON encoding is the floor of what recording costs the
-step: it holds the GIL wherever in the session's process it runs, and no faster encoder of a Frame exists
-here (pickle takes ~3x as long). benchmarks/recording.py measures both against the step.
-`Recorder(..., background=False)` writes in the calling thread instead.
+(orjson: ~10 us for a frame with 45 road users in a tight loop, ~25 us inside a session step) and hands
+them over, ten times a second, to a recording process (one per app, started on first use, at nice 5). That
+process builds the Foxglove scene, writes the MCAP (`McapSink`) and compresses: ~0.25 ms of CPU per step,
+about a bare SUMO step, off the session's thread (in real time ~0.3 % of a core). The JSON encoding is the
+floor of what recording costs the step: it holds the GIL wherever in the session's process it runs, and no
+cheaper way to get a Frame out of the process exists here (pickle takes ~3x as long). That floor alone is
+~9 % of a bare 0.28 ms SUMO step with 45 road users, ~5 % of the app's decision step (measured side by side
+by benchmarks/recording.py; benchmarks/results/recording.md). `Recorder(..., background=False)` writes in
+the calling thread instead.
 
 Crash safety: the sink writes small zstd chunks and, at least every `flush_interval` wall seconds (0.5 s),
 finishes the open chunk, writes it and fsyncs. If the app is killed with SIGKILL the recording process sees
@@ -31,7 +32,6 @@ import os
 import queue
 import signal
 import socket
-import struct
 import subprocess
 import sys
 import threading
@@ -55,22 +55,6 @@ PROFILE = "gtr2l"
 METADATA_NAME = "session"
 SEND_INTERVAL = 0.1  # wall seconds between hand-overs to the recording process
 REPLY_TIMEOUT = 60.0  # seconds to wait for the recording process to open / close a file
-RECORDER_NICE = 19  # the recording process yields the CPU to everything else (it needs ~0.3 % of a core)
-
-# A hand-over is one bytes object: per message a header (kind, simulation time, payload length) + the payload.
-KINDS = ("frame", "action", "input", "risk", "event")
-_KIND_CODE = {kind: i for i, kind in enumerate(KINDS)}
-_HEADER = struct.Struct("<BdI")
-
-
-def unpack_batch(blob: bytes):
-    """The (kind, t, payload) messages of one hand-over, in the order they were written."""
-    view, end, offset = memoryview(blob), len(blob), 0
-    while offset < end:
-        code, t, n = _HEADER.unpack_from(blob, offset)
-        offset += _HEADER.size
-        yield KINDS[code], t, bytes(view[offset:offset + n])
-        offset += n
 
 # topic -> (schema name, JSON schema); the project's own channels (documented in recordings/README.md)
 _NUM, _STR, _INT = {"type": "number"}, {"type": "string"}, {"type": "integer"}
@@ -266,8 +250,8 @@ class McapSink:
 def _serve(conn) -> None:
     """The recording process: open / write / close sinks as told; finish every file when the app goes away."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the app's to handle; it then closes us cleanly
-    try:  # background work: when cores are scarce the session (and its rendering) goes first
-        os.nice(RECORDER_NICE)
+    try:
+        os.nice(5)  # background work: when cores are scarce the session (and its rendering) goes first
     except (AttributeError, OSError):
         pass
     sinks: dict[int, McapSink] = {}
@@ -287,7 +271,7 @@ def _serve(conn) -> None:
         try:
             if op == "batch":
                 if rid in sinks:
-                    for kind, t, payload in unpack_batch(msg[2]):
+                    for kind, t, payload in msg[2]:
                         sinks[rid].write(kind, t, payload)
                 continue
             if op == "open":
@@ -338,8 +322,6 @@ class _RecordingService:
 
     def _send_loop(self) -> None:
         while (msg := self.outbox.get()) is not None:
-            if msg[0] == "batch":  # joined here, off the session's thread
-                msg = ("batch", msg[1], b"".join(msg[2]))
             try:
                 self.conn.send(msg)
             except OSError as err:
@@ -402,11 +384,7 @@ def _service() -> _RecordingService:
 
 
 class _RemoteSink:
-    """The app's side of one file in the recording process: batches messages and hands them over.
-
-    `write` is on the session's path every simulation step, so it only appends a header and the payload to a
-    list (no per-message objects to pickle); the sender thread joins them into one bytes object.
-    """
+    """The app's side of one file in the recording process: batches messages and hands them over."""
 
     def __init__(self, path: Path, *open_args) -> None:
         self.service = _service()
@@ -414,7 +392,7 @@ class _RemoteSink:
         with _SERVICE_LOCK:
             self.id = self.service.next_id
             self.service.next_id += 1
-        self.pending: list[bytes] = []  # header, payload, header, payload...
+        self.pending: list[tuple[str, float, bytes]] = []
         self.lock = threading.Lock()
         self.last_send = time.monotonic()
         self.closed = False
@@ -423,7 +401,7 @@ class _RemoteSink:
 
     def write(self, kind: str, t: float, payload: bytes) -> None:
         with self.lock:
-            self.pending += (_HEADER.pack(_KIND_CODE[kind], t, len(payload)), payload)
+            self.pending.append((kind, t, payload))
             if kind == "frame" and time.monotonic() - self.last_send >= SEND_INTERVAL:
                 self._send()
 

@@ -305,8 +305,10 @@ def main() -> int:
           "each arm); floor = the same for EncodeOnly (orjson-encoding each message, nothing kept or sent); episode "
           "end to end = reset .. file closed, including opening the file and waiting for the recording process to "
           "finish it; in Recorder calls = the session thread's time inside write_* (separate pass); recording "
-          "process CPU = what the other process (nice 19) spent per recorded step: Foxglove scene, compression, "
-          "writes. Target: overhead <= 5 %.")
+          "process CPU = what the other process (nice 5) spent per recorded step: Foxglove scene, compression, "
+          "writes. These episodes last less wall time than the recorder's 0.1 s hand-over interval, so the recording "
+          "process does most of its work while the session waits in close(): the per-step overhead is then the "
+          "session's own share, the end-to-end figure counts the rest. Target: overhead <= 5 %.")
     print(f"\n## Replay seek, {args.minutes:g}-minute recording ({seek['frames']} frames, "
           f"{seek['actors']:.1f} road users per frame on average, {seek['size_mb']:.1f} MB)\n")
     print("| write s | load s | seek median ms | seek p99 ms | seek max ms |")
