@@ -6,7 +6,7 @@ goes backwards (the session restarted the episode into the same file) later log 
 increasing and a `/events` "episode_start" marks the seam.
 
 Where the work happens: the session's thread only turns each Frame / action / input / risk into JSON bytes
-(orjson: ~10 us for a frame with 45 road users in a tight loop, ~25 us inside a session step) and hands
+(orjson: ~12 us for a frame with 45 road users in a tight loop, ~25 us inside a session step) and hands
 them over, ten times a second, to a recording process (one per app, started on first use, at nice 5). That
 process builds the Foxglove scene, writes the MCAP (`McapSink`) and compresses: ~0.25 ms of CPU per step,
 about a bare SUMO step, off the session's thread (in real time ~0.3 % of a core). The JSON encoding is the
