@@ -85,14 +85,25 @@ def run_env_live(env, driver, seed: int, decisions: int) -> tuple[float, int]:
     return spent, frame.step
 
 
-def run_raw(env, seed: int, speeds: list[float]) -> float:
-    """CPU seconds for the same episode stepped raw: `libsumo.simulationStep()` once per recorded ego speed, the
-    ego replaying those speeds (one setSpeed call a step) so that the traffic evolves as in the env run."""
+def launch_raw(env, seed: int, subscribe: bool):
+    """Start the episode of `seed` for a raw arm: the ego with the env's speed and lane-change modes and, when
+    `subscribe`, the env's two subscriptions (the ego's variables and the context around it). Returns libsumo."""
     backend = env.backend
     backend.launch(seed)
     sumo = backend._sumo
     sumo.vehicle.setSpeedMode(EGO_ID, SPEED_MODE_NO_CHECKS)
     sumo.vehicle.setLaneChangeMode(EGO_ID, LANE_CHANGE_MODE_NONE)
+    if subscribe:
+        tc = sumo.constants
+        sumo.vehicle.subscribe(EGO_ID, list(backend._v))
+        sumo.vehicle.subscribeContext(EGO_ID, tc.CMD_GET_VEHICLE_VARIABLE, NEAR_RADIUS, [tc.VAR_POSITION])
+    return sumo
+
+
+def run_raw(env, seed: int, speeds: list[float]) -> float:
+    """CPU seconds for the same episode stepped raw: `libsumo.simulationStep()` once per recorded ego speed, the
+    ego replaying those speeds (one setSpeed call a step) so that the traffic evolves as in the env run."""
+    sumo = launch_raw(env, seed, subscribe=False)
     set_speed, step = sumo.vehicle.setSpeed, sumo.simulationStep
     t = time.process_time()
     for v in speeds:
@@ -109,13 +120,8 @@ def run_calls(env, seed: int, speeds: list[float]) -> float:
     Python were free, so raw / calls bounds the ratio reachable with these libsumo calls. It calls the same
     (native) functions the backend binds."""
     b = env.backend
-    b.launch(seed)
-    sumo = b._sumo
+    sumo = launch_raw(env, seed, subscribe=True)
     tc = sumo.constants
-    sumo.vehicle.setSpeedMode(EGO_ID, SPEED_MODE_NO_CHECKS)
-    sumo.vehicle.setLaneChangeMode(EGO_ID, LANE_CHANGE_MODE_NONE)
-    sumo.vehicle.subscribe(EGO_ID, list(b._v))
-    sumo.vehicle.subscribeContext(EGO_ID, tc.CMD_GET_VEHICLE_VARIABLE, NEAR_RADIUS, [tc.VAR_POSITION])
     walkers, tls = bool(b.layout.walkers), [stop.tls_id for stop in b.route.stops]
     v_pos, v_angle, v_speed, v_acc, v_ids = b._vehicle_getters
     p_pos, p_angle, p_speed, p_ids = b._person_getters

@@ -25,23 +25,15 @@ from tqdm import tqdm
 
 from gtr2l.agents.idm import IDMDriver
 from gtr2l.scenarios.registry import check_flow, get_spec, make_env
-from gtr2l.scenarios.sumo.backend import LANE_CHANGE_MODE_NONE, NEAR_RADIUS, SPEED_MODE_NO_CHECKS
 from gtr2l.scenarios.sumo.demand import EGO_ID
-from sumo_step import run_calls, run_env, run_raw, seeds_for
+from sumo_step import launch_raw, run_calls, run_env, run_raw, seeds_for
 
 ARMS = ("raw", "subscribed", "calls", "env, no listing", "env, no observation", "env")
 
 
 def run_subscribed(env, seed: int, speeds: list[float]) -> float:
     """The raw episode with the environment's two subscriptions in place (SUMO fills them every step)."""
-    b = env.backend
-    b.launch(seed)
-    sumo = b._sumo
-    tc = sumo.constants
-    sumo.vehicle.setSpeedMode(EGO_ID, SPEED_MODE_NO_CHECKS)
-    sumo.vehicle.setLaneChangeMode(EGO_ID, LANE_CHANGE_MODE_NONE)
-    sumo.vehicle.subscribe(EGO_ID, list(b._v))
-    sumo.vehicle.subscribeContext(EGO_ID, tc.CMD_GET_VEHICLE_VARIABLE, NEAR_RADIUS, [tc.VAR_POSITION])
+    sumo = launch_raw(env, seed, subscribe=True)
     set_speed, step = sumo.vehicle.setSpeed, sumo.simulationStep
     t = time.process_time()
     for v in speeds:
