@@ -100,10 +100,11 @@ def launch_raw(env, seed: int, subscribe: bool):
     return sumo
 
 
-def run_raw(env, seed: int, speeds: list[float]) -> float:
+def run_raw(env, seed: int, speeds: list[float], subscribe: bool = False) -> float:
     """CPU seconds for the same episode stepped raw: `libsumo.simulationStep()` once per recorded ego speed, the
-    ego replaying those speeds (one setSpeed call a step) so that the traffic evolves as in the env run."""
-    sumo = launch_raw(env, seed, subscribe=False)
+    ego replaying those speeds (one setSpeed call a step) so that the traffic evolves as in the env run. With
+    `subscribe`, the env's two subscriptions are in place, never read (what SUMO's own step pays for them)."""
+    sumo = launch_raw(env, seed, subscribe)
     set_speed, step = sumo.vehicle.setSpeed, sumo.simulationStep
     t = time.process_time()
     for v in speeds:

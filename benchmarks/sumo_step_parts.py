@@ -18,28 +18,15 @@ machine only ever add time), with the ratio raw / arm.
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 from tqdm import tqdm
 
 from gtr2l.agents.idm import IDMDriver
 from gtr2l.scenarios.registry import check_flow, get_spec, make_env
-from gtr2l.scenarios.sumo.demand import EGO_ID
-from sumo_step import launch_raw, run_calls, run_env, run_raw, seeds_for
+from sumo_step import run_calls, run_env, run_raw, seeds_for
 
 ARMS = ("raw", "subscribed", "calls", "env, no listing", "env, no observation", "env")
-
-
-def run_subscribed(env, seed: int, speeds: list[float]) -> float:
-    """The raw episode with the environment's two subscriptions in place (SUMO fills them every step)."""
-    sumo = launch_raw(env, seed, subscribe=True)
-    set_speed, step = sumo.vehicle.setSpeed, sumo.simulationStep
-    t = time.process_time()
-    for v in speeds:
-        set_speed(EGO_ID, v)
-        step()
-    return time.process_time() - t
 
 
 def run_env_without(env, seed: int, actions: list, listing: bool) -> float:
@@ -70,7 +57,7 @@ def main() -> None:
         episodes = seeds_for(env, IDMDriver(spec), args.decisions, args.seeds, args.min_steps)
         runs = {
             "raw": lambda seed, actions, speeds: run_raw(env, seed, speeds),
-            "subscribed": lambda seed, actions, speeds: run_subscribed(env, seed, speeds),
+            "subscribed": lambda seed, actions, speeds: run_raw(env, seed, speeds, subscribe=True),
             "calls": lambda seed, actions, speeds: run_calls(env, seed, speeds),
             "env, no listing": lambda seed, actions, speeds: run_env_without(env, seed, actions, listing=False),
             "env, no observation": lambda seed, actions, speeds: run_env_without(env, seed, actions, listing=True),
