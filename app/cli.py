@@ -209,13 +209,14 @@ def run_headless(spec, flow, args, setup) -> int:
     episodes = []
     try:
         session.sync_risk = True
-        with tqdm(total=seconds, unit="sim s", desc=f"{spec.name} headless", leave=False) as bar:
+        steps = round(seconds / session.backend.dt)  # the bar counts whole simulation steps, not float seconds
+        with tqdm(total=steps, unit="step", desc=f"{spec.name} headless ({seconds:g} s)", leave=False) as bar:
             while session.sim_seconds < seconds - 1e-9:
                 if session.done:
                     episodes.append(_summary(session))
                     session.restart(next_seed=True)
                 session.step()
-                bar.update(session.backend.dt)
+                bar.update()
         episodes.append(_summary(session))
     finally:
         session.close()
