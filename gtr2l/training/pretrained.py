@@ -98,9 +98,11 @@ def write_readme() -> Path:
     lines = ["# Shipped agents", "",
              "Trained GTR2L checkpoints (policy + critics + world model + barrier; `gtr2l.agents.load_agent`), one per",
              "scenario, each with `<scenario>.json` beside it: the exact training command and budget and the evaluation",
-             "on 20 fresh episode seeds (run seed 0 of `main.py evaluate`), next to IDM and SAC trained with the same",
-             "budget, on those same seeds. Written by `python -m gtr2l.training.pretrained RUN_DIR --compare idm sac:RUN`.",
-             "Budgets are short (a shared 2-core CPU), far below the paper's 1000 episodes: read the numbers as such.", "",
+             "on fresh episode seeds (run seed 0 of `main.py evaluate`; 20 or 40 episodes, the note under each scenario",
+             "says), next to IDM and SAC trained with the same budget, on those same seeds. Written by",
+             "`python -m gtr2l.training.pretrained RUN_DIR --compare idm sac:RUN`. Each agent is one training seed of",
+             "300-1000 episodes on a shared 2-core CPU (the paper trains 1000 episodes over several seeds): read the",
+             "numbers as such.", "",
              "| scenario | training (episodes / env steps / wall) | method | DS | SR | CR | VR | mean speed (m/s) | mean abs acc (m/s²) |",
              "|---|---|---|---|---|---|---|---|---|"]
     for js in sorted(PRETRAINED_DIR.glob("*.json")):
