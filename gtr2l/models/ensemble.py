@@ -8,9 +8,10 @@ The log-variance is kept inside learned soft bounds (PETS, Chua et al. 2018):
   logvar = max_lv - softplus(max_lv - raw);  logvar = min_lv + softplus(logvar - min_lv),
 with (max_lv - min_lv) penalised in the loss so the bounds stay tight around the data.
 Taking exp of both lines (softplus(z) = log(1 + e^z)) gives the same variance in closed form,
-  exp(logvar) = e^min_lv + 1 / (e^-max_lv + e^-raw),
-which is what we compute: four cheap element-wise ops instead of two softplus (~30 µs each on [5, 128, 29]
-here), and it degrades to the right limits instead of overflowing for extreme raw outputs.
+  exp(logvar) = e^min_lv + 1 / (e^-max_lv + e^-raw) = e^min_lv + e^max_lv · σ(raw - max_lv),
+which is what we compute, in the sigmoid form: cheap element-wise ops instead of two softplus (~30 µs each on
+[5, 128, 29] here), with finite values and gradients for any raw output (the reciprocal form's gradient is
+inf/inf = NaN once e^-raw overflows, which an adversary's far-off inputs reach).
 
 Training does not go through autograd: `forward_train`, `training_loss_and_grad` and `backward_layers` are
 the forward pass, the loss with its hand-derived gradient, and the backward pass (a handful of batched
@@ -66,11 +67,11 @@ class EnsembleLinear(nn.Module):
 
 
 def soft_bounded_variance(raw: torch.Tensor, max_logvar: torch.Tensor, min_logvar: torch.Tensor) -> torch.Tensor:
-    """exp(logvar) of the soft bounds (module docstring): e^min_lv + 1 / (e^-max_lv + e^-raw)."""
+    """exp(logvar) of the soft bounds (module docstring): e^min_lv + e^max_lv · σ(raw - max_lv)."""
     if torch.is_grad_enabled():
-        return torch.exp(-raw).add(torch.exp(-max_logvar)).reciprocal().add(torch.exp(min_logvar))
+        return torch.sigmoid(raw - max_logvar).mul(torch.exp(max_logvar)).add(torch.exp(min_logvar))
     # no graph to keep: one buffer, updated in place
-    return torch.neg(raw).exp_().add_(torch.exp(-max_logvar)).reciprocal_().add_(torch.exp(min_logvar))
+    return torch.sub(raw, max_logvar).sigmoid_().mul_(torch.exp(max_logvar)).add_(torch.exp(min_logvar))
 
 
 class GaussianEnsemble(nn.Module):
@@ -155,7 +156,8 @@ def training_loss_and_grad(ensembles: list[GaussianEnsemble], out: torch.Tensor,
     gradients as `.grad` and returns (loss, ∂L/∂out [K, N, B, 2D+1]) for `backward_layers`.
 
     With v = e^min + u, u = 1 / (e^-max + e^-raw), logvar = log v, q = (mean - y) / v,
-    w = (mean - y)·q, g = ∂L/∂logvar = (1 - w) / 2M (M = B·D), r = u / v, s = e^-max·u = σ(raw - max):
+    w = (mean - y)·q, g = ∂L/∂logvar = (1 - w) / 2M (M = B·D), r = u / v, s = e^-max·u = σ(raw - max)
+    (computed as σ, and u as e^max·s, so that no exponential of raw can overflow):
       ∂L/∂mean = q / M,  ∂L/∂raw = g·r·(1 - s),  ∂L/∂max = Σ g·r·s + bound_weight,
       ∂L/∂min = Σ g·(1 - r) - bound_weight,  ∂L/∂logit = cost_weight·(σ(logit) - c) / B.
     """
@@ -164,8 +166,8 @@ def training_loss_and_grad(ensembles: list[GaussianEnsemble], out: torch.Tensor,
     max_lv = torch.stack([e.max_logvar for e in ensembles])  # [K, 1, 1, D]
     min_lv = torch.stack([e.min_logvar for e in ensembles])
     mean, raw, logit = out[..., :d], out[..., d : 2 * d], out[..., 2 * d]
-    neg_max = torch.exp(-max_lv)
-    u = torch.neg(raw).exp_().add_(neg_max).reciprocal_()
+    s = torch.sub(raw, max_lv).sigmoid_()  # σ(raw - max), finite for any raw
+    u = s * torch.exp(max_lv)
     v = u + torch.exp(min_lv)
     err = mean - y
     q = err / v
@@ -176,7 +178,6 @@ def training_loss_and_grad(ensembles: list[GaussianEnsemble], out: torch.Tensor,
         + bound_weight * (max_lv - min_lv).sum()
 
     g = w.sub_(1.0).mul_(-0.5 / m)  # ∂L/∂logvar
-    s = u * neg_max
     r = u.div_(v)
     g_r = g * r
     g_rs = g_r * s

@@ -87,6 +87,18 @@ def test_closed_form_variance_is_exp_of_the_softplus_bounds():
     assert torch.allclose(v.log(), torch.tensor([-10.0, 0.5]), atol=1e-4)
 
 
+def test_variance_gradient_is_finite_for_extreme_raw_outputs():
+    # An adversary's far-off inputs push raw outputs past where e^-raw overflows float32 (raw < -88); the
+    # reciprocal form's gradient there was inf/inf = NaN and poisoned FNI-RL's actor update.
+    raw = torch.tensor([-1000.0, -100.0, 0.0, 100.0, 1000.0], requires_grad=True)
+    mx, mn = torch.tensor(0.5, requires_grad=True), torch.tensor(-10.0, requires_grad=True)
+    soft_bounded_variance(raw, mx, mn).log().sum().backward()
+    for t in (raw, mx, mn):
+        assert torch.isfinite(t.grad).all()
+    # d var / d raw = e^max·σ'(raw - max): 1/4 of e^max at raw = max, vanishing far outside the bounds
+    assert raw.grad[0].item() == 0.0 and raw.grad[-1].item() == 0.0
+
+
 def reference_loss(ens, x, y, c, cost_weight, bound_weight):
     """The training loss through autograd, with the softplus bounds and the public NLL functions."""
     h = x
