@@ -60,9 +60,6 @@ class StateSemantics:
         """[B, users] metres of each sector's road user."""
         return (obs[..., self.distance_index] + 1.0) * (0.5 * self.sensor_range)
 
-    def metres_to_feature(self, metres: torch.Tensor) -> torch.Tensor:
-        return 2.0 * metres / self.sensor_range - 1.0
-
     def occupied(self, obs: torch.Tensor, range_fraction: float) -> torch.Tensor:
         """[B, users] bool: a road user is present (closer than range_fraction of the sensor range)."""
         return self.present(obs[..., self.distance_index], range_fraction)
@@ -72,13 +69,6 @@ class StateSemantics:
         """`occupied` on the distance features themselves: d <-> (d + 1) / 2 · range metres, so "closer than
         range_fraction · range" is d < 2·range_fraction - 1 (no conversion to metres needed)."""
         return distance_features < 2.0 * range_fraction - 1.0
-
-    def speeds_ms(self, obs: torch.Tensor) -> torch.Tensor:
-        """[B, users] m/s of each sector's road user."""
-        return (obs[..., self.speed_index] + 1.0) * self.v_max
-
-    def ego_speed_ms(self, obs: torch.Tensor) -> torch.Tensor:
-        return (obs[..., self.ego_speed_index] + 1.0) * self.v_max
 
     # --- serialisation ---------------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
