@@ -5,34 +5,37 @@ runs in simulated seconds whatever the wall-clock pace was. If a recorder is han
 goes backwards (the session restarted the episode into the same file) later log times are offset to stay
 increasing and a `/events` "episode_start" marks the seam.
 
-Where the work happens: the session's thread only turns each Frame / action / input / risk into JSON bytes
-(orjson: ~12 us for a frame with 45 road users in a tight loop, ~25 us inside a session step) and hands
-them over, ten times a second, to a recording process (one per app, started on first use, at nice 5). That
-process builds the Foxglove scene, writes the MCAP (`McapSink`) and compresses: ~0.25 ms of CPU per step,
-about a bare SUMO step, off the session's thread (in real time ~0.3 % of a core). The JSON encoding is the
-floor of what recording costs the step: it holds the GIL wherever in the session's process it runs, and no
-cheaper way to get a Frame out of the process exists here (pickle takes ~3x as long). That floor alone is
-~9 % of a bare 0.28 ms SUMO step with 45 road users, ~5 % of the app's decision step (measured side by side
-by benchmarks/recording.py; benchmarks/results/recording.md). `Recorder(..., background=False)` writes in
-the calling thread instead.
+Where the work happens: a step only queues its messages (a Frame or Risk as the object, small messages as
+JSON bytes). They are JSON-encoded (orjson, ~20 µs a frame with 45 road users) and handed to a recording
+process (one per app, started on first use, at SCHED_IDLE priority) either in the real-time loop's spare time
+(`Recorder.idle()`, which Session.run calls before it sleeps) or, when steps run back to back (`--headless`),
+every SEND_BATCH messages / SEND_INTERVAL wall seconds from inside a step. The hand-over is a non-blocking
+socket write from the calling thread. The recording process builds the Foxglove scene, writes the MCAP
+(`McapSink`) and compresses: ~0.3 ms of CPU per step, about a bare SUMO step, on another core. The JSON
+encoding cannot leave the session's process: it holds the GIL wherever in that process it runs, and no cheaper
+way to get a Frame out of the process exists here (pickle and marshal take longer). Measured side by side by
+benchmarks/recording.py (benchmarks/results/recording.md). `Recorder(..., background=False)` writes in the
+calling thread instead.
 
 Crash safety: the sink writes small zstd chunks and, at least every `flush_interval` wall seconds (0.5 s),
 finishes the open chunk, writes it and fsyncs. If the app is killed with SIGKILL the recording process sees
-its pipe close, writes what it was sent and finishes the file properly, so at most the last hand-over
-interval (0.1 s) is lost; if both die (or the machine does), the complete chunks read back
+its socket close, writes what it was sent and finishes the file properly, so at most the last hand-over
+interval (0.1 s) is lost (in a `--headless` run, plus what the recording process had not read yet); if both die (or the machine does), the complete chunks read back
 (`app.replay.load_recording` tolerates the missing summary and footer) and at most the last flush interval
 is lost. The metadata record and the road map are written and synced first.
 """
 from __future__ import annotations
 
 import atexit
+import dataclasses
 import hashlib
 import math
 import os
-import queue
+import pickle
 import signal
 import socket
 import subprocess
+import struct
 import sys
 import threading
 import time
@@ -54,6 +57,7 @@ RECORDINGS_DIR = Path("recordings")
 PROFILE = "gtr2l"
 METADATA_NAME = "session"
 SEND_INTERVAL = 0.1  # wall seconds between hand-overs to the recording process
+SEND_BATCH = 1024  # ... or this many messages, whichever comes first (bounds what a step keeps queued)
 REPLY_TIMEOUT = 60.0  # seconds to wait for the recording process to open / close a file
 
 # topic -> (schema name, JSON schema); the project's own channels (documented in recordings/README.md)
@@ -198,7 +202,9 @@ class McapSink:
         self._last_t = max(self._last_t, log_t)
         self._dirty = True
 
-    def write(self, kind: str, t: float, payload: bytes) -> None:
+    def write(self, kind: str, t: float, payload) -> None:
+        if type(payload) is not bytes:  # a Frame or Risk handed over as the object (Recorder(background=False))
+            payload = dumps(payload)
         if kind == "frame":
             if t < self._last_frame_t - 1e-9:  # a new episode into the same file
                 self._offset = self._last_t + 0.1 - t
@@ -224,6 +230,9 @@ class McapSink:
             self._add("/" + kind, self._offset + t, payload)
         self.maybe_flush()
 
+    def hand_over(self) -> None:  # written as they come: nothing waits
+        self.maybe_flush()
+
     def maybe_flush(self) -> None:
         if self._dirty and time.monotonic() - self._last_flush >= self.flush_interval:
             self.flush()
@@ -247,13 +256,24 @@ class McapSink:
 
 
 # -- the recording process ---------------------------------------------------------------------------------
+def _background_priority() -> None:
+    """Run only on a CPU nothing else wants (Linux SCHED_IDLE; elsewhere nice 19): the session, its rendering
+    and its agent always go first."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        return
+    except (AttributeError, OSError):
+        pass
+    try:
+        os.nice(19)
+    except (AttributeError, OSError):
+        pass
+
+
 def _serve(conn) -> None:
     """The recording process: open / write / close sinks as told; finish every file when the app goes away."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the app's to handle; it then closes us cleanly
-    try:
-        os.nice(5)  # background work: when cores are scarce the session (and its rendering) goes first
-    except (AttributeError, OSError):
-        pass
+    _background_priority()
     sinks: dict[int, McapSink] = {}
     failed: dict[int, str] = {}
     while True:
@@ -297,8 +317,11 @@ class _RecordingService:
     """The app's handle on its recording process (`python -m app.recorder FD`, talking over a socket pair).
 
     A plain subprocess rather than multiprocessing: "spawn" re-imports the parent's main script, which breaks
-    any script without an `if __name__ == "__main__"` guard. Messages go out through a sender thread, so the
-    session's thread never waits on the socket while the recording process is busy compressing.
+    any script without an `if __name__ == "__main__"` guard. Messages are framed as multiprocessing's
+    Connection frames them (the process reads them with Connection.recv) and written without blocking from the
+    caller's thread: what the socket does not take now waits in `outgoing` and goes with the next message (or
+    when `drain` blocks for it: before a request, at close). No sender thread: waking one per hand-over made the
+    session's thread wait for the GIL each time, which cost more than the write itself.
     """
 
     def __init__(self) -> None:
@@ -308,11 +331,11 @@ class _RecordingService:
         self.proc = subprocess.Popen([sys.executable, "-m", "app.recorder", str(theirs.fileno())],
                                      pass_fds=(theirs.fileno(),), env=env, stdin=subprocess.DEVNULL)
         theirs.close()
-        self.conn = Connection(ours.detach())
-        self.outbox: queue.SimpleQueue = queue.SimpleQueue()
+        self.sock = ours
+        self.conn = Connection(os.dup(ours.fileno()))  # the replies (open / flush / close)
+        self.outgoing = bytearray()
         self.broken = ""
-        self.sender = threading.Thread(target=self._send_loop, name="gtr2l-recorder-sender", daemon=True)
-        self.sender.start()
+        self.send_lock = threading.Lock()
         self.request_lock = threading.Lock()
         self.next_id = 0
         self.open: weakref.WeakSet = weakref.WeakSet()
@@ -320,22 +343,34 @@ class _RecordingService:
     def alive(self) -> bool:
         return self.proc.poll() is None and not self.broken
 
-    def _send_loop(self) -> None:
-        while (msg := self.outbox.get()) is not None:
+    def drain(self, block: bool) -> None:
+        """Write what is waiting; with `block`, all of it."""
+        flags = 0 if block else socket.MSG_DONTWAIT
+        while self.outgoing and not self.broken:
             try:
-                self.conn.send(msg)
+                sent = self.sock.send(self.outgoing, flags)
+            except BlockingIOError:
+                return
             except OSError as err:
                 self.broken = f"{type(err).__name__}: {err}"
+                return
+            del self.outgoing[:sent]
 
     def post(self, msg, path) -> None:
         if self.broken:
             raise UserError(f"recording {path}: the recording process has stopped ({self.broken})")
-        self.outbox.put(msg)
+        data = pickle.dumps(msg, pickle.HIGHEST_PROTOCOL)
+        with self.send_lock:
+            self.outgoing += struct.pack("!i", len(data))  # Connection's frame header (messages < 2 GiB)
+            self.outgoing += data
+            self.drain(block=False)
 
     def request(self, msg, path) -> None:
         """Send (after everything posted before) and wait for the answer; a failure is a UserError."""
         with self.request_lock:
             self.post(msg, path)
+            with self.send_lock:
+                self.drain(block=True)
             deadline = time.monotonic() + REPLY_TIMEOUT
             try:
                 while True:
@@ -361,9 +396,12 @@ class _RecordingService:
                 sink.close()
             except Exception:
                 pass
-        self.outbox.put(("stop", -1))
-        self.outbox.put(None)
-        self.sender.join(timeout=10)
+        try:
+            self.post(("stop", -1), "")
+            with self.send_lock:
+                self.drain(block=True)
+        except UserError:
+            pass
         try:
             self.proc.wait(timeout=10)
         except subprocess.TimeoutExpired:
@@ -384,7 +422,13 @@ def _service() -> _RecordingService:
 
 
 class _RemoteSink:
-    """The app's side of one file in the recording process: batches messages and hands them over."""
+    """The app's side of one file in the recording process: batches messages and hands them over.
+
+    Frames and Risks arrive as the objects (not changed afterwards) and are JSON-encoded at the hand-over:
+    in the real-time loop's spare time (`hand_over`, from Recorder.idle), else every SEND_INTERVAL wall seconds
+    or SEND_BATCH messages from inside `write`. The encoding costs the same either way; done in the spare time
+    it stays out of the steps.
+    """
 
     def __init__(self, path: Path, *open_args) -> None:
         self.service = _service()
@@ -392,22 +436,28 @@ class _RemoteSink:
         with _SERVICE_LOCK:
             self.id = self.service.next_id
             self.service.next_id += 1
-        self.pending: list[tuple[str, float, bytes]] = []
+        self.pending: list[tuple[str, float, Any]] = []
         self.lock = threading.Lock()
         self.last_send = time.monotonic()
         self.closed = False
         self.service.request(("open", self.id, str(path), *open_args), path)
         self.service.open.add(self)
 
-    def write(self, kind: str, t: float, payload: bytes) -> None:
+    def write(self, kind: str, t: float, payload) -> None:
         with self.lock:
             self.pending.append((kind, t, payload))
-            if kind == "frame" and time.monotonic() - self.last_send >= SEND_INTERVAL:
+            if kind == "frame" and (len(self.pending) >= SEND_BATCH
+                                    or time.monotonic() - self.last_send >= SEND_INTERVAL):
                 self._send()
+
+    def hand_over(self) -> None:
+        with self.lock:
+            self._send()
 
     def _send(self) -> None:
         if self.pending:
-            batch, self.pending = self.pending, []
+            batch = [(kind, t, p if type(p) is bytes else dumps(p)) for kind, t, p in self.pending]
+            self.pending = []
             self.service.post(("batch", self.id, batch), self.path)
         self.last_send = time.monotonic()
 
@@ -464,7 +514,7 @@ class Recorder:
         The frame's events stay inside /frame; the session reports them through `write_event` (as the app
         contract has it), which puts them on /events and Foxglove's /log once.
         """
-        self._sink.write("frame", frame.time, dumps(frame))  # == Frame.to_dict() as JSON (inf goal -> null)
+        self._sink.write("frame", frame.time, frame)  # encoded as Frame.to_dict() JSON (inf goal -> null) by the sink
 
     def write_action(self, t: float, action, driver: str) -> None:
         self._sink.write("action", t, dumps({"time": t, "action": action, "driver": driver}))
@@ -472,13 +522,22 @@ class Recorder:
     def write_input(self, t: float, raw: dict[str, Any]) -> None:
         self._sink.write("input", t, dumps({"time": t, "raw": raw}))
 
-    def write_risk(self, t: float, risk: dict[str, Any]) -> None:
-        """A Risk.to_dict(); also recolours road users by their risk share and draws the predicted path."""
-        self._sink.write("risk", t, dumps({**risk, "time": t}))
+    def write_risk(self, t: float, risk) -> None:
+        """An app.risk_monitor.Risk (not changed afterwards: it is encoded later, as Risk.to_dict() JSON) or such
+        a dict; also recolours road users by their risk share and draws the predicted path."""
+        if isinstance(risk, dict):
+            self._sink.write("risk", t, dumps({**risk, "time": t}))
+        else:
+            self._sink.write("risk", t, risk if risk.time == t else dataclasses.replace(risk, time=t))
 
     def write_event(self, t: float, event: dict[str, Any]) -> None:
         """A session event (pause, driver switch, device lost/back, ...) on /events and Foxglove's /log."""
         self._sink.write("event", t, dumps({"time": t, "kind": "event", "detail": "", "actor_id": "", **event}))
+
+    def idle(self) -> None:
+        """Encode and hand over what is pending now. The real-time loop calls this in its spare time before it
+        sleeps, so a step only queues its messages (the encoding, ~20 µs a frame, runs between steps)."""
+        self._sink.hand_over()
 
     def flush(self) -> None:
         """Make everything written so far durable now (it happens by itself every flush interval)."""

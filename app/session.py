@@ -306,7 +306,7 @@ class Session:
         self.risk = risk
         self.risk_history.append((risk.time, risk.f))
         if self.recorder is not None:
-            self.recorder.write_risk(risk.time, risk.to_dict())
+            self.recorder.write_risk(risk.time, risk)
 
     # -- the loops -----------------------------------------------------------------------------------------
     def handle(self, item) -> None:
@@ -376,6 +376,8 @@ class Session:
                     view.draw(self.prev_frame, self.frame, alpha, self.risk, hud)
                 if on_frame is not None:
                     on_frame(self)
+                if self.recorder is not None:
+                    self.recorder.idle()  # the recording's encoding, out of the steps (before the loop sleeps)
                 spare = frame_period - (time.perf_counter() - now)
                 if spare > 0:
                     time.sleep(spare)

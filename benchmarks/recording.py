@@ -3,18 +3,24 @@
     .venv/bin/python benchmarks/recording.py [--scenario left-turn] [--seeds 0 1 ... 9] [--rounds 6] [--minutes 30]
 
 1. Overhead. One Session drives the same seeds with and without a Recorder. A repetition is one seed's episode
-   driven in three arms in rotating order (same traffic, same machine load, milliseconds apart): no recording,
-   the Recorder, and `EncodeOnly` -- a recorder that only JSON-encodes each message and keeps nothing, the
-   share of recording that cannot leave the session's process (the frame has to become bytes before another
-   process can write it, and encoding holds the GIL wherever it runs). Per repetition, overhead = (mean step
-   time with - without) / mean step time without; reported: the median over all repetitions with its spread
-   (interquartile range, min .. max), for two step times: (a) the bare simulation step (IDM driving, no
-   RiskMonitor: the cheapest step, so the recorder's largest share) and (b) the app's decision step as the
-   headless app runs it: the simulation steps of one decision interval, the shipped GTR2L agent's policy with
-   its risk shield and the RiskMonitor scoring on the stepping thread, risk recorded (the same ratio as per
-   simulation step, since both arms run the same steps). Also per episode end to end (reset .. file closed), which
-   adds opening the file and waiting for the recording process to finish it. The time inside the Recorder's
-   calls (the session thread's direct cost) is measured in a separate pass. Target: overhead <= 5 % of a step.
+   driven in five arms in rotating order (same traffic, same machine load, milliseconds apart):
+   - off / headless / floor, steps back to back as `main.py --headless` runs them: no recording; the Recorder
+     (messages encoded and handed over every SEND_BATCH messages, inside the steps); `EncodeOnly`, a recorder
+     that only JSON-encodes each message when written and keeps nothing -- the share of recording that cannot
+     leave the session's process (the frame has to become bytes before another process can write it, and
+     encoding holds the GIL wherever it runs);
+   - off, paced / real-time, as the real-time loop (Session.run) runs them: after each step the recorder's
+     idle() (the loop's spare time, where the encoding and hand-over happen; timed on its own) and a
+     PACE_SLEEP sleep, against the same paced loop without recording.
+   Per repetition, overhead = (mean step time with - without) / mean step time without; reported: the median
+   over all repetitions with its interquartile range, for two step times: (a) the bare simulation step (IDM
+   driving, no RiskMonitor: the cheapest step, so the recorder's largest share) and (b) the app's decision
+   step as the app runs it: the simulation steps of one decision interval, the shipped GTR2L agent's policy
+   with its risk shield and the RiskMonitor scoring on the stepping thread, risk recorded (the same ratio as
+   per simulation step, since both arms run the same steps). Also per episode end to end (reset .. file
+   closed), which adds opening the file and waiting for the recording process to finish it. The time inside
+   the Recorder's calls (the session thread's direct cost) is measured in a separate pass. Target: overhead
+   <= 5 % of a step.
 2. Seek. Frames of one recorded episode are re-timed into a `--minutes` long recording (10 Hz frames,
    actions, inputs, a risk every decision step), written with the Recorder, loaded with `load_recording`,
    then a ReplayPlayer seeks to `--seeks` random times; each seek = seek + the two frames and the Risk to
@@ -64,7 +70,8 @@ class TimedRecorder:
 
 class EncodeOnly:
     """The floor: what any recorder fed from the session's thread does at least -- orjson-encode each message
-    as the Recorder does (the fastest encoder of a Frame we found; pickle takes ~3x as long) -- and nothing else."""
+    as the Recorder does (the fastest encoder of a Frame we found; pickle takes ~3x as long) -- and nothing
+    else, each message when it is written."""
 
     path = None
 
@@ -83,10 +90,13 @@ class EncodeOnly:
         self.dumps({"time": t, "raw": raw})
 
     def write_risk(self, t, risk) -> None:
-        self.dumps({**risk, "time": t})
+        self.dumps(risk)
 
     def write_event(self, t, event) -> None:
         self.dumps({"time": t, **event})
+
+    def idle(self) -> None:
+        pass
 
     def close(self) -> None:
         pass
@@ -110,11 +120,13 @@ def make_session(spec, config: str):
     return session, label, ckpt if ckpt.is_file() else None
 
 
-def drive(session, seed: int, steps: int, factory, keep: dict | None = None):
+def drive(session, seed: int, steps: int, factory, keep: dict | None = None, paced: bool = False):
     """Run one episode (at most `steps`): (per-step seconds, seconds inside recorder writes, close seconds,
-    episode seconds from reset to the file closed).
+    episode seconds from reset to the file closed, seconds in the recorder's idle()).
 
-    With `keep`, the episode's (frame, risk dict, action) per step and its road map are kept for the seek test.
+    `paced`: after each step, call the recorder's idle() and sleep PACE_SLEEP, as the real-time loop does in its
+    spare time (idle() timed on its own, not in the step). With `keep`, the episode's (frame, risk dict, action) per step
+    and its road map are kept for the seek test.
     """
     t_start = time.perf_counter()
     session.recorder_factory = factory
@@ -124,11 +136,17 @@ def drive(session, seed: int, steps: int, factory, keep: dict | None = None):
     rec = session.recorder
     if isinstance(rec, TimedRecorder):
         rec.seconds = 0.0  # the first frame, written by reset(), is outside the timed steps
-    times = []
+    times, idle_s = [], 0.0
     while len(times) < steps and not session.done:
         t0 = time.perf_counter()
         session.step()
-        times.append(time.perf_counter() - t0)
+        t1 = time.perf_counter()
+        times.append(t1 - t0)
+        if paced:
+            if rec is not None and hasattr(rec, "idle"):  # (recorders before 2026-12-13 had no idle())
+                rec.idle()
+                idle_s += time.perf_counter() - t1
+            time.sleep(PACE_SLEEP)
         if keep is not None:
             keep["steps"].append((session.frame, None if session.risk is None else session.risk.to_dict(),
                                   session.last_action.tolist()))
@@ -138,7 +156,7 @@ def drive(session, seed: int, steps: int, factory, keep: dict | None = None):
         t0 = time.perf_counter()
         session._close_recorder()  # waits until the recording process has finished the file
         close = time.perf_counter() - t0
-    return times, inside, close, time.perf_counter() - t_start
+    return times, inside, close, time.perf_counter() - t_start, idle_s
 
 
 def process_cpu(pid: int) -> float:
@@ -163,8 +181,12 @@ def spread(xs) -> dict:
             "q75": float(np.percentile(xs, 75)), "min": float(xs.min()), "max": float(xs.max())}
 
 
+ARMS = ("off", "headless", "floor", "off, paced", "real-time")
+PACE_SLEEP = 0.001  # s the paced arms sleep after each step (the real-time loop sleeps ~99 % of its time)
+
+
 def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep: dict | None = None):
-    """Paired repetitions (same seed; off / recording / encode-only in rotating order): see the module docstring.
+    """Paired repetitions (same seed; the four ARMS in rotating order): see the module docstring.
 
     With `keep`, the first recorded episode's steps are kept there for the seek benchmark.
     """
@@ -178,43 +200,46 @@ def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep:
         md = {"scenario": spec_.name, "flow": flow, "seed": seed, "driver": driver, "checkpoint": str(ckpt or "")}
         return Recorder(tmp / f"{config}-{counter[0]}.mcap", road_map, md)
 
-    factories = {"off": None, "on": plain, "floor": lambda *args: EncodeOnly()}
-    reps = {"on": [], "floor": [], "episode": []}
-    step_ms = {arm: [] for arm in factories}
-    closes = []
+    factories = {"off": None, "headless": plain, "floor": lambda *args: EncodeOnly(), "off, paced": None,
+                 "real-time": plain}
+    paced = {"off, paced", "real-time"}
+    reps = {"headless": [], "floor": [], "real-time": [], "episode": []}
+    step_ms = {arm: [] for arm in ARMS}
+    closes, idle_s = [], 0.0
     try:
         for seed in seeds[:2]:  # warm-up: imports, the recording process, first model calls
-            for factory in factories.values():
-                drive(session, seed, steps, factory)
+            for arm in ARMS:
+                drive(session, seed, steps, factories[arm], paced=arm in paced)
         cpu0 = recording_process_cpu()
         for r in range(rounds):
             for i, seed in enumerate(seeds):
-                arms = list(factories)[(r + i) % 3:] + list(factories)[:(r + i) % 3]
-                got = {}
-                for arm in arms:
-                    want = keep if (keep is not None and arm == "on" and not keep["steps"]) else None
-                    got[arm] = drive(session, seed, steps, factories[arm], want)
-                off = np.mean(got["off"][0])
-                for arm in ("on", "floor"):
+                k = (r + i) % len(ARMS)
+                got = {arm: drive(session, seed, steps, factories[arm], paced=arm in paced,
+                                  keep=keep if (keep is not None and arm == "headless" and not keep["steps"]) else None)
+                       for arm in ARMS[k:] + ARMS[:k]}
+                for arm, base in (("headless", "off"), ("floor", "off"), ("real-time", "off, paced")):
+                    off = np.mean(got[base][0])
                     reps[arm].append(100.0 * (np.mean(got[arm][0]) - off) / off)
-                reps["episode"].append(100.0 * (got["on"][3] - got["off"][3]) / got["off"][3])
-                closes.append(got["on"][2])
-                for arm in factories:
+                reps["episode"].append(100.0 * (got["headless"][3] - got["off"][3]) / got["off"][3])
+                closes.append(got["headless"][2])
+                idle_s += got["real-time"][4]
+                for arm in ARMS:
                     step_ms[arm] += got[arm][0]
         child_cpu = recording_process_cpu() - cpu0
         inside, n_inside = 0.0, 0
         for seed in seeds:  # the session thread's time inside the Recorder's calls (wrapped: not in the above)
-            t, ins, _, _ = drive(session, seed, steps, lambda *args: TimedRecorder(plain(*args)))
+            t, ins, *_ = drive(session, seed, steps, lambda *args: TimedRecorder(plain(*args)))
             inside, n_inside = inside + ins, n_inside + len(t)
     finally:
         session.close()
     off_s = float(np.mean(step_ms["off"]))
-    return {"config": label, "reps": len(reps["on"]), "steps": len(step_ms["on"]),
-            "episode_steps": len(step_ms["on"]) / len(reps["on"]),
+    return {"config": label, "reps": len(reps["headless"]), "steps": len(step_ms["off"]),
+            "episode_steps": len(step_ms["off"]) / len(reps["headless"]),
             **{f"{arm}_ms": float(np.mean(v)) * 1e3 for arm, v in step_ms.items()},
             **{arm: spread(v) for arm, v in reps.items()},
             "inside_us": inside / n_inside * 1e6, "inside_pct": 100.0 * inside / n_inside / off_s,
-            "close_ms": float(np.mean(closes)) * 1e3, "child_us": child_cpu / len(step_ms["on"]) * 1e6}
+            "idle_us": idle_s / len(step_ms["real-time"]) * 1e6, "close_ms": float(np.mean(closes)) * 1e3,
+            "child_us": child_cpu / (2 * len(step_ms["off"])) * 1e6}
 
 
 def seek_benchmark(spec, sample: dict, minutes: float, n_seeks: int, tmp: Path):
@@ -286,29 +311,33 @@ def main() -> int:
           f"paired; load average {load:.2f} at the start on {os.cpu_count()} CPUs)\n")
 
     def cell(d: dict) -> str:
-        return f"**{d['median']:+.1f} %** | {d['q25']:+.1f} .. {d['q75']:+.1f} | {d['min']:+.1f} .. {d['max']:+.1f}"
+        return f"**{d['median']:+.1f} %** | {d['q25']:+.1f} .. {d['q75']:+.1f}"
 
-    print("| step time | repetitions | ms per step, no recording | ms per step, recording | recording overhead, median "
-          "| IQR % | min .. max % | floor (encode only), median | IQR % | min .. max % | episode end to end, median "
-          "| IQR % | min .. max % |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("| step time | repetitions | ms per step: off / headless // paced: off / real-time | headless: overhead, median | IQR % "
+          "| real-time loop: overhead, median | IQR % | floor (encode only), median | IQR % | episode end to end "
+          "(headless), median | IQR % |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for name, r in zip(NAMES, rows):
-        print(f"| {name}: {r['config']} | {r['reps']} | {r['off_ms']:.3f} | {r['on_ms']:.3f} | {cell(r['on'])} | "
-              f"{cell(r['floor'])} | {cell(r['episode'])} |")
-    print("\n| step time | steps per episode | in Recorder calls µs/step (share of step) | close ms/episode | "
-          "recording process CPU µs/step |")
-    print("|---|---:|---:|---:|---:|")
+        print(f"| {name}: {r['config']} | {r['reps']} | {r['off_ms']:.3f} / {r['headless_ms']:.3f} // "
+              f"{r['off, paced_ms']:.3f} / {r['real-time_ms']:.3f} | {cell(r['headless'])} | {cell(r['real-time'])} | {cell(r['floor'])} | "
+              f"{cell(r['episode'])} |")
+    print("\n| step time | steps per episode | in Recorder calls µs/step (share of step) | real-time loop: idle() "
+          "µs/step (share of step) | close ms/episode | recording process CPU µs/step |")
+    print("|---|---:|---:|---:|---:|---:|")
     for name, r in zip(NAMES, rows):
         print(f"| {name} | {r['episode_steps']:.0f} | {r['inside_us']:.1f} ({r['inside_pct']:.1f} %) | "
-              f"{r['close_ms']:.1f} | {r['child_us']:.0f} |")
+              f"{r['idle_us']:.1f} ({r['idle_us'] / 10 / r['off_ms']:.1f} %) | {r['close_ms']:.1f} | "
+              f"{r['child_us']:.0f} |")
     print("\noverhead = (mean step recording - mean step not) / mean step not, per repetition (one seed's episode in "
-          "each arm); floor = the same for EncodeOnly (orjson-encoding each message, nothing kept or sent); episode "
-          "end to end = reset .. file closed, including opening the file and waiting for the recording process to "
-          "finish it; in Recorder calls = the session thread's time inside write_* (separate pass); recording "
-          "process CPU = what the other process (nice 5) spent per recorded step: Foxglove scene, compression, "
-          "writes. These episodes last less wall time than the recorder's 0.1 s hand-over interval, so the recording "
-          "process does most of its work while the session waits in close(): the per-step overhead is then the "
-          "session's own share, the end-to-end figure counts the rest. Target: overhead <= 5 %.")
+          "each arm). headless: the Recorder as `main.py --headless` runs it, steps back to back, the messages "
+          "encoded and handed over every SEND_INTERVAL wall seconds (or SEND_BATCH messages) inside a step. real-time loop: the Recorder as "
+          "Session.run drives it, each step followed by the recorder's idle() (the loop's spare time before it "
+          "sleeps, timed on its own in the second table), which encodes and hands over what the step queued, "
+          f"then a {PACE_SLEEP * 1e3:g} ms sleep; against the same paced loop without recording (a step after a sleep "
+          "is slower than one back to back: caches and the CPU cool down). floor: EncodeOnly, orjson-encoding each message when written, nothing sent. Episode end to end = reset .. "
+          "file closed. In Recorder calls = the session thread's time inside write_* (separate pass, headless). "
+          "Recording process CPU = what the other process (SCHED_IDLE) spent per recorded step: Foxglove scene, "
+          "compression, writes. Target: overhead <= 5 %.")
     print(f"\n## Replay seek, {args.minutes:g}-minute recording ({seek['frames']} frames, "
           f"{seek['actors']:.1f} road users per frame on average, {seek['size_mb']:.1f} MB)\n")
     print("| write s | load s | seek median ms | seek p99 ms | seek max ms |")

@@ -52,6 +52,9 @@ class FakeRecorder:
     def write_event(self, t, e):
         self.events.append((t, e))
 
+    def idle(self):
+        pass
+
     def close(self):
         self.closed = True
 

@@ -223,3 +223,59 @@ def test_a_dead_recording_process_is_replaced(tmp_path):
     frames = write_session(tmp_path / "b.mcap", n_steps=3)  # a fresh process takes over
     assert recorder._service() is not old
     assert list(load_recording(tmp_path / "b.mcap").frames) == frames
+
+
+@pytest.mark.parametrize("background", [True, False])
+def test_a_risk_object_records_as_its_dict(tmp_path, background):
+    """The session hands the Risk itself (encoded later, at the hand-over): the file holds Risk.to_dict()."""
+    from app.risk_monitor import Risk
+    from recording_helpers import risk_dict
+
+    risk = Risk.from_dict(risk_dict(0.5))
+    rec = Recorder(tmp_path / "r.mcap", ROAD_MAP, {}, background=background)
+    rec.write_frame(make_frame(0))
+    rec.write_risk(0.5, risk)
+    rec.write_risk(0.7, risk)  # another time than the Risk's own: recorded at 0.7, the Risk left as it was
+    rec.write_frame(make_frame(1))
+    rec.close()
+    got = [r for _, r in load_recording(tmp_path / "r.mcap").risks]
+    assert got == [risk.to_dict(), {**risk.to_dict(), "time": 0.7}] and risk.time == 0.5
+
+
+CHILD_IDLE = textwrap.dedent("""
+    import sys, time
+    sys.path[:0] = [{repo!r}, {tests!r}]
+    from app.recorder import Recorder
+    from recording_helpers import ROAD_MAP, make_frame
+    rec = Recorder({path!r}, ROAD_MAP, {{"scenario": "left-turn", "seed": 1}})
+    for k in range(5):  # fewer messages than a batch, well within the hand-over interval
+        rec.write_frame(make_frame(k))
+    rec.idle()  # the real-time loop's spare time: hand them over now
+    print("handed over", flush=True)
+    time.sleep(60)
+""")
+
+
+def test_idle_hands_pending_frames_over(tmp_path):
+    """Frames queued by the steps reach the recording process at the loop's next idle(): an app killed right
+    after loses none of them."""
+    path = tmp_path / "idle.mcap"
+    code = CHILD_IDLE.format(repo=str(REPO), tests=str(REPO / "tests" / "app"), path=str(path))
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "handed over"
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.kill()
+        proc.wait()
+    deadline = time.time() + 10
+    while True:  # the recording process finishes the file once it sees the app gone
+        try:
+            rec = load_recording(path)
+            if rec.complete or time.time() > deadline:
+                break
+        except UserError:  # not written that far yet
+            if time.time() > deadline:
+                raise
+        time.sleep(0.1)
+    assert rec.complete and list(rec.frames) == [make_frame(k) for k in range(5)]
