@@ -128,7 +128,7 @@ class SumoBackend:
         self._cleanup = weakref.finalize(self, shutil.rmtree, self._workdir, True)
         self._running = False
         self._taken_over = False  # set when another SumoBackend of this process replaced our simulation
-        self._lengths: dict[str, tuple[float, float, float]] = {}
+        self._lengths: dict[str, tuple[float, float, float, float]] = {}
         self._bind_libsumo()
 
     # -- Backend protocol ----------------------------------------------------------------------------------
@@ -161,6 +161,7 @@ class SumoBackend:
         # walks every person loaded (S5 loads its 10 minutes of walkers up front, ~250), which cost more per
         # decision than these two short lists per step. Sorted, it is the list getIDList returns (by id).
         self._persons: set[str] = set(self._person_getters[3]()) if self.layout.walkers else set()
+        self._persons_in_order: list[str] | None = None  # sorted(self._persons), until it changes
         ego = self._read_ego()
         self._s_start = self._s
         return self._frame(ego, self._track(ego), (), observe=True)
@@ -362,9 +363,11 @@ class SumoBackend:
         departed = self._persons_departed()
         if departed:
             self._persons.update(departed)
+            self._persons_in_order = None
         arrived = self._persons_arrived()
         if arrived:
             self._persons.difference_update(arrived)
+            self._persons_in_order = None
 
     def _request_lane_change(self, direction: int) -> None:
         if self._lane_change:
@@ -391,8 +394,8 @@ class SumoBackend:
         SUMO ~8 µs a step, several times more). Vehicle positions are front bumpers; most users are rejected on
         the distance alone (pedestrians by rectangles_overlap's own first test, done before building their
         footprint)."""
-        fx, fy = ego["front"]
-        me = (ego["x"], ego["y"], ego["heading"], EGO_LENGTH, EGO_WIDTH)  # the ego's footprint
+        cx, cy = ego["x"], ego["y"]
+        me = (cx, cy, ego["heading"], EGO_LENGTH, EGO_WIDTH)  # the ego's footprint
         hits = []
         pos_k = self._v[0]
         sizes = self._lengths
@@ -400,16 +403,14 @@ class SumoBackend:
             if vid == EGO_ID or vid in skip:
                 continue
             x, y = r[pos_k]
-            length, width, _ = sizes.get(vid) or self._size(vid)
-            reach = EGO_LENGTH + length + 0.5 * (EGO_WIDTH + width)  # front-to-front distance that can touch
-            if (x - fx) ** 2 + (y - fy) ** 2 > reach * reach:
+            length, width, _, touch = sizes.get(vid) or self._size(vid)
+            if (x - cx) ** 2 + (y - cy) ** 2 > touch * touch:  # its front farther from our centre than can touch
                 continue
             h = math.radians(90.0 - self._vehicle_getters[1](vid))  # its angle, read only when this close
             footprint = (x - math.cos(h) * 0.5 * length, y - math.sin(h) * 0.5 * length, h, length, width)
             if rectangles_overlap(me, footprint):
                 hits.append((vid, VEHICLE))
         if self._watched_persons:
-            cx, cy = me[0], me[1]
             ox, oy, listed_at = self._watch_origin
             # how much closer a pedestrian can be than it was at the listing (ego's and its own displacement)
             reach = math.hypot(cx - ox, cy - oy) + PEDESTRIAN_JUMP + (self._step - listed_at) * PEDESTRIAN_STEP + 1e-6
@@ -465,7 +466,7 @@ class SumoBackend:
                 standing[vid] = seen
                 append(seen[1])
                 continue
-            length, width, half = sizes.get(vid) or self._size(vid)
+            length, width, half, _ = sizes.get(vid) or self._size(vid)
             h = rad(90.0 - get_angle(vid))
             speed, acc = get_speed(vid), get_acc(vid)
             user = new(RoadUser)
@@ -480,11 +481,14 @@ class SumoBackend:
             get_pos, get_angle, get_speed, _ = self._person_getters
             watch2, watched, least = PERSON_WATCH * PERSON_WATCH, [], math.inf
             cx, cy, hypot = ego["x"], ego["y"], math.hypot
-            for pid in sorted(self._persons):
+            if self._persons_in_order is None:
+                self._persons_in_order = sorted(self._persons)
+            for pid in self._persons_in_order:
                 try:
                     x, y = get_pos(pid)
                 except self._sumo.TraCIException:  # removed (not arrived) since: gone from getIDList too
                     self._persons.discard(pid)
+                    self._persons_in_order = None
                     continue
                 dx, dy = x - ex, y - ey
                 d2 = dx * dx + dy * dy
@@ -504,10 +508,14 @@ class SumoBackend:
             self._watch_origin = (cx, cy, self._step)
         return out
 
-    def _size(self, vid: str) -> tuple[float, float, float]:
-        """(length, width, half the length) of a vehicle, read once per episode."""
+    def _size(self, vid: str) -> tuple[float, float, float, float]:
+        """(length, width, half the length, touch) of a vehicle, read once per episode. `touch` bounds how far
+        its front bumper can be from the ego's centre while the two footprints overlap: overlapping rectangles
+        have centres at most the sum of their half-diagonals apart (rectangles_overlap's first test), and its
+        front is half its length from its centre."""
         length, width = self._sumo.vehicle.getLength(vid), self._sumo.vehicle.getWidth(vid)
-        size = self._lengths[vid] = (length, width, 0.5 * length)
+        touch = 0.5 * (math.hypot(EGO_LENGTH, EGO_WIDTH) + math.hypot(length, width) + length)
+        size = self._lengths[vid] = (length, width, 0.5 * length, touch)
         return size
 
     # -- events ----------------------------------------------------------------------------------------------
