@@ -20,7 +20,8 @@ calling thread instead.
 Crash safety: the sink writes small zstd chunks and, at least every `flush_interval` wall seconds (0.5 s),
 finishes the open chunk, writes it and fsyncs. If the app is killed with SIGKILL the recording process sees
 its socket close, writes what it was sent and finishes the file properly, so at most the last hand-over
-interval (0.1 s) is lost (in a `--headless` run, plus what the recording process had not read yet); if both die (or the machine does), the complete chunks read back
+interval (0.1 s) is lost (plus, when the recording process lags behind a `--headless` run, what the socket
+had not taken yet); if both die (or the machine does), the complete chunks read back
 (`app.replay.load_recording` tolerates the missing summary and footer) and at most the last flush interval
 is lost. The metadata record and the road map are written and synced first.
 """
@@ -320,8 +321,8 @@ class _RecordingService:
     any script without an `if __name__ == "__main__"` guard. Messages are framed as multiprocessing's
     Connection frames them (the process reads them with Connection.recv) and written without blocking from the
     caller's thread: what the socket does not take now waits in `outgoing` and goes with the next message (or
-    when `drain` blocks for it: before a request, at close). No sender thread: waking one per hand-over made the
-    session's thread wait for the GIL each time, which cost more than the write itself.
+    when `drain` blocks for it: before a request, at close). No sender thread: one woken per hand-over has to
+    take the GIL from the session's thread to pickle and send.
     """
 
     def __init__(self) -> None:
