@@ -9,8 +9,8 @@ Where the work happens: a step only queues its messages (a Frame or Risk as the 
 JSON bytes). They are JSON-encoded (orjson, ~20 µs a frame with 45 road users) and handed to a recording
 process (one per app, started on first use, at SCHED_IDLE priority) either in the real-time loop's spare time
 (`Recorder.idle()`, which Session.run calls before it sleeps) or, when steps run back to back (`--headless`),
-every SEND_BATCH messages / SEND_INTERVAL wall seconds from inside a step. The hand-over is a non-blocking
-socket write from the calling thread. The recording process builds the Foxglove scene, writes the MCAP
+at the hand-over from inside a step; hand-overs come every SEND_INTERVAL wall seconds (or SEND_BATCH
+messages), each a non-blocking socket write from the calling thread. The recording process builds the Foxglove scene, writes the MCAP
 (`McapSink`) and compresses: ~0.3 ms of CPU per step, about a bare SUMO step, on another core. The JSON
 encoding cannot leave the session's process: it holds the GIL wherever in that process it runs, and no cheaper
 way to get a Frame out of the process exists here (pickle and marshal take longer). Measured side by side by
@@ -425,10 +425,10 @@ def _service() -> _RecordingService:
 class _RemoteSink:
     """The app's side of one file in the recording process: batches messages and hands them over.
 
-    Frames and Risks arrive as the objects (not changed afterwards) and are JSON-encoded at the hand-over:
-    in the real-time loop's spare time (`hand_over`, from Recorder.idle), else every SEND_INTERVAL wall seconds
-    or SEND_BATCH messages from inside `write`. The encoding costs the same either way; done in the spare time
-    it stays out of the steps.
+    Frames and Risks arrive as the objects (not changed afterwards) and are JSON-encoded in the real-time
+    loop's spare time (`hand_over`, from Recorder.idle), else at the hand-over from inside `write`. Either way
+    they go to the recording process every SEND_INTERVAL wall seconds (or SEND_BATCH messages). The encoding
+    costs the same either way; done in the spare time it stays out of the steps.
     """
 
     def __init__(self, path: Path, *open_args) -> None:
@@ -452,8 +452,12 @@ class _RemoteSink:
                 self._send()
 
     def hand_over(self) -> None:
+        """Encode what is queued now; send it once SEND_INTERVAL has passed since the last hand-over (each socket
+        write wakes the recording process, which costs the session's next step more than a write per step saves)."""
         with self.lock:
-            self._send()
+            self.pending = [(kind, t, p if type(p) is bytes else dumps(p)) for kind, t, p in self.pending]
+            if time.monotonic() - self.last_send >= SEND_INTERVAL:
+                self._send()
 
     def _send(self) -> None:
         if self.pending:
@@ -536,8 +540,9 @@ class Recorder:
         self._sink.write("event", t, dumps({"time": t, "kind": "event", "detail": "", "actor_id": "", **event}))
 
     def idle(self) -> None:
-        """Encode and hand over what is pending now. The real-time loop calls this in its spare time before it
-        sleeps, so a step only queues its messages (the encoding, ~20 µs a frame, runs between steps)."""
+        """Encode what the steps queued, and hand it over if SEND_INTERVAL has passed since the last hand-over.
+        The real-time loop calls this in its spare time before it sleeps, so a step only queues its messages (the
+        encoding, ~20 µs a frame, and the socket write run between steps)."""
         self._sink.hand_over()
 
     def flush(self) -> None:

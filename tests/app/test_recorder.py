@@ -250,7 +250,9 @@ CHILD_IDLE = textwrap.dedent("""
     rec = Recorder({path!r}, ROAD_MAP, {{"scenario": "left-turn", "seed": 1}})
     for k in range(5):  # fewer messages than a batch, well within the hand-over interval
         rec.write_frame(make_frame(k))
-    rec.idle()  # the real-time loop's spare time: hand them over now
+    rec.idle()  # the real-time loop's spare time: encoded now, not yet due for a hand-over
+    time.sleep(0.15)
+    rec.idle()  # due now (SEND_INTERVAL passed): handed over without another write
     print("handed over", flush=True)
     time.sleep(60)
 """)
