@@ -116,8 +116,8 @@ def run_raw(env, seed: int, speeds: list[float], subscribe: bool = False) -> flo
 def run_calls(env, seed: int, speeds: list[float]) -> float:
     """CPU seconds for the raw episode plus the libsumo calls the environment makes, and nothing else: the
     ego's subscription and the context subscription around it, read every step with SUMO's collision list (and
-    the pedestrians' departures and arrivals, the lights on the route); every fifth step the getters of each road
-    user in range. No Frame, observation, reward or event logic: what our environment would cost if its own
+    the pedestrians' departures); every fifth step the lights on the route and the getters of each road user in
+    range. No Frame, observation, reward or event logic: what our environment would cost if its own
     Python were free, so raw / calls bounds the ratio reachable with these libsumo calls. It calls the same
     (native) functions the backend binds."""
     b = env.backend
@@ -138,16 +138,19 @@ def run_calls(env, seed: int, speeds: list[float]) -> float:
         b._collisions()
         if walkers:
             persons.update(b._persons_departed())
-            persons.difference_update(b._persons_arrived())
-        for tls_id in tls:
-            b._light_state(tls_id)
         if k % 5 == 4:
+            for tls_id in tls:  # (the env also reads a light each step while near its stop line: not counted)
+                b._light_state(tls_id)
             for vid in v_ids():
                 x, y = v_pos(vid)
                 if (x - ex) ** 2 + (y - ey) ** 2 <= r2:
                     v_angle(vid), v_speed(vid), v_acc(vid)
             for pid in sorted(persons):
-                x, y = p_pos(pid)
+                try:
+                    x, y = p_pos(pid)
+                except sumo.TraCIException:  # arrived since the last listing, as the backend finds out
+                    persons.discard(pid)
+                    continue
                 if (x - ex) ** 2 + (y - ey) ** 2 <= r2:
                     p_speed(pid), p_angle(pid)
     return time.process_time() - t

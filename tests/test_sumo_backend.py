@@ -193,6 +193,34 @@ def test_red_light_violation_exactly_when_crossing_on_red():
         b.close()
 
 
+def test_advance_reports_red_light_violations_as_stepping_does():
+    """advance() reads a signal only near its stop line (and for the Frame it returns): driving through both
+    signals of S3 it reports the same violations, and the same Frames, as observing every step does."""
+    b = SumoBackend("two-signals", flow="1")
+    violations = 0
+    try:
+        for seed in range(4):
+            by_step = []
+            b.reset(seed)
+            while not by_step or not (by_step[-1][0].collided or by_step[-1][0].reached_goal):
+                events = []
+                for _ in range(5):
+                    frame = b.step(Control(0.0))  # every step observed: every light read every step
+                    events += frame.events
+                    if frame.collided or frame.reached_goal:
+                        break
+                by_step.append((frame, tuple(events)))
+                if frame.time > 120:
+                    break
+            b.reset(seed)
+            by_advance = [b.advance(Control(0.0), 5) for _ in by_step]
+            assert by_advance == by_step
+            violations += sum(e.kind == RED_LIGHT for _, events in by_step for e in events)
+        assert violations >= 1
+    finally:
+        b.close()
+
+
 def test_two_signals_lights_and_road_map():
     b = SumoBackend("two-signals")
     try:
@@ -243,12 +271,18 @@ def test_pedestrians_are_road_users_and_crossings_are_mapped():
         for _ in range(30):
             frame = b.step(Control(0.0, lane_change=-1))
         assert frame.ego.lane_index == 1
-        # The walkers listed (tracked from departures and arrivals) are those person.getIDList has in range, in order.
+        # The walkers listed (tracked from departures; arrivals dropped at the listing) are those person.getIDList
+        # has in range, in order, also after some have arrived.
         person = b._sumo.person
-        e = frame.ego
-        front = e.x + math.cos(e.heading) * EGO_LENGTH / 2, e.y + math.sin(e.heading) * EGO_LENGTH / 2
-        in_range = [p for p in person.getIDList() if math.dist(person.getPosition(p), front) <= 200.0]
-        assert [a.id for a in frame.actors if a.kind == PEDESTRIAN] == in_range and len(in_range) > 3
+        walking_at_first = set(person.getIDList())
+        for k in range(12):
+            e = frame.ego
+            front = e.x + math.cos(e.heading) * EGO_LENGTH / 2, e.y + math.sin(e.heading) * EGO_LENGTH / 2
+            in_range = [p for p in person.getIDList() if math.dist(person.getPosition(p), front) <= 200.0]
+            assert [a.id for a in frame.actors if a.kind == PEDESTRIAN] == in_range and len(in_range) > 3
+            for _ in range(20):  # decision intervals, as DrivingEnv runs them: persons listed at their end only
+                frame, _ = b.advance(Control(-3.0), 5)
+        assert walking_at_first - set(person.getIDList()), "no pedestrian arrived during the test"
     finally:
         b.close()
 

@@ -55,6 +55,12 @@ PEDESTRIAN_SIZE = 0.5  # footprint side used for pedestrians in the geometric ch
 # Centre-to-centre distance beyond which `rectangles_overlap` rejects a pedestrian by its bounding-circle test (the
 # same expression), checked first so that most watched pedestrians cost one getter and no call.
 PEDESTRIAN_TOUCH = 0.5 * (math.hypot(EGO_LENGTH, EGO_WIDTH) + math.hypot(PEDESTRIAN_SIZE, PEDESTRIAN_SIZE))
+# A signal is read each step only while the ego is within LIGHT_WATCH + LIGHT_WATCH_STEPS steps of travel (at
+# its speed) of the stop line, either side: the red-light check of the next step needs this step's state only
+# if the ego can cross the line in one step (<= 2.5 m at 25 m/s; the margin covers speeding up and the route
+# coordinate's jumps at edge ends). Farther away the state is read for the observed Frames only.
+LIGHT_WATCH = 5.0
+LIGHT_WATCH_STEPS = 3
 PERSON_WATCH = 25.0  # m: pedestrians this close at a listing are checked each step until the next one
 # (the ego covers <= 12.5 m in a 0.5 s decision interval at 25 m/s, a pedestrian <= 2.5 m, see below)
 # How far a SUMO pedestrian can get from where it was listed k steps before: at most PEDESTRIAN_JUMP +
@@ -157,6 +163,7 @@ class SumoBackend:
         self._watch_slack = math.inf  # the least of those distances
         self._watch_origin = (0.0, 0.0, 0)
         self._light_links: dict[int, int] = {}
+        self._light_read_at: dict[int, int] = {}  # stop index -> step its light was last read
         # The pedestrians walking now, kept up to date from each step's departures and arrivals: person.getIDList
         # walks every person loaded (S5 loads its 10 minutes of walkers up front, ~250), which cost more per
         # decision than these two short lists per step. Sorted, it is the list getIDList returns (by id).
@@ -360,13 +367,11 @@ class SumoBackend:
                 "speed": speed, "lane_id": lane_id, "lane_index": lane_index, "route_index": route_index, "lat": lat}
 
     def _track_persons(self) -> None:
+        """Add this step's departures to the pedestrians walking. Arrivals are not asked for each step: a
+        pedestrian who arrived is found gone (its getter raises) at the next listing and dropped there."""
         departed = self._persons_departed()
         if departed:
             self._persons.update(departed)
-            self._persons_in_order = None
-        arrived = self._persons_arrived()
-        if arrived:
-            self._persons.difference_update(arrived)
             self._persons_in_order = None
 
     def _request_lane_change(self, direction: int) -> None:
@@ -486,7 +491,7 @@ class SumoBackend:
             for pid in self._persons_in_order:
                 try:
                     x, y = get_pos(pid)
-                except self._sumo.TraCIException:  # removed (not arrived) since: gone from getIDList too
+                except self._sumo.TraCIException:  # arrived (or was removed) since the last listing
                     self._persons.discard(pid)
                     self._persons_in_order = None
                     continue
@@ -547,9 +552,10 @@ class SumoBackend:
     def _track(self, ego: dict) -> float:
         """Per-step bookkeeping after the events: each light's state (the red-light check of the next step
         reads it), the ego's speed, lane change and last state. Returns the previous step's speed."""
+        reach = LIGHT_WATCH + LIGHT_WATCH_STEPS * DT * ego["speed"]
         for k, stop in enumerate(self.route.stops):
-            link = self._light_links[k] = self._stop_link(stop, ego)
-            self._light_states[k] = LIGHT_STATE.get(self._light_state(stop.tls_id)[link], "g")
+            if -reach <= stop.s - self._s <= reach:  # the ego may cross its stop line next step
+                self._read_light(k, stop, ego)
         prev_speed = self._speed
         self._speed = ego["speed"]
         if self._lane_change:
@@ -558,8 +564,17 @@ class SumoBackend:
         self._s_prev = self._s
         return prev_speed
 
+    def _read_light(self, k: int, stop, ego: dict) -> None:
+        """The state of the ego's signal at stop k this step (and which of its links that is)."""
+        link = self._light_links[k] = self._stop_link(stop, ego)
+        self._light_states[k] = LIGHT_STATE.get(self._light_state(stop.tls_id)[link], "g")
+        self._light_read_at[k] = self._step
+
     def _frame(self, ego: dict, prev_speed: float, events: tuple[Event, ...], observe: bool) -> Frame:
         """The Frame of this step (after `_track`), listing the road users in range if `observe`."""
+        for k, stop in enumerate(self.route.stops):
+            if self._light_read_at.get(k) != self._step:  # not read by _track: too far to matter until now
+                self._read_light(k, stop, ego)
         actors = tuple(self._all_users(ego)) if observe else ()
         centre = self._s - EGO_LENGTH / 2  # distances in the Frame are from the ego's centre, like its x, y
         lights = tuple([frozen_instance(LightState, {"id": stop.light_id(self._light_links[k]), "x": stop.point[0],
