@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/recording.py [--scenario left-turn] [--seeds 0 1 ... 9] [--rounds 6] [--minutes 30]
 
 1. Overhead. One Session drives the same seeds with and without a Recorder. A repetition is one seed's episode
-   driven in five arms in rotating order (same traffic, same machine load, milliseconds apart):
+   driven in seven arms in rotating order (same traffic, same machine load, milliseconds apart):
    - off / headless / floor, steps back to back as `main.py --headless` runs them: no recording; the Recorder
      (messages encoded and handed over every SEND_BATCH messages, inside the steps); `EncodeOnly`, a recorder
      that only JSON-encodes each message when written and keeps nothing -- the share of recording that cannot
@@ -11,7 +11,9 @@
      encoding holds the GIL wherever it runs);
    - off, paced / real-time, as the real-time loop (Session.run) runs them: after each step the recorder's
      idle() (the loop's spare time, where the encoding and hand-over happen; timed on its own) and a
-     PACE_SLEEP sleep, against the same paced loop without recording.
+     PACE_SLEEP sleep, against the same paced loop without recording;
+   - off, desktop / desktop: the same with the desktop view (1280x720, offscreen SDL without a display)
+     drawing each frame with its HUD and risk overlay before idle(), as Session.run does.
    Per repetition, overhead = (mean step time with - without) / mean step time without; reported: the median
    over all repetitions with its interquartile range, for two step times: (a) the bare simulation step (IDM
    driving, no RiskMonitor: the cheapest step, so the recorder's largest share) and (b) the app's decision
@@ -120,12 +122,13 @@ def make_session(spec, config: str):
     return session, label, ckpt if ckpt.is_file() else None
 
 
-def drive(session, seed: int, steps: int, factory, keep: dict | None = None, paced: bool = False):
+def drive(session, seed: int, steps: int, factory, keep: dict | None = None, paced: bool = False, view=None):
     """Run one episode (at most `steps`): (per-step seconds, seconds inside recorder writes, close seconds,
     episode seconds from reset to the file closed, seconds in the recorder's idle()).
 
     `paced`: after each step, call the recorder's idle() and sleep PACE_SLEEP, as the real-time loop does in its
-    spare time (idle() timed on its own, not in the step). With `keep`, the episode's (frame, risk dict, action) per step
+    spare time (idle() timed on its own, not in the step); with `view`, the loop first draws the frame with the
+    HUD and the risk overlay, as Session.run does between its steps. With `keep`, the episode's (frame, risk dict, action) per step
     and its road map are kept for the seek test.
     """
     t_start = time.perf_counter()
@@ -142,6 +145,8 @@ def drive(session, seed: int, steps: int, factory, keep: dict | None = None, pac
         session.step()
         t1 = time.perf_counter()
         times.append(t1 - t0)
+        if view is not None:
+            view.draw(session.prev_frame, session.frame, 1.0, session.risk, session.hud())
         if paced:
             if rec is not None and hasattr(rec, "idle"):  # (recorders before 2026-12-13 had no idle())
                 rec.idle()
@@ -181,8 +186,16 @@ def spread(xs) -> dict:
             "q75": float(np.percentile(xs, 75)), "min": float(xs.min()), "max": float(xs.max())}
 
 
-ARMS = ("off", "headless", "floor", "off, paced", "real-time")
+ARMS = ("off", "headless", "floor", "off, paced", "real-time", "off, desktop", "desktop")
+VIEW_ARMS = {"off, desktop", "desktop"}
 PACE_SLEEP = 0.001  # s the paced arms sleep after each step (the real-time loop sleeps ~99 % of its time)
+
+
+def desktop_view():
+    """The app's desktop view at 1280x720 (SDL's offscreen driver without a display)."""
+    from app.desktop import DesktopView
+
+    return DesktopView((1280, 720))
 
 
 def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep: dict | None = None):
@@ -201,23 +214,26 @@ def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep:
         return Recorder(tmp / f"{config}-{counter[0]}.mcap", road_map, md)
 
     factories = {"off": None, "headless": plain, "floor": lambda *args: EncodeOnly(), "off, paced": None,
-                 "real-time": plain}
-    paced = {"off, paced", "real-time"}
-    reps = {"headless": [], "floor": [], "real-time": [], "episode": []}
+                 "real-time": plain, "off, desktop": None, "desktop": plain}
+    paced = {"off, paced", "real-time", "off, desktop", "desktop"}
+    reps = {"headless": [], "floor": [], "real-time": [], "desktop": [], "episode": []}
+    view = desktop_view()
     step_ms = {arm: [] for arm in ARMS}
     closes, idle_s = [], 0.0
     try:
         for seed in seeds[:2]:  # warm-up: imports, the recording process, first model calls
             for arm in ARMS:
-                drive(session, seed, steps, factories[arm], paced=arm in paced)
+                drive(session, seed, steps, factories[arm], paced=arm in paced, view=view if arm in VIEW_ARMS else None)
         cpu0 = recording_process_cpu()
         for r in range(rounds):
             for i, seed in enumerate(seeds):
                 k = (r + i) % len(ARMS)
                 got = {arm: drive(session, seed, steps, factories[arm], paced=arm in paced,
+                                  view=view if arm in VIEW_ARMS else None,
                                   keep=keep if (keep is not None and arm == "headless" and not keep["steps"]) else None)
                        for arm in ARMS[k:] + ARMS[:k]}
-                for arm, base in (("headless", "off"), ("floor", "off"), ("real-time", "off, paced")):
+                for arm, base in (("headless", "off"), ("floor", "off"), ("real-time", "off, paced"),
+                                  ("desktop", "off, desktop")):
                     off = np.mean(got[base][0])
                     reps[arm].append(100.0 * (np.mean(got[arm][0]) - off) / off)
                 reps["episode"].append(100.0 * (got["headless"][3] - got["off"][3]) / got["off"][3])
@@ -232,6 +248,7 @@ def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep:
             inside, n_inside = inside + ins, n_inside + len(t)
     finally:
         session.close()
+        view.close()
     off_s = float(np.mean(step_ms["off"]))
     return {"config": label, "reps": len(reps["headless"]), "steps": len(step_ms["off"]),
             "episode_steps": len(step_ms["off"]) / len(reps["headless"]),
@@ -239,7 +256,7 @@ def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep:
             **{arm: spread(v) for arm, v in reps.items()},
             "inside_us": inside / n_inside * 1e6, "inside_pct": 100.0 * inside / n_inside / off_s,
             "idle_us": idle_s / len(step_ms["real-time"]) * 1e6, "close_ms": float(np.mean(closes)) * 1e3,
-            "child_us": child_cpu / (2 * len(step_ms["off"])) * 1e6}
+            "child_us": child_cpu / (3 * len(step_ms["off"])) * 1e6}
 
 
 def seek_benchmark(spec, sample: dict, minutes: float, n_seeks: int, tmp: Path):
@@ -313,14 +330,16 @@ def main() -> int:
     def cell(d: dict) -> str:
         return f"**{d['median']:+.1f} %** | {d['q25']:+.1f} .. {d['q75']:+.1f}"
 
-    print("| step time | repetitions | ms per step: off / headless // paced: off / real-time | headless: overhead, median | IQR % "
-          "| real-time loop: overhead, median | IQR % | floor (encode only), median | IQR % | episode end to end "
-          "(headless), median | IQR % |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("| step time | repetitions | ms per step: off / headless // paced: off / real-time // desktop: off / "
+          "recording | headless: overhead, median | IQR % | real-time loop: overhead, median | IQR % | real-time "
+          "loop with the desktop view: overhead, median | IQR % | floor (encode only), median | IQR % | episode end "
+          "to end (headless), median | IQR % |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for name, r in zip(NAMES, rows):
         print(f"| {name}: {r['config']} | {r['reps']} | {r['off_ms']:.3f} / {r['headless_ms']:.3f} // "
-              f"{r['off, paced_ms']:.3f} / {r['real-time_ms']:.3f} | {cell(r['headless'])} | {cell(r['real-time'])} | {cell(r['floor'])} | "
-              f"{cell(r['episode'])} |")
+              f"{r['off, paced_ms']:.3f} / {r['real-time_ms']:.3f} // {r['off, desktop_ms']:.3f} / "
+              f"{r['desktop_ms']:.3f} | {cell(r['headless'])} | {cell(r['real-time'])} | {cell(r['desktop'])} | "
+              f"{cell(r['floor'])} | {cell(r['episode'])} |")
     print("\n| step time | steps per episode | in Recorder calls µs/step (share of step) | real-time loop: idle() "
           "µs/step (share of step) | close ms/episode | recording process CPU µs/step |")
     print("|---|---:|---:|---:|---:|---:|")
@@ -334,7 +353,9 @@ def main() -> int:
           "Session.run drives it, each step followed by the recorder's idle() (the loop's spare time before it "
           "sleeps, timed on its own in the second table), which encodes and hands over what the step queued, "
           f"then a {PACE_SLEEP * 1e3:g} ms sleep; against the same paced loop without recording (a step after a sleep "
-          "is slower than one back to back: caches and the CPU cool down). floor: EncodeOnly, orjson-encoding each message when written, nothing sent. Episode end to end = reset .. "
+          "is slower than one back to back: caches and the CPU cool down). Real-time loop with the desktop view: the "
+          "same, the loop also drawing the frame (1280x720, HUD and risk overlay) before idle(), as Session.run "
+          "does; against the same loop without recording. floor: EncodeOnly, orjson-encoding each message when written, nothing sent. Episode end to end = reset .. "
           "file closed. In Recorder calls = the session thread's time inside write_* (separate pass, headless). "
           "Recording process CPU = what the other process (SCHED_IDLE) spent per recorded step: Foxglove scene, "
           "compression, writes. Target: overhead <= 5 %.")
