@@ -1,5 +1,5 @@
-"""Desktop-view frame time with the full risk overlay vs overlay off, RiskMonitor latency per decision step, and
-the recorder's overhead on a simulation step, all measured side by side in one run.
+"""Desktop-view frame time with the full risk overlay vs overlay off, and RiskMonitor latency per decision step,
+measured side by side in one run (the recorder's overhead on a step has its own benchmark, recording.py).
 
     SDL_VIDEODRIVER=offscreen .venv/bin/python benchmarks/app_frame.py [--scenario left-turn] [--seconds 30]
 
@@ -12,7 +12,6 @@ the recorder's overhead on a simulation step, all measured side by side in one r
    depends on the display server) are timed apart; wall time and thread CPU time (without preemption by other
    processes) are both reported.
 2. RiskMonitor.compute per decision step, agent mode (driver's action) and human mode (+ shadow suggestion).
-3. Session.step with and without a Recorder (same seed, same driver), alternating runs.
 
 The RiskMonitor uses the shipped GTR2L checkpoint for the scenario when there is one, otherwise an untrained
 GTR2L agent of the same architecture (same cost per call; the table says which).
@@ -22,7 +21,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -120,32 +118,11 @@ def frame_times(view, snaps, spec, monitor=None):
     return on, off, live, flip
 
 
-def step_times(spec, seed: int, steps: int, record: bool, tmp: Path) -> "Timer":
-    from app.recorder import Recorder
-    from app.session import Session
-    from drivers import make_driver
-
-    factory = None
-    if record:
-        factory = lambda sp, fl, sd, dr, rm: Recorder(tmp / f"bench-{sd}-{time.monotonic_ns()}.mcap", rm,  # noqa: E731
-                                                      {"scenario": sp.name, "seed": sd, "driver": dr})
-    session = Session(spec, seed=seed, driver=make_driver("idm", spec), recorder=factory)
-    timer = Timer()
-    for _ in range(steps):
-        if session.done:
-            session.restart(next_seed=True)
-        timer(session.step)
-    session.close()
-    return timer
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="left-turn")
     ap.add_argument("--seconds", type=float, default=30.0, help="simulated seconds of scenes to draw")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--record-steps", type=int, default=300, help="simulation steps per recording-overhead run")
-    ap.add_argument("--record-runs", type=int, default=3, help="alternating runs with / without recorder")
     args = ap.parse_args()
     torch.set_num_threads(1)
 
@@ -165,14 +142,6 @@ def main() -> int:
     video_driver = pygame.display.get_driver()
     pygame.display.quit()
 
-    with tempfile.TemporaryDirectory() as tmp:
-        plain, recorded = Timer(), Timer()
-        for _ in range(args.record_runs):
-            for timer, record in ((plain, False), (recorded, True)):
-                t = step_times(spec, args.seed, args.record_steps, record, Path(tmp))
-                timer.wall += t.wall
-                timer.cpu += t.cpu
-
     med_on, med_off = pct(on.wall, 50), pct(off.wall, 50)
     frames = [a + b for a, b in zip(on.wall, flip.wall)]
     print(f"## App frame benchmark: {spec.name}, {len(snaps)} simulation steps, {len(on.wall)} frames per variant, "
@@ -191,17 +160,13 @@ def main() -> int:
     print(f"| frame = render with overlay + flip | {pct(frames, 50):.2f} | {pct(frames, 99):.2f} | | | p99 <= 16.7 |")
     row("RiskMonitor per decision step, agent mode", agent_t, "<= 5")
     row("RiskMonitor per decision step, human + shadow", human_t, "<= 5")
-    row("simulation step, no recording", plain)
-    row("simulation step, recording", recorded)
     print()
     overlay_share = (med_on - med_off) / med_on
-    step_plain, step_rec = np.mean(plain.wall), np.mean(recorded.wall)
     print("| ratio | value | target |")
     print("|---|---:|---|")
     print(f"| overlay share of the render time, median (on - off) / on | {overlay_share:.1%} | <= 30% |")
     print(f"| render time on / off, median | {med_on / med_off:.2f}x | |")
-    print(f"| recording overhead on the mean simulation step | {(step_rec - step_plain) / step_plain:+.1%} | <= 5% |")
-    print(f"| recording cost per step / the 100 ms a real-time step lasts | {(step_rec - step_plain) / 0.1:.2%} | |")
+    print("\nRecording overhead on the session's step: benchmarks/recording.py (headless, real-time loop, desktop loop).")
     return 0
 
 
