@@ -70,6 +70,37 @@ def test_advance_is_the_steps_it_replaces():
         b.close()
 
 
+def test_an_ego_that_arrives_at_its_route_end_has_reached_its_goal():
+    """S1's goal is 5 m before its route's end: an ego faster than ~27 m/s can take its centre past the goal and
+    its front past the end in one step, and SUMO removes it before it is read. That step must report the goal
+    (it has driven past it), not a SumoCrashError. IDM drives each episode to 30 m before the goal, then the
+    ego floors it."""
+    from gtr2l.agents.idm import IDMDriver
+    from gtr2l.scenarios.env import action_to_control
+    from gtr2l.scenarios.registry import get_spec
+
+    spec = get_spec("left-turn")
+    driver = IDMDriver(spec)
+    b = SumoBackend("left-turn", flow="1")
+    arrivals = []
+    past_the_end = b._past_the_end
+    b._past_the_end = lambda: arrivals.append(b._step) or past_the_end()
+    goals = 0
+    try:
+        for seed in range(30):
+            frame = b.reset(seed)
+            for _ in range(600):
+                control = action_to_control(driver.act(frame), spec) if frame.goal_distance > 30 else Control(60.0)
+                frame, events = b.advance(control, 5)
+                if frame.collided or frame.reached_goal:
+                    break
+            assert frame.collided or frame.reached_goal
+            goals += frame.reached_goal
+        assert goals >= 2 and arrivals, (goals, arrivals)  # and some goals were seen only as the arrival
+    finally:
+        b.close()
+
+
 # -- net cache ------------------------------------------------------------------------------------------------
 def test_net_is_rebuilt_when_a_source_changes(tmp_path):
     nets = tmp_path / "nets"

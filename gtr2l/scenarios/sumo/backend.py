@@ -148,6 +148,7 @@ class SumoBackend:
         v.subscribeContext(EGO_ID, tc.CMD_GET_VEHICLE_VARIABLE, NEAR_RADIUS, [tc.VAR_POSITION])
         self._step = 0
         self._speed = 0.0
+        self._commanded_speed = 0.0
         self._lane_change = 0
         self._lane_change_target = -1
         self._lane_change_since = 0.0
@@ -192,7 +193,8 @@ class SumoBackend:
         try:
             for _ in range(steps):
                 target = self._speed + accel * DT
-                set_speed(EGO_ID, target if target > 0.0 else 0.0)  # max(0.0, target), NaN included
+                target = self._commanded_speed = target if target > 0.0 else 0.0  # max(0.0, target), NaN included
+                set_speed(EGO_ID, target)
                 if lane_change:
                     self._request_lane_change(lane_change)
                 simulation_step()
@@ -341,7 +343,6 @@ class SumoBackend:
                                       for name in ("getPosition", "getAngle", "getSpeed", "getAcceleration", "getIDList"))
         self._person_getters = tuple(bind("person", name) for name in ("getPosition", "getAngle", "getSpeed", "getIDList"))
         self._persons_departed = bind("simulation", "getDepartedPersonIDList")
-        self._persons_arrived = bind("simulation", "getArrivedPersonIDList")
         tc = s.constants
         # The ego's subscription (the first, position, is also read for the vehicles near it).
         self._v = (tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED, tc.VAR_LANE_ID, tc.VAR_LANE_INDEX,
@@ -353,6 +354,8 @@ class SumoBackend:
         """The ego's subscribed state this step; also advances its route coordinate self._s (front bumper)."""
         r = self._ego_results(EGO_ID)
         if not r:  # gone: arrived at the end of its route (after the goal) or removed
+            if not self._goal_reached and EGO_ID in self._sumo.simulation.getArrivedIDList():
+                return self._past_the_end()
             raise self._sumo.TraCIException("the ego vehicle left the simulation")
         front, angle, speed, lane_id, lane_index, lane_pos, route_index, odometer, lat = self._ego_values(r)
         heading = math.radians(90.0 - angle)
@@ -365,6 +368,20 @@ class SumoBackend:
         self._odometer = odometer
         return {"front": front, "x": fx - c * EGO_LENGTH / 2, "y": fy - s * EGO_LENGTH / 2, "heading": heading,
                 "speed": speed, "lane_id": lane_id, "lane_index": lane_index, "route_index": route_index, "lat": lat}
+
+    def _past_the_end(self) -> dict:
+        """The ego's state in the step it arrived at the end of its route before its goal was seen: the goal
+        lies `goal_before_end` metres before that end, and a fast ego (> ~27 m/s with the 5 m of S1 and S2) can
+        take its centre past the goal and its front past the end in one step, after which SUMO has removed it.
+        Its state is then the last one read, moved on by this step's speed along its heading (so the goal
+        check that follows sees it past the goal, which it is)."""
+        last, v = self._last_ego, self._commanded_speed
+        d = v * DT
+        c, s = math.cos(last["heading"]), math.sin(last["heading"])
+        fx, fy = last["front"]
+        self._s += d
+        self._odometer += d
+        return {**last, "front": (fx + c * d, fy + s * d), "x": last["x"] + c * d, "y": last["y"] + s * d, "speed": v}
 
     def _track_persons(self) -> None:
         """Add this step's departures to the pedestrians walking. Arrivals are not asked for each step: a
