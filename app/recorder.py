@@ -6,16 +6,16 @@ goes backwards (the session restarted the episode into the same file) later log 
 increasing and a `/events` "episode_start" marks the seam.
 
 Where the work happens: a step only queues its messages (a Frame or Risk as the object, small messages as
-JSON bytes). They are JSON-encoded (orjson, ~20 µs a frame with 45 road users) and handed to a recording
-process (one per app, started on first use, at SCHED_IDLE priority) either in the real-time loop's spare time
-(`Recorder.idle()`, which Session.run calls before it sleeps) or, when steps run back to back (`--headless`),
-at the hand-over from inside a step; hand-overs come every SEND_INTERVAL wall seconds (or SEND_BATCH
-messages), each a non-blocking socket write from the calling thread. The recording process builds the Foxglove scene, writes the MCAP
-(`McapSink`) and compresses: ~0.3 ms of CPU per step, about a bare SUMO step, on another core. The JSON
-encoding cannot leave the session's process: it holds the GIL wherever in that process it runs, and no cheaper
-way to get a Frame out of the process exists here (pickle and marshal take longer). Measured side by side by
-benchmarks/recording.py (benchmarks/results/recording.md). `Recorder(..., background=False)` writes in the
-calling thread instead.
+JSON bytes). They are JSON-encoded (orjson, ~20 µs a frame with 45 road users) either in the real-time loop's
+spare time (`Recorder.idle()`, which Session.run calls before it sleeps) or, when steps run back to back
+(`--headless`), at the hand-over from inside a step. Hand-overs to the recording process (one per app,
+started on first use, at SCHED_IDLE priority) come every SEND_INTERVAL wall seconds (or SEND_BATCH
+messages), each a non-blocking socket write from the calling thread. The recording process builds the
+Foxglove scene, writes the MCAP (`McapSink`) and compresses: ~0.3 ms of CPU per step, about a bare SUMO step,
+on another core. The JSON encoding cannot leave the session's process: it holds the GIL wherever in that
+process it runs, and no cheaper way to get a Frame out of the process exists here (pickle and marshal take
+longer). Measured side by side by benchmarks/recording.py (benchmarks/results/recording.md).
+`Recorder(..., background=False)` writes in the calling thread instead.
 
 Crash safety: the sink writes small zstd chunks and, at least every `flush_interval` wall seconds (0.5 s),
 finishes the open chunk, writes it and fsyncs. If the app is killed with SIGKILL the recording process sees

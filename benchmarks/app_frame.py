@@ -166,7 +166,7 @@ def main() -> int:
     print("|---|---:|---|")
     print(f"| overlay share of the render time, median (on - off) / on | {overlay_share:.1%} | <= 30% |")
     print(f"| render time on / off, median | {med_on / med_off:.2f}x | |")
-    print("\nRecording overhead on the session's step: benchmarks/recording.py (headless, real-time loop, desktop loop).")
+    print("\nRecording overhead on the session's step: benchmarks/recording.py (headless, real-time, desktop loop).")
     return 0
 
 

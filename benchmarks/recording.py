@@ -128,8 +128,8 @@ def drive(session, seed: int, steps: int, factory, keep: dict | None = None, pac
 
     `paced`: after each step, call the recorder's idle() and sleep PACE_SLEEP, as the real-time loop does in its
     spare time (idle() timed on its own, not in the step); with `view`, the loop first draws the frame with the
-    HUD and the risk overlay, as Session.run does between its steps. With `keep`, the episode's (frame, risk dict, action) per step
-    and its road map are kept for the seek test.
+    HUD and the risk overlay, as Session.run does between its steps. With `keep`, the episode's (frame, risk
+    dict, action) per step and its road map are kept for the seek test.
     """
     t_start = time.perf_counter()
     session.recorder_factory = factory
@@ -223,7 +223,8 @@ def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep:
     try:
         for seed in seeds[:2]:  # warm-up: imports, the recording process, first model calls
             for arm in ARMS:
-                drive(session, seed, steps, factories[arm], paced=arm in paced, view=view if arm in VIEW_ARMS else None)
+                drive(session, seed, steps, factories[arm], paced=arm in paced,
+                      view=view if arm in VIEW_ARMS else None)
         cpu0 = recording_process_cpu()
         for r in range(rounds):
             for i, seed in enumerate(seeds):
@@ -349,14 +350,15 @@ def main() -> int:
               f"{r['child_us']:.0f} |")
     print("\noverhead = (mean step recording - mean step not) / mean step not, per repetition (one seed's episode in "
           "each arm). headless: the Recorder as `main.py --headless` runs it, steps back to back, the messages "
-          "encoded and handed over every SEND_INTERVAL wall seconds (or SEND_BATCH messages) inside a step. real-time loop: the Recorder as "
-          "Session.run drives it, each step followed by the recorder's idle() (the loop's spare time before it "
-          "sleeps, timed on its own in the second table), which encodes and hands over what the step queued, "
-          f"then a {PACE_SLEEP * 1e3:g} ms sleep; against the same paced loop without recording (a step after a sleep "
-          "is slower than one back to back: caches and the CPU cool down). Real-time loop with the desktop view: the "
-          "same, the loop also drawing the frame (1280x720, HUD and risk overlay) before idle(), as Session.run "
-          "does; against the same loop without recording. floor: EncodeOnly, orjson-encoding each message when written, nothing sent. Episode end to end = reset .. "
-          "file closed. In Recorder calls = the session thread's time inside write_* (separate pass, headless). "
+          "encoded and handed over every SEND_INTERVAL wall seconds (or SEND_BATCH messages) inside a step. "
+          "real-time loop: the Recorder as Session.run drives it, each step followed by the recorder's idle() (the "
+          "loop's spare time before it sleeps, timed on its own in the second table), which encodes what the step "
+          f"queued and hands it over when due, then a {PACE_SLEEP * 1e3:g} ms sleep; against the same paced loop "
+          "without recording (a step after a sleep is slower than one back to back: caches and the CPU cool down). "
+          "Real-time loop with the desktop view: the same, the loop also drawing the frame (1280x720, HUD and risk "
+          "overlay) before idle(), as Session.run does; against the same loop without recording. floor: "
+          "EncodeOnly, orjson-encoding each message when written, nothing sent. Episode end to end = reset .. file "
+          "closed. In Recorder calls = the session thread's time inside write_* (separate pass, headless). "
           "Recording process CPU = what the other process (SCHED_IDLE) spent per recorded step: Foxglove scene, "
           "compression, writes. Target: overhead <= 5 %.")
     print(f"\n## Replay seek, {args.minutes:g}-minute recording ({seek['frames']} frames, "
