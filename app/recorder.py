@@ -455,14 +455,18 @@ class _RemoteSink:
         """Encode what is queued now; send it once SEND_INTERVAL has passed since the last hand-over (each socket
         write wakes the recording process, which costs the session's next step more than a write per step saves)."""
         with self.lock:
-            self.pending = [(kind, t, p if type(p) is bytes else dumps(p)) for kind, t, p in self.pending]
+            self._encode_pending()
             if time.monotonic() - self.last_send >= SEND_INTERVAL:
                 self._send()
 
+    def _encode_pending(self) -> None:
+        """The queued Frames and Risks as their JSON bytes (what is bytes already stays as it is)."""
+        self.pending = [(kind, t, p if type(p) is bytes else dumps(p)) for kind, t, p in self.pending]
+
     def _send(self) -> None:
         if self.pending:
-            batch = [(kind, t, p if type(p) is bytes else dumps(p)) for kind, t, p in self.pending]
-            self.pending = []
+            self._encode_pending()
+            batch, self.pending = self.pending, []
             self.service.post(("batch", self.id, batch), self.path)
         self.last_send = time.monotonic()
 

@@ -48,6 +48,18 @@ def test_backend_frames_have_every_field():
             b.close()
 
 
+def _interval_by_steps(b, control, observe_every_step: bool = False):
+    """One decision interval as five step() calls (as DrivingEnv stepped it before advance): its last Frame and
+    all its events, stopping at a collision or the goal. Only the last step is observed unless asked."""
+    events = []
+    for k in range(5):
+        frame = b.step(control, observe=observe_every_step or k == 4)
+        events += frame.events
+        if frame.collided or frame.reached_goal:
+            break
+    return frame, tuple(events)
+
+
 def test_advance_is_the_steps_it_replaces():
     """advance(control, n) ends where n step() calls end, with their events, and stops at a collision."""
     b = SumoBackend("left-turn", flow="2")
@@ -55,13 +67,7 @@ def test_advance_is_the_steps_it_replaces():
         by_step = []
         b.reset(6)
         while not by_step or not by_step[-1][0].collided:
-            events = []
-            for k in range(5):  # as DrivingEnv stepped an interval before advance
-                frame = b.step(Control(2.5), observe=k == 4)
-                events += frame.events
-                if frame.collided or frame.reached_goal:
-                    break
-            by_step.append((frame, tuple(events)))
+            by_step.append(_interval_by_steps(b, Control(2.5)))
         b.reset(6)
         by_advance = [b.advance(Control(2.5), 5) for _ in by_step]
         assert by_advance == by_step
@@ -234,14 +240,9 @@ def test_advance_reports_red_light_violations_as_stepping_does():
             by_step = []
             b.reset(seed)
             while not by_step or not (by_step[-1][0].collided or by_step[-1][0].reached_goal):
-                events = []
-                for _ in range(5):
-                    frame = b.step(Control(0.0))  # every step observed: every light read every step
-                    events += frame.events
-                    if frame.collided or frame.reached_goal:
-                        break
-                by_step.append((frame, tuple(events)))
-                if frame.time > 120:
+                # every step observed: every light read every step
+                by_step.append(_interval_by_steps(b, Control(0.0), observe_every_step=True))
+                if by_step[-1][0].time > 120:
                     break
             b.reset(seed)
             by_advance = [b.advance(Control(0.0), 5) for _ in by_step]
