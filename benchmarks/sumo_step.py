@@ -87,7 +87,7 @@ def run_env_live(env, driver, seed: int, decisions: int) -> tuple[float, int]:
 
 def launch_raw(env, seed: int, subscribe: bool):
     """Start the episode of `seed` for a raw arm: the ego with the env's speed and lane-change modes and, when
-    `subscribe`, the env's two subscriptions (the ego's variables and the context around it). Returns libsumo."""
+    `subscribe`, the env's subscription (the context around the ego). Returns libsumo."""
     backend = env.backend
     backend.launch(seed)
     sumo = backend._sumo
@@ -95,7 +95,6 @@ def launch_raw(env, seed: int, subscribe: bool):
     sumo.vehicle.setLaneChangeMode(EGO_ID, LANE_CHANGE_MODE_NONE)
     if subscribe:
         tc = sumo.constants
-        sumo.vehicle.subscribe(EGO_ID, list(backend._v))
         sumo.vehicle.subscribeContext(EGO_ID, tc.CMD_GET_VEHICLE_VARIABLE, NEAR_RADIUS, [tc.VAR_POSITION])
     return sumo
 
@@ -103,7 +102,7 @@ def launch_raw(env, seed: int, subscribe: bool):
 def run_raw(env, seed: int, speeds: list[float], subscribe: bool = False) -> float:
     """CPU seconds for the same episode stepped raw: `libsumo.simulationStep()` once per recorded ego speed, the
     ego replaying those speeds (one setSpeed call a step) so that the traffic evolves as in the env run. With
-    `subscribe`, the env's two subscriptions are in place, never read (what SUMO's own step pays for them)."""
+    `subscribe`, the env's subscription is in place, never read (what SUMO's own step pays for it)."""
     sumo = launch_raw(env, seed, subscribe)
     set_speed, step = sumo.vehicle.setSpeed, sumo.simulationStep
     t = time.process_time()
@@ -115,30 +114,34 @@ def run_raw(env, seed: int, speeds: list[float], subscribe: bool = False) -> flo
 
 def run_calls(env, seed: int, speeds: list[float]) -> float:
     """CPU seconds for the raw episode plus the libsumo calls the environment makes, and nothing else: the
-    ego's subscription and the context subscription around it, read every step with SUMO's collision list (and
-    the pedestrians' departures); every fifth step the lights on the route and the getters of each road user in
-    range. No Frame, observation, reward or event logic: what our environment would cost if its own
-    Python were free, so raw / calls bounds the ratio reachable with these libsumo calls. It calls the same
-    (native) functions the backend binds."""
+    ego's position, heading and speed and the context subscription around it, read every step with SUMO's
+    collision list (and the pedestrians' departures); every fifth step the ego's lane, the lights on the route and
+    the getters of each road user in range (the env also reads the ego's lane on the steps near a junction, a stop
+    line or the goal: not counted). No Frame, observation, reward or event logic: what our environment would
+    cost if its own Python were free, so raw / calls bounds the ratio reachable with these libsumo calls. It calls
+    the same (native) functions the backend binds."""
     b = env.backend
     sumo = launch_raw(env, seed, subscribe=True)
-    tc = sumo.constants
     walkers, tls = bool(b.layout.walkers), [stop.tls_id for stop in b.route.stops]
     v_pos, v_angle, v_speed, v_acc, v_ids = b._vehicle_getters
     p_pos, p_angle, p_speed, p_ids = b._person_getters
     persons = set(p_ids())
-    set_speed, step, pos_k = b._set_speed, b._simulation_step, tc.VAR_POSITION
+    set_speed, step = b._set_speed, b._simulation_step
+    ego_position, ego_angle, ego_speed = b._ego_getters
     r2 = SENSOR_RANGE * SENSOR_RANGE
     t = time.process_time()
     for k, v in enumerate(speeds):
         set_speed(EGO_ID, v)
         step()
-        ex, ey = b._ego_results(EGO_ID)[pos_k]
+        ex, ey = ego_position(EGO_ID)
+        ego_angle(EGO_ID), ego_speed(EGO_ID)
         b._near_results(EGO_ID)
         b._collisions()
         if walkers:
             persons.update(b._persons_departed())
         if k % 5 == 4:
+            for get in b._lane_getters:
+                get(EGO_ID)
             for tls_id in tls:  # (the env also reads a light each step while near its stop line: not counted)
                 b._light_state(tls_id)
             for vid in v_ids():

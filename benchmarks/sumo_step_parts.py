@@ -2,8 +2,8 @@
 
 The same recorded episodes as benchmarks/sumo_step.py (IDM actions, ego speeds), each run per round as:
 - raw: `libsumo.simulationStep()` with the ego replaying its speeds (sumo_step's raw arm);
-- subscribed: raw, plus the ego's subscription and the context subscription around it, never read (what
-  SUMO's own step pays for them);
+- subscribed: raw, plus the context subscription around the ego, never read (what SUMO's own step pays for
+  it);
 - calls: raw plus every libsumo call the environment makes, nothing else (sumo_step's --calls arm);
 - env, no listing: DrivingEnv.step with the backend listing no road users (so watching no pedestrians) and a
   constant observation;

@@ -10,8 +10,7 @@ the episode on collision, goal or time limit. A red-light violation costs 1 but 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -48,9 +47,8 @@ def new_episode_flags() -> dict[str, bool]:
     return {"collision": False, "violation": False, "goal": False, "success": False}
 
 
-@dataclass(frozen=True)
-class IntervalResult:
-    """Reward, cost, event flags and termination of one decision interval."""
+class IntervalResult(NamedTuple):
+    """Reward, cost, event flags and termination of one decision interval (a NamedTuple: built every step)."""
 
     outcome: StepOutcome
     collision: bool

@@ -6,7 +6,7 @@ c = c_collision + c_violation (each 0 or 1);  the training reward is r~ = r - c.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from gtr2l.scenarios.frame import Frame
 from gtr2l.scenarios.spec import ScenarioSpec
@@ -14,8 +14,9 @@ from gtr2l.scenarios.spec import ScenarioSpec
 GOAL_BONUS = 100.0
 
 
-@dataclass(frozen=True)
-class StepOutcome:
+class StepOutcome(NamedTuple):
+    """One decision step's reward and cost (a NamedTuple: built every step, cheaper than a frozen dataclass)."""
+
     reward: float  # r~ = r - c, what the agent is trained on
     task_reward: float  # r, before the cost is subtracted
     cost: float  # c = c_collision + c_violation

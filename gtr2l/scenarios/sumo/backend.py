@@ -26,7 +26,6 @@ that may touch the ego cost well under 1 µs.
 from __future__ import annotations
 
 import math
-import operator
 import shutil
 import tempfile
 import weakref
@@ -61,6 +60,7 @@ PEDESTRIAN_TOUCH = 0.5 * (math.hypot(EGO_LENGTH, EGO_WIDTH) + math.hypot(PEDESTR
 # coordinate's jumps at edge ends). Farther away the state is read for the observed Frames only.
 LIGHT_WATCH = 5.0
 LIGHT_WATCH_STEPS = 3
+LANE_MARGIN = 0.5  # m: slack on the estimates that decide whether the ego's lane is read this step (_lane_matters)
 PERSON_WATCH = 25.0  # m: pedestrians this close at a listing are checked each step until the next one
 # (the ego covers <= 12.5 m in a 0.5 s decision interval at 25 m/s, a pedestrian <= 2.5 m, see below)
 # How far a SUMO pedestrian can get from where it was listed k steps before: at most PEDESTRIAN_JUMP +
@@ -144,7 +144,6 @@ class SumoBackend:
         v, tc = self._sumo.vehicle, self._sumo.constants
         v.setSpeedMode(EGO_ID, SPEED_MODE_NO_CHECKS)
         v.setLaneChangeMode(EGO_ID, LANE_CHANGE_MODE_NONE)
-        v.subscribe(EGO_ID, list(self._v))
         v.subscribeContext(EGO_ID, tc.CMD_GET_VEHICLE_VARIABLE, NEAR_RADIUS, [tc.VAR_POSITION])
         self._step = 0
         self._speed = 0.0
@@ -156,6 +155,9 @@ class SumoBackend:
         self._light_states: dict[int, str] = {}
         self._s = None
         self._odometer = 0.0
+        self._lane: tuple[str, int, int, float] = ("", 0, 0, 0.0)  # lane id, index, route index, lateral offset
+        self._lane_left = -math.inf  # metres the ego's front can still go on its lane (-inf: in a junction)
+        self._lane_read_at = -1  # the last step whose lane was read
         self._lengths = {}
         self._listed: dict[str, tuple[tuple[float, float], RoadUser]] = {}  # standing vehicles of the last listing
         # pedestrians near enough to touch the ego before the next listing: (id, listed distance from the ego's
@@ -170,7 +172,7 @@ class SumoBackend:
         # decision than these two short lists per step. Sorted, it is the list getIDList returns (by id).
         self._persons: set[str] = set(self._person_getters[3]()) if self.layout.walkers else set()
         self._persons_in_order: list[str] | None = None  # sorted(self._persons), until it changes
-        ego = self._read_ego()
+        ego = self._read_ego(0.0, lane=True)
         self._s_start = self._s
         return self._frame(ego, self._track(ego), (), observe=True)
 
@@ -191,7 +193,8 @@ class SumoBackend:
         walkers = bool(self.layout.walkers)
         set_speed, simulation_step, read_ego = self._set_speed, self._simulation_step, self._read_ego
         try:
-            for _ in range(steps):
+            last = steps - 1
+            for k in range(steps):
                 target = self._speed + accel * DT
                 target = self._commanded_speed = target if target > 0.0 else 0.0  # max(0.0, target), NaN included
                 set_speed(EGO_ID, target)
@@ -201,13 +204,16 @@ class SumoBackend:
                 self._step += 1
                 if walkers:
                     self._track_persons()
-                ego = read_ego()
+                ego = read_ego(accel, lane=k == last or self._lane_change != 0)
                 new = self._events(ego)
                 prev_speed = self._track(ego)
                 if new:
                     events += new
                     if any(e.kind == COLLISION or e.kind == GOAL for e in new):
                         break
+            if self._lane_read_at != self._step:  # an event ended the interval on a step whose lane was not
+                self._read_lane()  # read: its Frame's distances come from the exact route coordinate
+                self._s_prev = self._s
             frame = self._frame(ego, prev_speed, new, observe or bool(new))
         except _sumo_errors(self._sumo) as err:
             self._abandon()
@@ -335,7 +341,11 @@ class SumoBackend:
                     run(0.0)
             self._simulation_step = simulation_step
         self._set_speed = bind("vehicle", "setSpeed")
-        self._ego_results = bind("vehicle", "getSubscriptionResults")
+        self._ego_getters = tuple(bind("vehicle", name) for name in ("getPosition", "getAngle", "getSpeed"))
+        self._lane_getters = tuple(bind("vehicle", name) for name in ("getLaneID", "getLaneIndex", "getLanePosition",
+                                                                      "getRouteIndex", "getDistance",
+                                                                      "getLateralLanePosition"))
+        self._lane_length = bind("lane", "getLength")
         self._near_results = bind("vehicle", "getContextSubscriptionResults")
         self._collisions = bind("simulation", "getCollisions")
         self._light_state = bind("trafficlight", "getRedYellowGreenState")
@@ -343,31 +353,82 @@ class SumoBackend:
                                       for name in ("getPosition", "getAngle", "getSpeed", "getAcceleration", "getIDList"))
         self._person_getters = tuple(bind("person", name) for name in ("getPosition", "getAngle", "getSpeed", "getIDList"))
         self._persons_departed = bind("simulation", "getDepartedPersonIDList")
-        tc = s.constants
-        # The ego's subscription (the first, position, is also read for the vehicles near it).
-        self._v = (tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED, tc.VAR_LANE_ID, tc.VAR_LANE_INDEX,
-                   tc.VAR_LANEPOSITION, tc.VAR_ROUTE_INDEX, tc.VAR_DISTANCE, tc.VAR_LANEPOSITION_LAT)
-        self._ego_values = operator.itemgetter(*self._v)
+        self._position_var = s.constants.VAR_POSITION  # what the context subscription around the ego reads
+        self._lane_lengths: dict[str, float] = {}
 
     # -- per-step reading ----------------------------------------------------------------------------------
-    def _read_ego(self) -> dict:
-        """The ego's subscribed state this step; also advances its route coordinate self._s (front bumper)."""
-        r = self._ego_results(EGO_ID)
-        if not r:  # gone: arrived at the end of its route (after the goal) or removed
+    def _read_ego(self, accel: float, lane: bool) -> dict:
+        """The ego's state this step (read with getters); also advances its route coordinate self._s (front bumper).
+
+        Its position, heading and speed are read every step; its lane (id, index, position, route index, odometer,
+        lateral offset) when `lane` (the step whose Frame is built, or a lane change under way) and on every step
+        where the ego may leave its lane or its route coordinate decides an event (`_lane_matters`). On the other
+        steps the ego is on the lane of the last reading, so those fields are unchanged, and self._s moves on by
+        this step's travel, speed * DT, as SUMO moves it along its lane. `accel` (the interval's control) bounds
+        the next step's travel. Frames, events and observations are those of reading every step (tested); six
+        getters where needed cost less than SUMO filling a 9-variable subscription every step (measured in
+        benchmarks/results/sumo_step.md).
+        """
+        get_position, get_angle, get_speed = self._ego_getters
+        try:
+            front = get_position(EGO_ID)
+        except self._sumo.TraCIException:  # gone: arrived at the end of its route (after the goal) or removed
             if not self._goal_reached and EGO_ID in self._sumo.simulation.getArrivedIDList():
                 return self._past_the_end()
-            raise self._sumo.TraCIException("the ego vehicle left the simulation")
-        front, angle, speed, lane_id, lane_index, lane_pos, route_index, odometer, lat = self._ego_values(r)
-        heading = math.radians(90.0 - angle)
+            raise self._sumo.TraCIException("the ego vehicle left the simulation") from None
+        heading = math.radians(90.0 - get_angle(EGO_ID))
+        speed = get_speed(EGO_ID)
+        if lane or self._lane_matters(speed, accel):
+            self._read_lane()
+        else:
+            self._s += speed * DT
+            self._lane_left -= speed * DT
+        lane_id, lane_index, route_index, lat = self._lane
         fx, fy = front
         c, s = math.cos(heading), math.sin(heading)
-        if lane_id.startswith(":") and self._s is not None:  # inside a junction: continue by the odometer
+        return {"front": front, "x": fx - c * EGO_LENGTH / 2, "y": fy - s * EGO_LENGTH / 2, "heading": heading,
+                "speed": speed, "lane_id": lane_id, "lane_index": lane_index, "route_index": route_index, "lat": lat}
+
+    def _lane_matters(self, speed: float, accel: float) -> bool:
+        """Whether this step's lane must be read although no Frame is built from it: the ego may have left its
+        lane by the next step (so the last step on a lane before a junction is read, and the junction's steps
+        continue from it by the odometer), or its route coordinate may reach its goal or come within the light
+        watch of a stop line (where `_track` and the red-light check read it). Estimates carry LANE_MARGIN."""
+        travel = speed * DT
+        following = speed + accel * DT  # the next step's commanded speed: SUMO drives the ego at most that fast
+        following = (following if following > 0.0 else 0.0) * DT
+        if self._lane_left - travel - following <= LANE_MARGIN:
+            return True
+        s = self._s + travel
+        if not self._goal_reached and s - EGO_LENGTH / 2 + LANE_MARGIN >= self.route.goal_s:
+            return True
+        reach = LIGHT_WATCH + LIGHT_WATCH_STEPS * travel + LANE_MARGIN
+        for stop in self.route.stops:
+            if -reach <= stop.s - s <= reach:
+                return True
+        return False
+
+    def _read_lane(self) -> None:
+        """Read the ego's lane fields this step and set its route coordinate from them (inside a junction, by
+        the odometer since the last step, which was read too)."""
+        get_lane_id, get_lane_index, get_lane_position, get_route_index, get_odometer, get_lat = self._lane_getters
+        lane_id, lane_pos, route_index = get_lane_id(EGO_ID), get_lane_position(EGO_ID), get_route_index(EGO_ID)
+        odometer = get_odometer(EGO_ID)
+        in_junction = lane_id.startswith(":")
+        if in_junction and self._s is not None:
             self._s += odometer - self._odometer
         else:
             self._s = self.route.starts[route_index] + lane_pos
+        if in_junction:  # read every step until out
+            self._lane_left = -math.inf
+        else:
+            length = self._lane_lengths.get(lane_id)
+            if length is None:
+                length = self._lane_lengths[lane_id] = self._lane_length(lane_id)
+            self._lane_left = length - lane_pos
         self._odometer = odometer
-        return {"front": front, "x": fx - c * EGO_LENGTH / 2, "y": fy - s * EGO_LENGTH / 2, "heading": heading,
-                "speed": speed, "lane_id": lane_id, "lane_index": lane_index, "route_index": route_index, "lat": lat}
+        self._lane = (lane_id, get_lane_index(EGO_ID), route_index, get_lat(EGO_ID))
+        self._lane_read_at = self._step
 
     def _past_the_end(self) -> dict:
         """The ego's state in the step it arrived at the end of its route before its goal was seen: the goal
@@ -381,6 +442,7 @@ class SumoBackend:
         fx, fy = last["front"]
         self._s += d
         self._odometer += d
+        self._lane_read_at = self._step
         return {**last, "front": (fx + c * d, fy + s * d), "x": last["x"] + c * d, "y": last["y"] + s * d, "speed": v}
 
     def _track_persons(self) -> None:
@@ -419,7 +481,7 @@ class SumoBackend:
         cx, cy = ego["x"], ego["y"]
         me = (cx, cy, ego["heading"], EGO_LENGTH, EGO_WIDTH)  # the ego's footprint
         hits = []
-        pos_k = self._v[0]
+        pos_k = self._position_var
         sizes = self._lengths
         for vid, r in self._near_results(EGO_ID).items():
             if vid == EGO_ID or vid in skip:
