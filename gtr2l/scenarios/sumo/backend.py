@@ -45,6 +45,8 @@ from gtr2l.scenarios.sumo.netbuild import build_net
 from gtr2l.scenarios.sumo.roadmap import build_road_map, load_net, route_geometry
 
 DT = 0.1
+DEGREE = math.pi / 180.0  # SUMO angles are degrees clockwise from north: heading = (90 - angle) * DEGREE, the
+# product math.radians computes (bit for bit), without its call in the loops below
 STEPS_PER_SECOND = 10  # 1 / DT. Frame.time = step / 10, the double nearest that many tenths of a second: the
 # value round(step * DT, 6) gives (checked for the first 2e6 steps) without round's decimal conversion
 NEAR_RADIUS = 12.0  # metres (front to front) around the ego read every step for the collision check: two cars
@@ -192,6 +194,7 @@ class SumoBackend:
         events: list[Event] = []
         walkers = bool(self.layout.walkers)
         set_speed, simulation_step, read_ego = self._set_speed, self._simulation_step, self._read_ego
+        persons_departed = self._persons_departed
         try:
             last = steps - 1
             for k in range(steps):
@@ -202,8 +205,11 @@ class SumoBackend:
                     self._request_lane_change(lane_change)
                 simulation_step()
                 self._step += 1
-                if walkers:
-                    self._track_persons()
+                if walkers:  # this step's departures join the pedestrians walking (arrivals: see _all_users)
+                    departed = persons_departed()
+                    if departed:
+                        self._persons.update(departed)
+                        self._persons_in_order = None
                 ego = read_ego(accel, lane=k == last or self._lane_change != 0)
                 new = self._events(ego)
                 prev_speed = self._track(ego)
@@ -376,7 +382,7 @@ class SumoBackend:
             if not self._goal_reached and EGO_ID in self._sumo.simulation.getArrivedIDList():
                 return self._past_the_end()
             raise self._sumo.TraCIException("the ego vehicle left the simulation") from None
-        heading = math.radians(90.0 - get_angle(EGO_ID))
+        heading = (90.0 - get_angle(EGO_ID)) * DEGREE
         speed = get_speed(EGO_ID)
         if lane or self._lane_matters(speed, accel):
             self._read_lane()
@@ -445,14 +451,6 @@ class SumoBackend:
         self._lane_read_at = self._step
         return {**last, "front": (fx + c * d, fy + s * d), "x": last["x"] + c * d, "y": last["y"] + s * d, "speed": v}
 
-    def _track_persons(self) -> None:
-        """Add this step's departures to the pedestrians walking. Arrivals are not asked for each step: a
-        pedestrian who arrived is found gone (its getter raises) at the next listing and dropped there."""
-        departed = self._persons_departed()
-        if departed:
-            self._persons.update(departed)
-            self._persons_in_order = None
-
     def _request_lane_change(self, direction: int) -> None:
         if self._lane_change:
             return
@@ -471,7 +469,7 @@ class SumoBackend:
         if done or self._step * DT - self._lane_change_since > LANE_CHANGE_TIMEOUT:
             self._lane_change, self._lane_change_target = 0, -1
 
-    def _geometric_hits(self, ego: dict, skip: set[str]) -> list[tuple[str, str]]:
+    def _geometric_hits(self, ego: dict, skip: set[str] | tuple[()]) -> list[tuple[str, str]]:
         """(id, kind) of the road users whose footprint overlaps the ego's: the vehicles within NEAR_RADIUS (the
         ego's context subscription, positions only) and the pedestrians that were within PERSON_WATCH at the last
         listing and may have come close enough since (read with getters: a person context subscription costs
@@ -490,7 +488,7 @@ class SumoBackend:
             length, width, _, touch = sizes.get(vid) or self._size(vid)
             if (x - cx) ** 2 + (y - cy) ** 2 > touch * touch:  # its front farther from our centre than can touch
                 continue
-            h = math.radians(90.0 - self._vehicle_getters[1](vid))  # its angle, read only when this close
+            h = (90.0 - self._vehicle_getters[1](vid)) * DEGREE  # its angle, read only when this close
             footprint = (x - math.cos(h) * 0.5 * length, y - math.sin(h) * 0.5 * length, h, length, width)
             if rectangles_overlap(me, footprint):
                 hits.append((vid, VEHICLE))
@@ -502,7 +500,7 @@ class SumoBackend:
                 hits += self._pedestrian_hits(me, reach, skip)
         return hits
 
-    def _pedestrian_hits(self, me: tuple, reach: float, skip: set[str]) -> list[tuple[str, str]]:
+    def _pedestrian_hits(self, me: tuple, reach: float, skip: set[str] | tuple[()]) -> list[tuple[str, str]]:
         """The watched pedestrians (read with getters) whose footprint overlaps the ego's `me`, of those within
         `reach` of touching it at the listing."""
         get_pos, get_angle = self._person_getters[:2]
@@ -519,7 +517,7 @@ class SumoBackend:
             dx, dy = x - cx, y - cy
             if dx * dx + dy * dy > touch2 or pid in skip:
                 continue
-            footprint = (x, y, math.radians(90.0 - get_angle(pid)), PEDESTRIAN_SIZE, PEDESTRIAN_SIZE)
+            footprint = (x, y, (90.0 - get_angle(pid)) * DEGREE, PEDESTRIAN_SIZE, PEDESTRIAN_SIZE)
             if rectangles_overlap(me, footprint):
                 hits.append((pid, PEDESTRIAN))
         return hits
@@ -533,7 +531,7 @@ class SumoBackend:
         next listing (see _geometric_hits)."""
         ex, ey = ego["front"]
         get_pos, get_angle, get_speed, get_acc, get_ids = self._vehicle_getters
-        sizes, cos, sin, rad = self._lengths, math.cos, math.sin, math.radians
+        sizes, cos, sin = self._lengths, math.cos, math.sin
         new, set_fields = object.__new__, object.__setattr__
         r2 = SENSOR_RANGE * SENSOR_RANGE
         last, standing = self._listed, {}
@@ -551,7 +549,7 @@ class SumoBackend:
                 append(seen[1])
                 continue
             length, width, half, _ = sizes.get(vid) or self._size(vid)
-            h = rad(90.0 - get_angle(vid))
+            h = (90.0 - get_angle(vid)) * DEGREE
             speed, acc = get_speed(vid), get_acc(vid)
             user = new(RoadUser)
             set_fields(user, "__dict__", {"id": vid, "kind": VEHICLE, "x": x - cos(h) * half, "y": y - sin(h) * half,
@@ -579,7 +577,7 @@ class SumoBackend:
                 if d2 <= r2:
                     user = new(RoadUser)
                     set_fields(user, "__dict__", {"id": pid, "kind": PEDESTRIAN, "x": x, "y": y, "speed": get_speed(pid),
-                                                  "heading": rad(90.0 - get_angle(pid)), "length": PEDESTRIAN_SIZE,
+                                                  "heading": (90.0 - get_angle(pid)) * DEGREE, "length": PEDESTRIAN_SIZE,
                                                   "width": PEDESTRIAN_SIZE, "accel": 0.0})
                     append(user)
                     if d2 <= watch2:
@@ -605,12 +603,15 @@ class SumoBackend:
     # -- events ----------------------------------------------------------------------------------------------
     def _events(self, ego: dict) -> tuple[Event, ...]:
         events: list[Event] = []
-        hit: set[str] = set()
-        for c in self._collisions():  # an empty tuple nearly every step
-            if c.collider == EGO_ID or c.victim == EGO_ID:
-                other = c.victim if c.collider == EGO_ID else c.collider
-                hit.add(other)
-                events.append(Event(COLLISION, f"sumo:{c.type}", other))
+        hit: set[str] | tuple[()] = ()
+        collisions = self._collisions()  # an empty tuple nearly every step
+        if collisions:
+            hit = set()
+            for c in collisions:
+                if c.collider == EGO_ID or c.victim == EGO_ID:
+                    other = c.victim if c.collider == EGO_ID else c.collider
+                    hit.add(other)
+                    events.append(Event(COLLISION, f"sumo:{c.type}", other))
         for uid, kind in self._geometric_hits(ego, hit):
             events.append(Event(COLLISION, f"geometry:{kind}", uid))
         if self.route.stops:
