@@ -32,7 +32,7 @@ from tqdm import tqdm
 from gtr2l.agents.idm import IDMDriver
 from gtr2l.scenarios.registry import check_flow, get_spec, make_env
 from gtr2l.scenarios.observation import SENSOR_RANGE
-from gtr2l.scenarios.sumo.backend import LANE_CHANGE_MODE_NONE, NEAR_RADIUS, SPEED_MODE_NO_CHECKS
+from gtr2l.scenarios.sumo.backend import LANE_CHANGE_MODE_NONE, SPEED_MODE_NO_CHECKS
 from gtr2l.scenarios.sumo.demand import EGO_ID
 
 SCENARIOS = ("left-turn", "crossing", "two-signals", "composite", "ped-left-turn")
@@ -85,25 +85,21 @@ def run_env_live(env, driver, seed: int, decisions: int) -> tuple[float, int]:
     return spent, frame.step
 
 
-def launch_raw(env, seed: int, subscribe: bool):
-    """Start the episode of `seed` for a raw arm: the ego with the env's speed and lane-change modes and, when
-    `subscribe`, the env's subscription (the context around the ego). Returns libsumo."""
+def launch_raw(env, seed: int):
+    """Start the episode of `seed` for a raw arm: the ego with the env's speed and lane-change modes. Returns
+    libsumo."""
     backend = env.backend
     backend.launch(seed)
     sumo = backend._sumo
     sumo.vehicle.setSpeedMode(EGO_ID, SPEED_MODE_NO_CHECKS)
     sumo.vehicle.setLaneChangeMode(EGO_ID, LANE_CHANGE_MODE_NONE)
-    if subscribe:
-        tc = sumo.constants
-        sumo.vehicle.subscribeContext(EGO_ID, tc.CMD_GET_VEHICLE_VARIABLE, NEAR_RADIUS, [tc.VAR_POSITION])
     return sumo
 
 
-def run_raw(env, seed: int, speeds: list[float], subscribe: bool = False) -> float:
+def run_raw(env, seed: int, speeds: list[float]) -> float:
     """CPU seconds for the same episode stepped raw: `libsumo.simulationStep()` once per recorded ego speed, the
-    ego replaying those speeds (one setSpeed call a step) so that the traffic evolves as in the env run. With
-    `subscribe`, the env's subscription is in place, never read (what SUMO's own step pays for it)."""
-    sumo = launch_raw(env, seed, subscribe)
+    ego replaying those speeds (one setSpeed call a step) so that the traffic evolves as in the env run."""
+    sumo = launch_raw(env, seed)
     set_speed, step = sumo.vehicle.setSpeed, sumo.simulationStep
     t = time.process_time()
     for v in speeds:
@@ -114,14 +110,14 @@ def run_raw(env, seed: int, speeds: list[float], subscribe: bool = False) -> flo
 
 def run_calls(env, seed: int, speeds: list[float]) -> float:
     """CPU seconds for the raw episode plus the libsumo calls the environment makes, and nothing else: the
-    ego's position, heading and speed and the context subscription around it, read every step with SUMO's
-    collision list (and the pedestrians' departures); every fifth step the ego's lane, the lights on the route and
-    the getters of each road user in range (the env also reads the ego's lane on the steps near a junction, a stop
-    line or the goal: not counted). No Frame, observation, reward or event logic: what our environment would
+    ego's position, heading and speed, read every step with SUMO's collision list and the vehicles' (and
+    pedestrians') departures; every fifth step the ego's lane, the lights on the route and the getters of each
+    road user in range. Not counted: the env also reads the ego's lane on the steps near a junction, a stop line
+    or the goal, a light each step near its stop line, and the road users that may touch the ego. No Frame, observation, reward or event logic: what our environment would
     cost if its own Python were free, so raw / calls bounds the ratio reachable with these libsumo calls. It calls
     the same (native) functions the backend binds."""
     b = env.backend
-    sumo = launch_raw(env, seed, subscribe=True)
+    sumo = launch_raw(env, seed)
     walkers, tls = bool(b.layout.walkers), [stop.tls_id for stop in b.route.stops]
     v_pos, v_angle, v_speed, v_acc, v_ids = b._vehicle_getters
     p_pos, p_angle, p_speed, p_ids = b._person_getters
@@ -135,14 +131,14 @@ def run_calls(env, seed: int, speeds: list[float]) -> float:
         step()
         ex, ey = ego_position(EGO_ID)
         ego_angle(EGO_ID), ego_speed(EGO_ID)
-        b._near_results(EGO_ID)
         b._collisions()
+        b._vehicles_departed()
         if walkers:
             persons.update(b._persons_departed())
         if k % 5 == 4:
             for get in b._lane_getters:
                 get(EGO_ID)
-            for tls_id in tls:  # (the env also reads a light each step while near its stop line: not counted)
+            for tls_id in tls:
                 b._light_state(tls_id)
             for vid in v_ids():
                 x, y = v_pos(vid)

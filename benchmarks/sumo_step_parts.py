@@ -2,10 +2,8 @@
 
 The same recorded episodes as benchmarks/sumo_step.py (IDM actions, ego speeds), each run per round as:
 - raw: `libsumo.simulationStep()` with the ego replaying its speeds (sumo_step's raw arm);
-- subscribed: raw, plus the context subscription around the ego, never read (what SUMO's own step pays for
-  it);
 - calls: raw plus every libsumo call the environment makes, nothing else (sumo_step's --calls arm);
-- env, no listing: DrivingEnv.step with the backend listing no road users (so watching no pedestrians) and a
+- env, no listing: DrivingEnv.step with the backend listing no road users (so watching none) and a
   constant observation;
 - env, no observation: DrivingEnv.step with a constant observation;
 - env: DrivingEnv.step.
@@ -18,6 +16,7 @@ machine only ever add time), with the ratio raw / arm.
 from __future__ import annotations
 
 import argparse
+import math
 
 import numpy as np
 from tqdm import tqdm
@@ -26,7 +25,15 @@ from gtr2l.agents.idm import IDMDriver
 from gtr2l.scenarios.registry import check_flow, get_spec, make_env
 from sumo_step import run_calls, run_env, run_raw, seeds_for
 
-ARMS = ("raw", "subscribed", "calls", "env, no listing", "env, no observation", "env")
+ARMS = ("raw", "calls", "env, no listing", "env, no observation", "env")
+
+
+def _watch_nothing(backend, ego: dict) -> list:
+    """A listing of no road users (so none is watched for the collision check until the next one)."""
+    backend._watched_vehicles, backend._watched_persons = [], []
+    backend._far_vehicle_clear, backend._watch_slack = math.inf, math.inf
+    backend._watch_origin = (ego["x"], ego["y"], backend._step)
+    return []
 
 
 def run_env_without(env, seed: int, actions: list, listing: bool) -> float:
@@ -35,7 +42,7 @@ def run_env_without(env, seed: int, actions: list, listing: bool) -> float:
     constant = np.zeros(env.observation_space.shape, np.float32)
     env.observe = lambda frame: constant
     if not listing:
-        backend._all_users = lambda ego: []
+        backend._all_users = lambda ego: _watch_nothing(backend, ego)
     try:
         return run_env(env, seed, actions)[0]
     finally:
@@ -57,7 +64,6 @@ def main() -> None:
         episodes = seeds_for(env, IDMDriver(spec), args.decisions, args.seeds, args.min_steps)
         runs = {
             "raw": lambda seed, actions, speeds: run_raw(env, seed, speeds),
-            "subscribed": lambda seed, actions, speeds: run_raw(env, seed, speeds, subscribe=True),
             "calls": lambda seed, actions, speeds: run_calls(env, seed, speeds),
             "env, no listing": lambda seed, actions, speeds: run_env_without(env, seed, actions, listing=False),
             "env, no observation": lambda seed, actions, speeds: run_env_without(env, seed, actions, listing=True),

@@ -387,3 +387,122 @@ def test_pedestrian_overlap_is_a_collision_by_geometry(monkeypatch):
         assert [(e.actor_id, e.detail) for e in hits] == [(walker, "geometry:pedestrian")]
     finally:
         b.close()
+
+
+# -- reading less each step: the ego's lane and the watched road users ------------------------------------------
+def _drive(b, seed: int, controls, steps_per_call: int = 5):
+    """Frames and events of one episode driven by `controls` (a Control per call), stopping at its end."""
+    out = [b.reset(seed)]
+    for control in controls:
+        frame, events = b.advance(control, steps_per_call)
+        out.append((frame, events))
+        if frame.collided or frame.reached_goal:
+            break
+    return out
+
+
+def test_reading_the_ego_lane_only_where_it_matters_changes_nothing(monkeypatch):
+    """_read_ego reads the ego's lane on the steps where it can matter (a junction, a lane's end, a stop line,
+    the goal, a lane change) and moves the route coordinate on by speed * DT elsewhere. Every Frame and event
+    must be what reading the lane every step gives: through S3's two signals (red-light checks), S5's left turn
+    (a junction, lane changes) and S1 up to its goal."""
+    plans = {"two-signals": ("1", [Control(1.0)] * 30 + [Control(0.0)] * 60),
+             "ped-left-turn": ("default", [Control(1.5), Control(1.5, 1)] * 6 + [Control(0.5)] * 60),
+             "left-turn": ("1", [Control(2.0)] * 80)}
+    for name, (flow, controls) in plans.items():
+        b = SumoBackend(name, flow=flow)
+        try:
+            for seed in (0, 3):
+                lazy = _drive(b, seed, controls)
+                with monkeypatch.context() as m:
+                    m.setattr(b, "_lane_matters", lambda speed, accel: True)
+                    eager = _drive(b, seed, controls)
+                assert lazy == eager, (name, seed)
+        finally:
+            b.close()
+
+
+def _vehicles_near(b, ego) -> tuple[set[str], set[str]]:
+    """Read from every vehicle in the simulation: those whose front is within their `touch` of the ego's centre
+    (the ones that can overlap it, which the watch must read) and those whose footprint overlaps the ego's."""
+    me = (ego["x"], ego["y"], ego["heading"], EGO_LENGTH, backend_module.EGO_WIDTH)
+    near, hits = set(), set()
+    for vid in b._sumo.vehicle.getIDList():
+        if vid == "ego":
+            continue
+        x, y = b._sumo.vehicle.getPosition(vid)
+        length, width, _, touch = b._lengths.get(vid) or b._size(vid)
+        if math.dist((x, y), (ego["x"], ego["y"])) <= touch:
+            near.add(vid)
+        h = math.radians(90.0 - b._sumo.vehicle.getAngle(vid))
+        if rectangles_overlap(me, (x - math.cos(h) * length / 2, y - math.sin(h) * length / 2, h, length, width)):
+            hits.add(vid)
+    return near, hits
+
+
+def test_watched_vehicles_give_the_hits_of_checking_every_vehicle(monkeypatch):
+    """The geometric check reads only the vehicles that may have come close enough since the last listing (and
+    those that departed since). At every step it must read every vehicle that could overlap the ego and report
+    the hits that checking every vehicle finds: full-throttle drives into traffic, and an ego standing while
+    traffic passes it, in short intervals and in long ones that outlast the watch and list afresh."""
+    near_seen, hits_seen, refreshes = 0, 0, 0
+    for name, flow, accel, steps_per_call in (("left-turn", "2", 3.0, 5), ("crossing", "2", 3.0, 5),
+                                              ("composite", "mixed", 3.0, 5), ("left-turn", "2", 3.0, 40),
+                                              ("left-turn", "2", -3.0, 40), ("ped-left-turn", "default", -3.0, 40)):
+        b = SumoBackend(name, flow=flow)
+        monkeypatch.setattr(b, "_collisions", lambda: [])  # SUMO's detector silenced: geometry finds every hit
+        watched_hits, all_users, getters = b._geometric_hits, b._all_users, b._vehicle_getters
+        listings, read = [], set()
+
+        def reading(vid, get=getters[0]):
+            read.add(vid)
+            return get(vid)
+
+        def checked(ego, skip, watched_hits=watched_hits, b=b):
+            nonlocal near_seen, hits_seen
+            read.clear()
+            found = {uid for uid, kind in watched_hits(ego, skip) if kind == VEHICLE}
+            near, hits = _vehicles_near(b, ego)
+            assert near <= read and found == hits, (name, b._step, near - read, found ^ hits)
+            near_seen += len(near)
+            hits_seen += bool(found)
+            return [(uid, VEHICLE) for uid in sorted(found)]
+
+        monkeypatch.setattr(b, "_vehicle_getters", (reading,) + getters[1:])
+        monkeypatch.setattr(b, "_geometric_hits", checked)
+        monkeypatch.setattr(b, "_all_users", lambda ego, all_users=all_users: listings.append(b._step) or all_users(ego))
+        try:
+            for seed in range(6):
+                calls = len(listings)
+                frames = _drive(b, seed, [Control(accel)] * (400 // steps_per_call), steps_per_call)
+                refreshes += len(listings) - calls - len(frames)  # one listing per Frame returned, the rest afresh
+        finally:
+            b.close()
+    assert near_seen >= 100 and hits_seen >= 10 and refreshes > 0, (near_seen, hits_seen, refreshes)
+
+
+def test_vehicles_move_within_the_watch_bound():
+    """A watched vehicle is not read while it cannot have come close enough: that needs every vehicle's front
+    to stay within k*DT*v + VEHICLE_ACCEL*(k*DT)^2 + VEHICLE_LATERAL*k + VEHICLE_JUMP of where it was, at speed
+    v, k steps before (v the speed read then), through junctions, the roundabout and highway lane changes."""
+    worst = 0.0
+    for name, flow in (("left-turn", "2"), ("composite", "mixed"), ("ped-left-turn", "default")):
+        b = SumoBackend(name, flow=flow)
+        try:
+            b.reset(2)
+            tracks: dict[str, list] = {}
+            for _ in range(300):
+                b.step(Control(-3.0), observe=False)  # the ego waits at its start; the traffic drives
+                for vid in b._sumo.vehicle.getIDList():
+                    if vid != "ego":
+                        tracks.setdefault(vid, []).append((b._sumo.vehicle.getPosition(vid), b._sumo.vehicle.getSpeed(vid)))
+            for track in tracks.values():
+                for k in range(1, 11):
+                    t = k * backend_module.DT
+                    for (a, v), (z, _) in zip(track, track[k:]):
+                        bound = (t * v + backend_module.VEHICLE_ACCEL * t * t + backend_module.VEHICLE_LATERAL * k
+                                 + backend_module.VEHICLE_JUMP)
+                        worst = max(worst, math.dist(a, z) / bound)
+        finally:
+            b.close()
+    assert 0.5 < worst < 1.0  # vehicles used much of the bound, none went beyond it

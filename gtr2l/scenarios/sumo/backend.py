@@ -13,18 +13,20 @@ Events each step:
 - goal: the ego's centre reaches the goal point on its route (Frame distances are from the ego's centre).
 
 Speed: DrivingEnv runs each decision interval as one `advance` call, which builds a Frame only for its last
-step. Per step, the vehicles near the ego come from a libsumo context subscription (positions within
-`NEAR_RADIUS`) and the pedestrians from getters on those within `PERSON_WATCH` at the last listing that may have
-come close enough since, for the geometric collision check; the pedestrians walking are kept from each step's
-departures and arrivals. The full list of road users within `SENSOR_RANGE` is read with getters only for the
-Frames that are observed. Measured with libsumo 1.28 (benchmarks/results/sumo_step.md): the ego's 9-value
-subscription (filled by SUMO every step, read in one call) costs about what 9 getters cost, ~4 µs a step; a
-200 m context subscription ~1 µs per vehicle in range per step, more than SUMO's own stepping of small
-scenarios; a person context subscription ~10 µs per step even at 25 m, where getters on the few pedestrians
-that may touch the ego cost well under 1 µs.
+step. The full list of road users within `SENSOR_RANGE` is read with getters for the Frames that are observed
+(each decision step). In between, the geometric collision check reads with a getter only the road users that
+may have come close enough to touch the ego since that listing, by bounds on how far SUMO moves them (the
+`VEHICLE_*` and `PEDESTRIAN_*` constants); the vehicles departing and the pedestrians walking are kept from each
+step's departures. The ego is read with getters too: its position, heading and speed every step, its lane
+only where it matters (`_read_ego`). No subscriptions: measured with libsumo 1.28 on Scenario 5
+(benchmarks/results/sumo_step.md), SUMO filling the ego's 9-variable subscription every step and reading it
+cost ~15 µs per 0.5 s decision more than these getters, and a 12 m vehicle context subscription around the ego
+~20 µs per decision, several times what the watched getters cost; a person context subscription costs ~10 µs
+a step even at 25 m.
 """
 from __future__ import annotations
 
+import bisect
 import math
 import shutil
 import tempfile
@@ -49,8 +51,6 @@ DEGREE = math.pi / 180.0  # SUMO angles are degrees clockwise from north: headin
 # product math.radians computes (bit for bit), without its call in the loops below
 STEPS_PER_SECOND = 10  # 1 / DT. Frame.time = step / 10, the double nearest that many tenths of a second: the
 # value round(step * DT, 6) gives (checked for the first 2e6 steps) without round's decimal conversion
-NEAR_RADIUS = 12.0  # metres (front to front) around the ego read every step for the collision check: two cars
-# touch within 9.4 m front to front, plus 2.5 m a step at 25 m/s closing speed
 EGO_LENGTH, EGO_WIDTH = 4.5, 1.8
 PEDESTRIAN_SIZE = 0.5  # footprint side used for pedestrians in the geometric check
 # Centre-to-centre distance beyond which `rectangles_overlap` rejects a pedestrian by its bounding-circle test (the
@@ -63,8 +63,9 @@ PEDESTRIAN_TOUCH = 0.5 * (math.hypot(EGO_LENGTH, EGO_WIDTH) + math.hypot(PEDESTR
 LIGHT_WATCH = 5.0
 LIGHT_WATCH_STEPS = 3
 LANE_MARGIN = 0.5  # m: slack on the estimates that decide whether the ego's lane is read this step (_lane_matters)
-PERSON_WATCH = 25.0  # m: pedestrians this close at a listing are checked each step until the next one
-# (the ego covers <= 12.5 m in a 0.5 s decision interval at 25 m/s, a pedestrian <= 2.5 m, see below)
+PERSON_WATCH = 25.0  # m: pedestrians this close to the ego's front at a listing are checked each step until the
+# next one; the farther ones cannot touch it before the ego and they close FAR_PERSON_CLEAR (below), more than a
+# 0.5 s decision interval allows below ~26 m/s; past that the road users are listed afresh (_geometric_hits)
 # How far a SUMO pedestrian can get from where it was listed k steps before: at most PEDESTRIAN_JUMP +
 # k * PEDESTRIAN_STEP. Walkers go <= 1.5 m/s (0.15 m a step) but jump sideways when they step onto the next lane
 # or walking area: over 60 Scenario 5 episodes the largest displacement was 1.91 m in one step and 2.34 m in
@@ -72,6 +73,21 @@ PERSON_WATCH = 25.0  # m: pedestrians this close at a listing are checked each s
 # farther at the listing than the ego and it can have closed since is not read: it cannot touch the ego yet.
 PEDESTRIAN_JUMP = 4.0
 PEDESTRIAN_STEP = 0.5  # m per simulation step (5 m/s)
+# Pedestrians farther than PERSON_WATCH from the ego's front at a listing are this far from touching it, at least
+FAR_PERSON_CLEAR = PERSON_WATCH - EGO_LENGTH / 2 - PEDESTRIAN_TOUCH
+# How far a SUMO vehicle's front can get from where it was listed k steps before at speed v: at most
+# k*DT*v + VEHICLE_ACCEL*(k*DT)**2 (it speeds up by at most its vType's accel, 2.6 m/s² for our cars)
+# + VEHICLE_LATERAL*k (a lane change moves it 3.2 m sideways over --lanechange.duration 1.5 s) + VEHICLE_JUMP
+# (lane shapes that do not quite meet at a junction). test_vehicles_move_within_the_watch_bound measures it.
+# Every vehicle listed within SENSOR_RANGE is watched, with how near it can have come since; those that may
+# touch the ego are read with a getter each step. Farther ones cannot be closer than VEHICLE_SPEED_CAP allows.
+VEHICLE_ACCEL = 4.0
+VEHICLE_LATERAL = 0.3
+VEHICLE_JUMP = 1.0
+VEHICLE_SPEED_CAP = 55.6  # m/s: SUMO's passenger vClass maxSpeed (200 km/h), which our car vType keeps
+# An upper bound on any vehicle's `touch` (see _size) for vehicles never measured (those beyond SENSOR_RANGE):
+# a 20 m x 3 m vehicle, longer than any SUMO default vType
+LONGEST_TOUCH = 0.5 * (math.hypot(EGO_LENGTH, EGO_WIDTH) + math.hypot(20.0, 3.0) + 20.0)
 SPEED_MODE_NO_CHECKS = 32  # no safe speed, no accel/decel bounds, ignore right of way and red lights
 LANE_CHANGE_MODE_NONE = 0  # no lane changes of its own; ours are executed without regard to others
 LANE_CHANGE_TIMEOUT = 5.0  # s: give up waiting for a requested lane change to finish
@@ -143,10 +159,9 @@ class SumoBackend:
     def reset(self, seed: int) -> Frame:
         """Start a fresh simulation for this seed, run the warm-up, insert the ego; the first Frame."""
         self.launch(int(seed))
-        v, tc = self._sumo.vehicle, self._sumo.constants
+        v = self._sumo.vehicle
         v.setSpeedMode(EGO_ID, SPEED_MODE_NO_CHECKS)
         v.setLaneChangeMode(EGO_ID, LANE_CHANGE_MODE_NONE)
-        v.subscribeContext(EGO_ID, tc.CMD_GET_VEHICLE_VARIABLE, NEAR_RADIUS, [tc.VAR_POSITION])
         self._step = 0
         self._speed = 0.0
         self._commanded_speed = 0.0
@@ -167,6 +182,12 @@ class SumoBackend:
         self._watched_persons: list[tuple[str, float]] = []
         self._watch_slack = math.inf  # the least of those distances
         self._watch_origin = (0.0, 0.0, 0)
+        # vehicles listed within SENSOR_RANGE or departed since: (distance of its front from the ego's centre at
+        # the listing minus its touch, id, speed), nearest first; the fastest of those speeds; and how near any
+        # other vehicle can be (the same measure)
+        self._watched_vehicles: list[tuple[float, str, float]] = []
+        self._vehicle_top_speed = 0.0
+        self._far_vehicle_clear = math.inf
         self._light_links: dict[int, int] = {}
         self._light_read_at: dict[int, int] = {}  # stop index -> step its light was last read
         # The pedestrians walking now, kept up to date from each step's departures and arrivals: person.getIDList
@@ -352,14 +373,13 @@ class SumoBackend:
                                                                       "getRouteIndex", "getDistance",
                                                                       "getLateralLanePosition"))
         self._lane_length = bind("lane", "getLength")
-        self._near_results = bind("vehicle", "getContextSubscriptionResults")
+        self._vehicles_departed = bind("simulation", "getDepartedIDList")
         self._collisions = bind("simulation", "getCollisions")
         self._light_state = bind("trafficlight", "getRedYellowGreenState")
         self._vehicle_getters = tuple(bind("vehicle", name)
                                       for name in ("getPosition", "getAngle", "getSpeed", "getAcceleration", "getIDList"))
         self._person_getters = tuple(bind("person", name) for name in ("getPosition", "getAngle", "getSpeed", "getIDList"))
         self._persons_departed = bind("simulation", "getDepartedPersonIDList")
-        self._position_var = s.constants.VAR_POSITION  # what the context subscription around the ego reads
         self._lane_lengths: dict[str, float] = {}
 
     # -- per-step reading ----------------------------------------------------------------------------------
@@ -470,35 +490,80 @@ class SumoBackend:
             self._lane_change, self._lane_change_target = 0, -1
 
     def _geometric_hits(self, ego: dict, skip: set[str] | tuple[()]) -> list[tuple[str, str]]:
-        """(id, kind) of the road users whose footprint overlaps the ego's: the vehicles within NEAR_RADIUS (the
-        ego's context subscription, positions only) and the pedestrians that were within PERSON_WATCH at the last
-        listing and may have come close enough since (read with getters: a person context subscription costs
-        SUMO ~8 µs a step, several times more). Vehicle positions are front bumpers; most users are rejected on
-        the distance alone (pedestrians by rectangles_overlap's own first test, done before building their
-        footprint)."""
+        """(id, kind) of the road users whose footprint overlaps the ego's, of those that may have come close
+        enough since the last listing (read with getters; the vehicles first, by id). Vehicle positions are front
+        bumpers; most users are rejected on the distance alone. A road user not watched is farther than it can
+        have come; when the time since the listing would let one come near, the road users are listed afresh."""
         cx, cy = ego["x"], ego["y"]
+        ox, oy, listed_at = self._watch_origin
+        k = self._step - listed_at
+        moved = math.hypot(cx - ox, cy - oy)  # the ego's centre since the listing
+        t = k * DT
+        spread = VEHICLE_ACCEL * t * t + VEHICLE_JUMP + VEHICLE_LATERAL * k  # every vehicle's reach but k*DT*v
+        departed = self._vehicles_departed()
+        if departed:
+            self._watch_departures(departed, ox, oy)
+        if (self._far_vehicle_clear <= moved + t * VEHICLE_SPEED_CAP + spread
+                or (self.layout.walkers and FAR_PERSON_CLEAR <= moved + PEDESTRIAN_JUMP + k * PEDESTRIAN_STEP)):
+            self._all_users(ego)  # a road user not watched might be near by now: watch afresh from here
+            moved, k, t, spread = 0.0, 0, 0.0, VEHICLE_JUMP
         me = (cx, cy, ego["heading"], EGO_LENGTH, EGO_WIDTH)  # the ego's footprint
         hits = []
-        pos_k = self._position_var
-        sizes = self._lengths
-        for vid, r in self._near_results(EGO_ID).items():
-            if vid == EGO_ID or vid in skip:
-                continue
-            x, y = r[pos_k]
-            length, width, _, touch = sizes.get(vid) or self._size(vid)
-            if (x - cx) ** 2 + (y - cy) ** 2 > touch * touch:  # its front farther from our centre than can touch
-                continue
-            h = (90.0 - self._vehicle_getters[1](vid)) * DEGREE  # its angle, read only when this close
-            footprint = (x - math.cos(h) * 0.5 * length, y - math.sin(h) * 0.5 * length, h, length, width)
-            if rectangles_overlap(me, footprint):
-                hits.append((vid, VEHICLE))
+        watched = self._watched_vehicles
+        reach = moved + spread  # how much nearer a watched vehicle can be, but for t * its speed
+        top = reach + t * self._vehicle_top_speed  # ... and at most this much nearer
+        if watched and watched[0][0] <= top:  # (nearest first)
+            hits = self._vehicle_hits(me, reach, top, t, skip)
         if self._watched_persons:
-            ox, oy, listed_at = self._watch_origin
             # how much closer a pedestrian can be than it was at the listing (ego's and its own displacement)
-            reach = math.hypot(cx - ox, cy - oy) + PEDESTRIAN_JUMP + (self._step - listed_at) * PEDESTRIAN_STEP + 1e-6
+            reach = moved + PEDESTRIAN_JUMP + k * PEDESTRIAN_STEP + 1e-6
             if self._watch_slack <= reach:
                 hits += self._pedestrian_hits(me, reach, skip)
         return hits
+
+    def _vehicle_hits(self, me: tuple, reach: float, top: float, t: float,
+                      skip: set[str] | tuple[()]) -> list[tuple[str, str]]:
+        """The watched vehicles (read with getters) whose footprint overlaps the ego's `me`, of those within
+        `reach` + t * their speed (at most `top`) of touching it at the listing, sorted by id (the order SUMO
+        lists vehicles in)."""
+        get_pos, get_angle = self._vehicle_getters[:2]
+        cx, cy = me[0], me[1]
+        sizes = self._lengths
+        hits = []
+        for clear, vid, speed in self._watched_vehicles:
+            if clear > top:
+                break  # nearest first: none of the rest can reach either
+            if clear > reach + t * speed or vid in skip:
+                continue
+            try:
+                x, y = get_pos(vid)
+            except self._sumo.TraCIException:  # it left the simulation since the listing
+                continue
+            length, width, _, touch = sizes[vid]
+            if (x - cx) ** 2 + (y - cy) ** 2 > touch * touch:  # its front farther from our centre than can touch
+                continue
+            h = (90.0 - get_angle(vid)) * DEGREE  # its angle, read only when this close
+            footprint = (x - math.cos(h) * 0.5 * length, y - math.sin(h) * 0.5 * length, h, length, width)
+            if rectangles_overlap(me, footprint):
+                hits.append((vid, VEHICLE))
+        if len(hits) > 1:
+            hits.sort()
+        return hits
+
+    def _watch_departures(self, departed, ox: float, oy: float) -> None:
+        """Watch the vehicles that entered this step, measured from the watch's origin like the listed ones (their
+        reach is counted from the listing, which only overstates it)."""
+        get_pos, _, get_speed = self._vehicle_getters[:3]
+        watched = self._watched_vehicles
+        for vid in departed:
+            if vid == EGO_ID:
+                continue
+            x, y = get_pos(vid)
+            speed = get_speed(vid)
+            touch = (self._lengths.get(vid) or self._size(vid))[3]
+            bisect.insort(watched, (math.hypot(x - ox, y - oy) - touch, vid, speed))
+            if speed > self._vehicle_top_speed:
+                self._vehicle_top_speed = speed
 
     def _pedestrian_hits(self, me: tuple, reach: float, skip: set[str] | tuple[()]) -> list[tuple[str, str]]:
         """The watched pedestrians (read with getters) whose footprint overlaps the ego's `me`, of those within
@@ -537,18 +602,24 @@ class SumoBackend:
         last, standing = self._listed, {}
         out = []
         append = out.append
+        cx, cy, hypot = ego["x"], ego["y"], math.hypot
+        watched, top, far2 = [], 0.0, math.inf
         for vid in get_ids():
             front = get_pos(vid)
             x, y = front
             dx, dy = x - ex, y - ey
-            if dx * dx + dy * dy > r2 or vid == EGO_ID:
+            d2 = dx * dx + dy * dy
+            if d2 > r2 or vid == EGO_ID:
+                if d2 < far2 and vid != EGO_ID:
+                    far2 = d2
                 continue
             seen = last.get(vid)
             if seen is not None and seen[0] == front:
                 standing[vid] = seen
                 append(seen[1])
+                watched.append((hypot(x - cx, y - cy) - sizes[vid][3], vid, 0.0))
                 continue
-            length, width, half, _ = sizes.get(vid) or self._size(vid)
+            length, width, half, touch = sizes.get(vid) or self._size(vid)
             h = (90.0 - get_angle(vid)) * DEGREE
             speed, acc = get_speed(vid), get_acc(vid)
             user = new(RoadUser)
@@ -558,11 +629,18 @@ class SumoBackend:
             if speed == 0.0 and acc == 0.0:
                 standing[vid] = (front, user)
             append(user)
+            watched.append((hypot(x - cx, y - cy) - touch, vid, speed))
+            if speed > top:
+                top = speed
         self._listed = standing
+        watched.sort()
+        self._watched_vehicles, self._vehicle_top_speed = watched, top
+        # a vehicle beyond SENSOR_RANGE of the ego's front is this far from touching it, at least
+        self._far_vehicle_clear = math.sqrt(far2) - EGO_LENGTH / 2 - LONGEST_TOUCH
+        self._watch_origin = (cx, cy, self._step)
         if self.layout.walkers:
             get_pos, get_angle, get_speed, _ = self._person_getters
             watch2, watched, least = PERSON_WATCH * PERSON_WATCH, [], math.inf
-            cx, cy, hypot = ego["x"], ego["y"], math.hypot
             if self._persons_in_order is None:
                 self._persons_in_order = sorted(self._persons)
             for pid in self._persons_in_order:
@@ -587,7 +665,6 @@ class SumoBackend:
                             least = slack
             self._watched_persons = watched
             self._watch_slack = least
-            self._watch_origin = (cx, cy, self._step)
         return out
 
     def _size(self, vid: str) -> tuple[float, float, float, float]:
