@@ -20,9 +20,9 @@ may have come close enough to touch the ego since that listing, by bounds on how
 step's departures. The ego is read with getters too: its position, heading and speed every step, its lane
 only where it matters (`_read_ego`). No subscriptions: measured with libsumo 1.28 on Scenario 5
 (benchmarks/results/sumo_step.md), SUMO filling the ego's 9-variable subscription every step and reading it
-cost ~15 µs per 0.5 s decision more than these getters, and a 12 m vehicle context subscription around the ego
-~20 µs per decision, several times what the watched getters cost; a person context subscription costs ~10 µs
-a step even at 25 m.
+cost ~15 µs per 0.5 s decision more than these getters; a 12 m vehicle context subscription around the ego
+(filled, read and checked every step) ~20 µs per decision, where the watched vehicles' getters cost ~11; a
+person context subscription ~10 µs a step even at 25 m.
 """
 from __future__ import annotations
 
