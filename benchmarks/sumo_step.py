@@ -14,7 +14,7 @@ steps, as the raw arm has none; `--live-driver` runs the driver between them ins
 timed per env.step). `--calls` adds a third arm, the raw episode plus only the libsumo calls the environment
 makes: the ratio our environment would reach if its own Python cost nothing.
 
-    python benchmarks/sumo_step.py [--scenarios ...] [--decisions 80] [--seeds 4] [--min-steps 1500] [--rounds 3]
+    python benchmarks/sumo_step.py [--scenarios ...] [--decisions 80] [--seeds 4] [--min-steps 1500] [--rounds 5]
 
 Seeds 0, 1, ... are added until a round holds at least --min-steps simulation steps (S1 and S5 episodes are
 short). Ratio = env rate / raw rate, each arm's time the sum over seeds of its fastest round (interference
@@ -229,7 +229,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=4, help="at least this many seeds per scenario")
     parser.add_argument("--min-steps", type=int, default=1500,
                         help="more seeds until a round holds at least this many simulation steps")
-    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--decisions", type=int, default=80, help="decision steps per episode (0.5 s each)")
     parser.add_argument("--live-driver", action="store_true",
                         help="run the IDM driver between the env steps instead of replaying its recorded actions")
