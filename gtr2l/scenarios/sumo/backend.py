@@ -84,9 +84,9 @@ FAR_PERSON_CLEAR = PERSON_WATCH - EGO_LENGTH / 2 - PEDESTRIAN_TOUCH
 VEHICLE_ACCEL = 4.0
 VEHICLE_LATERAL = 0.3
 VEHICLE_JUMP = 1.0
-VEHICLE_SPEED_CAP = 55.6  # m/s: SUMO's passenger vClass maxSpeed (200 km/h), which our car vType keeps
+VEHICLE_SPEED_CAP = 55.6  # m/s: our car vType's maxSpeed, SUMO's passenger default (200 km/h = 55.56 m/s)
 # An upper bound on any vehicle's `touch` (see _size) for vehicles never measured (those beyond SENSOR_RANGE):
-# a 20 m x 3 m vehicle, longer than any SUMO default vType
+# a 20 m x 3 m vehicle, longer than SUMO's default road vehicles (a trailer is 16.5 m); the scenarios have cars
 LONGEST_TOUCH = 0.5 * (math.hypot(EGO_LENGTH, EGO_WIDTH) + math.hypot(20.0, 3.0) + 20.0)
 SPEED_MODE_NO_CHECKS = 32  # no safe speed, no accel/decel bounds, ignore right of way and red lights
 LANE_CHANGE_MODE_NONE = 0  # no lane changes of its own; ours are executed without regard to others
