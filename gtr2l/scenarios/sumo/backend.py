@@ -62,6 +62,7 @@ PEDESTRIAN_TOUCH = 0.5 * (math.hypot(EGO_LENGTH, EGO_WIDTH) + math.hypot(PEDESTR
 # coordinate's jumps at edge ends). Farther away the state is read for the observed Frames only.
 LIGHT_WATCH = 5.0
 LIGHT_WATCH_STEPS = 3
+
 LANE_MARGIN = 0.5  # m: slack on the estimates that decide whether the ego's lane is read this step (_lane_matters)
 PERSON_WATCH = 25.0  # m: pedestrians this close to the ego's front at a listing are checked each step until the
 # next one; the farther ones cannot touch it before the ego and they close FAR_PERSON_CLEAR (below), more than a
@@ -100,6 +101,11 @@ SUMO_OPTIONS = (
     "--collision.mingap-factor", "0", "--time-to-teleport", "-1", "--max-depart-delay", "5",
     "--lanechange.duration", "1.5",
 )
+
+
+def light_watch(speed: float) -> float:
+    """How near its stop line (either side, in route metres) the ego at `speed` has its signal read each step."""
+    return LIGHT_WATCH + LIGHT_WATCH_STEPS * DT * speed
 
 
 def frozen_instance(cls, fields: dict):
@@ -428,7 +434,7 @@ class SumoBackend:
         s = self._s + travel
         if not self._goal_reached and s - EGO_LENGTH / 2 + LANE_MARGIN >= self.route.goal_s:
             return True
-        reach = LIGHT_WATCH + LIGHT_WATCH_STEPS * travel + LANE_MARGIN
+        reach = light_watch(speed) + LANE_MARGIN
         for stop in self.route.stops:
             if -reach <= stop.s - s <= reach:
                 return True
@@ -709,7 +715,7 @@ class SumoBackend:
     def _track(self, ego: dict) -> float:
         """Per-step bookkeeping after the events: each light's state (the red-light check of the next step
         reads it), the ego's speed, lane change and last state. Returns the previous step's speed."""
-        reach = LIGHT_WATCH + LIGHT_WATCH_STEPS * DT * ego["speed"]
+        reach = light_watch(ego["speed"])
         for k, stop in enumerate(self.route.stops):
             if -reach <= stop.s - self._s <= reach:  # the ego may cross its stop line next step
                 self._read_light(k, stop, ego)
