@@ -187,14 +187,21 @@ def write_episodes_csv(path: Path, records_by_seed: dict[int, Sequence[EpisodeRe
                             f"{r.sim_time:.1f}", ";".join(f"{k}={v}" for k, v in r.extra.items())])
 
 
-def training_windows(records: Sequence[EpisodeRecord], window: int = WINDOW) -> list[dict[str, float]]:
-    """Rows for progress.csv: per window of episodes, return, cost, SR, CR, VR and TNC (collisions so far)."""
+def training_windows(records: Sequence[EpisodeRecord], window: int = WINDOW,
+                     partial_tail: bool = False) -> list[dict[str, float]]:
+    """Rows for progress.csv: per window of episodes, return, cost, SR, CR, VR and TNC (collisions so far).
+
+    partial_tail: also a row for the episodes after the last full window (a run that ends mid-window)."""
     rows, tnc = [], 0
-    for lo in range(0, len(records) - window + 1, window):
+    n = len(records)
+    starts = list(range(0, n - window + 1, window))
+    if partial_tail and n % window:
+        starts.append(n - n % window)
+    for lo in starts:
         chunk = records[lo : lo + window]
         tnc += sum(r.collision for r in chunk)
         rows.append({
-            "episode": lo + window,
+            "episode": lo + len(chunk),
             "return": float(np.mean([r.episode_return for r in chunk])),
             "cost": float(np.mean([r.episode_cost for r in chunk])),
             "SR": float(np.mean([r.success for r in chunk])),

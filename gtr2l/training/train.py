@@ -175,15 +175,19 @@ class Trainer:
                     self.plot()
         bar.close()
         if len(self.records) >= self.episodes:
+            if len(self.records) % WINDOW and len(self.records) > start:  # ended mid-window: log that window too
+                row = self.progress_row(partial_tail=True)
+                self.append_progress(row)
+                written.append(row)
             self.save_checkpoint(FINAL_NAME)
             self.save_checkpoint()
             self.plot()
         return written
 
     # -- logs --------------------------------------------------------------------------------------------
-    def progress_row(self) -> dict[str, float]:
-        row = training_windows(self.records)[-1]
-        recent = self.losses[-WINDOW:]
+    def progress_row(self, partial_tail: bool = False) -> dict[str, float]:
+        row = training_windows(self.records, partial_tail=partial_tail)[-1]
+        recent = self.losses[-(len(self.records) % WINDOW or WINDOW):]
         for k in LOSS_KEYS:
             vals = [d[k] for d in recent if k in d]
             if vals:
@@ -227,15 +231,16 @@ def plot_progress(csv_path: Path, png_path: Path, title: str) -> None:
         return
     ep = [float(r["episode"]) for r in rows]
     col = lambda k: [float(r[k]) for r in rows]  # noqa: E731
+    marker = "o" if len(rows) == 1 else None  # one window: a point, not an invisible line
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
-    axes[0].plot(ep, col("return"))
+    axes[0].plot(ep, col("return"), marker=marker)
     axes[0].set_ylabel("episode return (window mean)")
     for k in ("SR", "CR", "VR"):
-        axes[1].plot(ep, col(k), label=k)
+        axes[1].plot(ep, col(k), label=k, marker=marker)
     axes[1].set_ylim(-0.05, 1.05)
     axes[1].set_ylabel("rate per 10 episodes")
     axes[1].legend()
-    axes[2].plot(ep, col("TNC"), color="tab:red")
+    axes[2].plot(ep, col("TNC"), color="tab:red", marker=marker)
     axes[2].set_ylabel("TNC (collisions so far)")
     for ax in axes:
         ax.set_xlabel("episode")
