@@ -16,6 +16,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "app": ("app.cli", "run the app (default): agent or human driving with the live risk overlay"),
     "evaluate": ("gtr2l.training.evaluate", "evaluate a method on a scenario and print the metrics table"),
     "train": ("gtr2l.training.train", "train an agent (gtr2l, sac, sac-lag, smbpo, fni-rl)"),
+    "experiment": ("gtr2l.training.experiment", "run a grid of trainings (methods x scenarios x seeds) on Ray, resumable"),
+    "report": ("gtr2l.training.report", "the paper's tables, curves and statistics of an experiment folder"),
     "replay": ("app.replay", "replay a recorded MCAP session"),
     "web": ("app.web", "run a live session in the browser view (viser)"),
     "calibrate-wheel": ("drivers.calibrate", "write a calibration file for a USB steering wheel"),

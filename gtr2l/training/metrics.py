@@ -148,7 +148,8 @@ def summarize(method: str, scenario: str, records_by_seed: dict[int, Sequence[Ep
     return Summary(method, scenario, mean, std, len(per_seed), episodes)
 
 
-HEADERS = {"DS": "DS", "SR": "SR", "CR": "CR", "VR": "VR", "speed": "mean speed (m/s)", "abs_acc": "mean |acc| (m/s²)"}
+HEADERS = {"DS": "DS", "SR": "SR", "CR": "CR", "VR": "VR", "speed": "mean speed (m/s)",
+           "abs_acc": "mean \\|acc\\| (m/s²)"}  # the escaped bars keep the Markdown cell borders
 
 
 def markdown_table(summaries: Iterable[Summary], metrics: Sequence[str] = TABLE_METRICS) -> str:
@@ -185,6 +186,21 @@ def write_episodes_csv(path: Path, records_by_seed: dict[int, Sequence[EpisodeRe
                 w.writerow([run_seed, r.seed, int(r.success), int(r.collision), int(r.violation), f"{r.mean_speed:.4f}",
                             f"{r.mean_abs_acc:.4f}", f"{r.episode_return:.3f}", f"{r.episode_cost:.1f}", r.length,
                             f"{r.sim_time:.1f}", ";".join(f"{k}={v}" for k, v in r.extra.items())])
+
+
+def read_episodes_csv(path: Path) -> dict[int, list[EpisodeRecord]]:
+    """The records written by `write_episodes_csv`, by run seed."""
+    out: dict[int, list[EpisodeRecord]] = {}
+    with Path(path).open(newline="") as fh:
+        for row in csv.DictReader(fh):
+            extra = dict(kv.split("=", 1) for kv in row["extra"].split(";") if "=" in kv)
+            out.setdefault(int(row["run_seed"]), []).append(EpisodeRecord(
+                seed=int(row["episode_seed"]), success=row["success"] == "1", collision=row["collision"] == "1",
+                violation=row["violation"] == "1", mean_speed=float(row["mean_speed"]),
+                mean_abs_acc=float(row["mean_abs_acc"]), episode_return=float(row["return"]),
+                episode_cost=float(row["cost"]), length=int(row["length"]), sim_time=float(row["sim_time"]),
+                extra=extra))
+    return out
 
 
 def training_windows(records: Sequence[EpisodeRecord], window: int = WINDOW,
