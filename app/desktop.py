@@ -57,6 +57,7 @@ class DesktopView:
         self.fonts = theme.Fonts()
         self.panels = hud_panels.Panels(self.fonts)
         self.overlay = True
+        self.overlay_hint = True  # "O to show" while the overlay is off; a trial that hides the overlay clears it
         self.show_help = False
         self.replay = False
         self.show_fps = False  # F2
@@ -176,7 +177,7 @@ class DesktopView:
         if self.overlay:
             self.panels.draw_risk_card(screen, hud, risk)
             self.panels.draw_series(screen, hud)
-        else:
+        elif self.overlay_hint:
             tip = self.fonts.text("risk overlay off · O to show · F1 help", 13, theme.TEXT_DIM)
             screen.blit(tip, (hud_panels.MARGIN, h - hud_panels.MARGIN - tip.get_height()))
         if hud.get("timeline") is not None:

@@ -557,6 +557,9 @@ class Recorder:
         if not self.closed:
             self.closed = True
             self._sink.close()
+            from app.recordings_index import index_in_background
+
+            index_in_background(self.path)  # the library lists it without reading the file again
 
     def __enter__(self) -> "Recorder":
         return self
