@@ -203,6 +203,8 @@ def statistics(exp: Experiment) -> str:
                     a, b = per_label[ref][m], per_label[cells[0]][m]
                     if len(a) < 2 or len(b) < 2:
                         cells.append(f"{np.mean(a) - np.mean(b):+.2f} (needs ≥2 seeds each)")
+                    elif np.var(a) + np.var(b) == 0:
+                        cells.append(f"{np.mean(a) - np.mean(b):+.2f} (no spread across seeds: t undefined)")
                     else:
                         t, p = welch_t_test(a, b)
                         cells.append(f"{np.mean(a) - np.mean(b):+.2f} (t={t:.2f}, p={p:.3g})")
