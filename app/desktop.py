@@ -119,7 +119,7 @@ class DesktopView:
         if self.replay:
             seek = {pygame.K_LEFT: "seek:-5", pygame.K_RIGHT: "seek:5", pygame.K_HOME: "seek-to-fraction:0",
                     pygame.K_END: "seek-to-fraction:1", pygame.K_LEFTBRACKET: "speed:down",
-                    pygame.K_RIGHTBRACKET: "speed:up"}
+                    pygame.K_RIGHTBRACKET: "speed:up", pygame.K_n: "moment:next", pygame.K_b: "moment:previous"}
             return [seek[k]] if k in seek else [ev]
         if k == pygame.K_r:
             return [cmd.RESTART]

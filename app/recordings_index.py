@@ -240,6 +240,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--protocol", default=None, help="only drives of this trial protocol")
     parser.add_argument("--csv", type=Path, default=None, metavar="FILE", help="write the list as CSV ('-' = stdout)")
     parser.add_argument("--rebuild", action="store_true", help="throw the index away and re-read every file")
+    parser.add_argument("--web", action="store_true", help="serve the library in the browser: open any recording "
+                                                           "there and replay it")
+    parser.add_argument("--host", default="127.0.0.1", help="--web: address to bind (0.0.0.0 exposes it on purpose)")
+    parser.add_argument("--port", type=int, default=8080, help="--web: port (the next free one if taken)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -253,8 +257,23 @@ def run(args: argparse.Namespace) -> int:
     index = RecordingsIndex(args.dir)
     if args.rebuild:
         index.path.unlink(missing_ok=True)
-    rows = index.rows(participant=args.participant, scenario=scenario, driver=args.driver, outcome=args.outcome,
-                      protocol=args.protocol)
+    where = dict(participant=args.participant, scenario=scenario, driver=args.driver, outcome=args.outcome,
+                 protocol=args.protocol)
+    if args.web:
+        from app.replay import play_library
+        from app.web import WebView
+
+        try:
+            view = WebView(host=args.host, port=args.port, title="GTR2L recordings library")
+        except OSError as err:
+            raise UserError(f"cannot serve the library on {args.host}:{args.port} ({err}); pick another --port")
+        print(f"recordings library: open {view.url} - Ctrl+C stops", flush=True)
+        try:
+            play_library(index, view, where=where)
+        finally:
+            view.close()
+        return 0
+    rows = index.rows(**where)
     if args.csv is not None:
         if str(args.csv) == "-":
             write_csv(rows, sys.stdout)

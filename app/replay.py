@@ -10,7 +10,8 @@ bytes, decoded on demand with a small cache, so seeking anywhere in a long recor
 one or two decodes, and loading does not pay for decoding every frame.
 
 `main.py replay FILE`: Space plays/pauses, Left/Right seek 5 s, Home/End, [ and ] change speed (x0.25-x8),
-a click on the timeline seeks; the desktop view draws the recorded risk as it did live.
+N / B jump to the next / previous key moment (collision, emergency onset, near miss, risk peak), a click on
+the timeline seeks; the desktop view draws the recorded risk as it did live.
 """
 from __future__ import annotations
 
@@ -29,6 +30,10 @@ from gtr2l.scenarios.frame import COLLISION, GOAL, RED_LIGHT, Frame, RoadMap
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 SPEEDS = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
 SEEK_STEP = 5.0  # seconds per Left/Right
+NEXT_MOMENT, PREVIOUS_MOMENT = "moment:next", "moment:previous"  # jump between key moments (N / B)
+MOMENT_LEAD = 1.0  # a jump lands this many seconds before the moment, to see it happen
+MOMENT_LABEL = {"collision": "collision", "emergency": "emergency onset", "near_miss": "near miss (TTC < 1.5 s)",
+                "risk_peak": "risk peak"}
 OUTCOMES = {COLLISION: "collision", GOAL: "goal"}
 
 
@@ -196,6 +201,8 @@ class ReplayPlayer:
         self._risk_times = [t for t, _ in recording.risks]
         self._marks = [(t, ev.get("kind", "event")) for t, ev in recording.events]
         self._mark_times = [t for t, _ in self._marks]
+        self._moments: list[tuple[float, str]] | None = None  # key moments, found on the first jump
+        self.moment: tuple[float, str] | None = None  # the one jumped to last
         self.seek(recording.start + start)
 
     def _spec(self):
@@ -215,6 +222,27 @@ class ReplayPlayer:
 
     def seek(self, t: float) -> None:
         self.t = min(max(float(t), self.rec.start), self.rec.end)
+
+    @property
+    def moments(self) -> list[tuple[float, str]]:
+        """Collisions, emergency onsets, near misses (TTC < 1.5 s) and risk peaks (app/drive_scoring.py)."""
+        if self._moments is None:
+            from app.drive_scoring import frame_ttc, key_moments
+
+            rec = self.rec
+            self._moments = key_moments(rec.times, [frame_ttc(f) for f in rec.frames], rec.events, rec.risks)
+        return self._moments
+
+    def jump(self, direction: int) -> tuple[float, str] | None:
+        """Seek to MOMENT_LEAD seconds before the next (direction +1) or previous (-1) key moment, if any."""
+        if direction > 0:
+            found = next((m for m in self.moments if m[0] - MOMENT_LEAD > self.t + 1e-3), None)
+        else:
+            found = next((m for m in reversed(self.moments) if m[0] - MOMENT_LEAD < self.t - 1e-3), None)
+        if found is not None:
+            self.seek(found[0] - MOMENT_LEAD)
+            self.moment = found
+        return found
 
     def seek_fraction(self, frac: float) -> None:
         self.seek(self.rec.start + min(max(frac, 0.0), 1.0) * self.rec.duration)
@@ -248,6 +276,8 @@ class ReplayPlayer:
             self.seek(self.t + float(item.split(":", 1)[1]))
         elif item == "speed:up":
             self.faster()
+        elif item in (NEXT_MOMENT, PREVIOUS_MOMENT):
+            self.jump(+1 if item == NEXT_MOMENT else -1)
         elif item == "speed:down":
             self.slower()
         elif item.startswith("speed:"):  # an absolute factor (the browser view's speed menu)
@@ -292,6 +322,9 @@ class ReplayPlayer:
         if not outcome and spec is not None and frame.time >= spec.time_limit - 1e-9:
             outcome = "time limit"
         notice = f"truncated recording: replaying its first {rec.duration:.1f} s" if rec.truncated else ""
+        if self.moment is not None and abs(self.t - (self.moment[0] - MOMENT_LEAD)) < MOMENT_LEAD + 3.0:
+            t, kind = self.moment
+            notice = (notice + " · " if notice else "") + f"{MOMENT_LABEL.get(kind, kind)} at {t - rec.start:.1f} s"
         seed = md.get("seed", "")
         return {
             "scenario": md.get("scenario", rec.road_map.name),
@@ -345,6 +378,48 @@ def play(player: ReplayPlayer, view, seconds: float | None = None, fps: float = 
         view.draw(prev, frame, alpha, risk, player.hud())
         if on_frame is not None:
             on_frame(player)
+        spare = 1.0 / fps - (time.perf_counter() - now)
+        if spare > 0:
+            time.sleep(spare)
+
+
+def play_library(index, view, seconds: float | None = None, fps: float = 30.0, refresh_every: float = 5.0,
+                 on_frame=None, where: dict | None = None) -> None:
+    """The browser's recordings library (app/recordings_index.py): the list, and any recording opened from it
+    replayed in the same page. A file that cannot be opened is said so under the list; nothing else changes."""
+    from app.web import OPEN
+
+    view.show_library(index.rows(**(where or {})))
+    view.library_message("pick a recording and press Open")
+    player, shown_at = None, time.perf_counter()
+    began = last = time.perf_counter()
+    while seconds is None or time.perf_counter() - began < seconds:
+        for item in view.handle_events():
+            if isinstance(item, str) and item.startswith(OPEN):
+                rel = item[len(OPEN):]
+                try:
+                    if not rel:
+                        raise UserError("no recording picked")
+                    player = ReplayPlayer(load_recording(index.root / rel))
+                except UserError as err:
+                    view.library_message(f"cannot open: {err}")
+                    continue
+                view.replay = True
+                view.set_map(player.rec.road_map, player.spec)
+                view.library_message(f"playing **{rel}**")
+            elif player is not None:
+                player.handle(item)
+        now = time.perf_counter()
+        if now - shown_at >= refresh_every:  # recordings written meanwhile appear
+            view.show_library(index.rows(**(where or {})))
+            shown_at = now
+        if player is not None:
+            player.advance(now - last)
+            prev, frame, alpha, risk = player.view_state()
+            view.draw(prev, frame, alpha, risk, player.hud())
+            if on_frame is not None:
+                on_frame(player)
+        last = now
         spare = 1.0 / fps - (time.perf_counter() - now)
         if spare > 0:
             time.sleep(spare)

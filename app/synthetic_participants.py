@@ -27,9 +27,9 @@ KINDS = ("careful", "reckless")
 
 def careful_policy(spec: ScenarioSpec, road_map):
     """The ground-truth driver the careful participant imitates (anything with `control(frame) -> Control`)."""
-    from gtr2l.agents.idm import IDMDriver  # until gtr2l/agents/reference.py lands: ReferenceDriver(spec, road_map)
+    from gtr2l.agents.reference import ReferenceDriver
 
-    return IDMDriver(spec)
+    return ReferenceDriver(spec, road_map)
 
 
 class SyntheticParticipant:

@@ -59,6 +59,9 @@ CAMERAS = ("chase", "top", "free")
 SPEEDS = ("0.25", "0.5", "1", "2", "4", "8")
 SPEED = "speed:"  # + a factor: replay speed
 SEEK_FRACTION = "seek-to-fraction:"  # + 0..1: replay seek (the desktop view's command)
+NEXT_MOMENT, PREVIOUS_MOMENT = "moment:next", "moment:previous"  # replay: jump between key moments (app/replay.py)
+OPEN = "open:"  # + a path relative to the library's folder: replay that recording
+LIBRARY_ROWS = 40  # recordings shown in the library's table (the menu lists them all)
 TEXT_HZ = 5.0
 PLOT_HZ = 4.0
 PLOT_WINDOW = 40.0  # seconds of f shown
@@ -164,6 +167,8 @@ class WebView:
         with gui.add_folder("Replay", order=2, visible=False) as self.replay_folder:
             self.timeline = gui.add_slider("time (s)", min=0.0, max=1.0, step=0.1, initial_value=0.0)
             self.speed = gui.add_dropdown("speed ×", SPEEDS, initial_value="1")
+            self.prev_moment = gui.add_button("Previous event", icon=viser.Icon.PLAYER_SKIP_BACK)
+            self.next_moment = gui.add_button("Next event", icon=viser.Icon.PLAYER_SKIP_FORWARD)
         with gui.add_folder("Risk", order=3):
             self.risk_text = gui.add_markdown("waiting for the world model…")
             self.plot = gui.add_uplot(
@@ -192,7 +197,9 @@ class WebView:
         self.timeline.on_update(self._from_client(
             lambda v: f"{SEEK_FRACTION}{float(v) / max(self.timeline.max, 1e-9):.5f}"))
         self.speed.on_update(self._from_client(lambda v: SPEED + v))
-        for button, command in ((self.pause, cmd.PAUSE), (self.restart, cmd.RESTART), (self.next_seed, cmd.NEXT_SEED)):
+        buttons = ((self.pause, cmd.PAUSE), (self.restart, cmd.RESTART), (self.next_seed, cmd.NEXT_SEED),
+                   (self.prev_moment, PREVIOUS_MOMENT), (self.next_moment, NEXT_MOMENT))
+        for button, command in buttons:
             button.on_click(lambda _event, c=command: self._commands.put(c))
         self.camera.on_update(lambda event: self._set_view(camera=event.target.value))
         self.overlay.on_update(lambda event: self._set_view(overlay=event.target.value))
@@ -202,6 +209,43 @@ class WebView:
         for label, key, command in hotkeys:
             gui.add_command(label, hotkey=key).on_trigger(lambda _event, c=command: self._commands.put(c))
         gui.add_command("Next camera", hotkey="C").on_trigger(lambda _event: self._set_view(camera="next"))
+
+    def show_library(self, rows: list[dict]) -> None:
+        """The recordings library panel (app/recordings_index.py rows): pick any recording and open it here."""
+        from app.recordings_index import UNREADABLE
+
+        gui = self.server.gui
+        if getattr(self, "library_pick", None) is None:
+            with gui.add_folder("Library", order=0.5):
+                self.library_pick = gui.add_dropdown("recording", ["-"])
+                self.library_open = gui.add_button("Open", icon=viser.Icon.FOLDER_OPEN)
+                self.library_note = gui.add_markdown("")
+                self.library_table = gui.add_markdown("")
+            self.library_open.on_click(lambda _event: self._commands.put(
+                OPEN + self._library_paths.get(self.library_pick.value, "")))
+        self._library_paths: dict[str, str] = {}
+        for r in rows:
+            label = " · ".join(str(v) for v in ((r["started_at"] or "")[:16].replace("T", " "), r["scenario"],
+                                                 f"seed {r['seed']}", r["driver"], r["participant"], r["outcome"]) if v)
+            self._library_paths[label if label not in self._library_paths else f"{label} ({r['path']})"] = r["path"]
+        options = tuple(self._library_paths) or ("-",)
+        if tuple(self.library_pick.options) != options:
+            self.library_pick.options = options
+        head = "| date | scenario | seed | driver | participant | s | outcome | min TTC | peak f |\n|---|---|---|---|---|---|---|---|---|"
+        lines = [head]
+        for r in rows[:LIBRARY_ROWS]:
+            num = lambda v: "-" if v is None else f"{v:.1f}"  # noqa: E731
+            outcome = f"**{UNREADABLE}**" if r["outcome"] == UNREADABLE else r["outcome"]
+            lines.append(f"| {(r['started_at'] or '')[:16].replace('T', ' ')} | {r['scenario'] or '-'} | "
+                         f"{r['seed'] or '-'} | {r['driver'] or '-'} | {r['participant'] or '-'} | "
+                         f"{num(r['duration'])} | {outcome} | {num(r['min_ttc'])} | {num(r['peak_f'])} |")
+        more = f"\n\n{len(rows) - LIBRARY_ROWS} more in the menu above" if len(rows) > LIBRARY_ROWS else ""
+        self.library_table.content = "\n".join(lines) + more
+
+    def library_message(self, text: str) -> None:
+        """A line under the library's Open button (what is playing, or why a file cannot be opened)."""
+        if getattr(self, "library_note", None) is not None:
+            self.library_note.content = text
 
     def _from_client(self, make_command):
         """An on_update callback that enqueues a command only for changes made in a browser.
