@@ -23,6 +23,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "calibrate-wheel": ("drivers.calibrate", "write a calibration file for a USB steering wheel"),
     "draw-map": ("gtr2l.scenarios.plot", "draw a scenario's road network with traffic to a PNG"),
     "scenarios": ("gtr2l.scenarios.listing", "list the scenarios and their options"),
+    "risk-quality": ("gtr2l.training.risk_quality", "score a GTR2L world model's risk as a warning (AUROC, AP, lead, false alarms) and calibrate it"),
     "trial": ("app.trials", "human-driver trials: `trial run PROTOCOL --participant P`, `trial report PROTOCOL`"),
     "recordings": ("app.recordings_index", "the recordings library: list / filter / export recorded sessions"),
 }

@@ -7,20 +7,27 @@ Algorithm 1, line by line, and where each line lives:
   19-20  σ̂(s, a) and the adaptive horizon m* (Eq. 9, 11) ... inside `WorldModel.imagine`
   21-26  roll out m* steps with π and the K-level model, risk f (Eq. 12), barrier-adjusted
          distances (Eq. 14-15), store (ŝ^m, â^m, ĉ^m, ŝ^{m+1}) in D' ..... `GTR2LAgent.imagine`
-  27     critics on D only (Eq. 20): y = r + γ(min Q̄(s', a') − α log π − λ f(s', a')) for safe
+  27     critics on D only (Eq. 20): y = r + γ(min Q̄(s', a') − α log π − λ f(s'^m, a'^m)) for safe
          transitions, y = −c* (Eq. 21) for unsafe ones (real cost > 0) ..... `GTR2LAgent.td_target`
-  28     actor on D ∪ D': minimise α log π − Q(s, a) + λ f(s, a) (Eq. 25) .... `actor_penalty`
+  28     actor on D ∪ D': minimise α log π − Q(s, a) + λ f(s^m, a^m) (Eq. 25) .... `actor_penalty`
   29     barrier on D ∪ D' (Eq. 16, in the learnable form of `gtr2l.models.barrier`) and the dual
-         λ ← max(0, λ + l_d (E[f] − f₀)) (Eq. 26) ....................... `after_update`
+         λ ← max(0, λ + l_d (E[f(s^m, a^m)] − f₀)) (Eq. 26) ....................... `after_update`
   30     Polyak targets ......................................... `SACAgent.update`
 
-f(s^m, a^m) in Eq. 22-26 is read as follows: the actor, dual and barrier terms evaluate the world model's
-one-step risk f(s, π(s)) on states drawn from D ∪ D', where the D' states *are* the imagined m-step states
-ŝ^m; the critic target uses f(s', a') at the real next state. The entropy term of SAC stays in V.
+f(s^m, a^m) (`risk_reading = "lookahead"`, the paper's Eq. 12): from each state s (with the action a being
+scored as the first action), the world model rolls out m* steps under π, barrier-adjusted, exactly as an
+imagination round does, and f is taken at the last step. The actor's term is differentiable through the
+whole rollout. `risk_reading = "one_step"` is the earlier reading, f(s, a) one step ahead, kept to compare.
 
-At test time `shielded_act` is the risk shield: when f(s, a) of the policy's action exceeds
+The constraint (`constraint`): "mean" is the paper's E[f] ≤ f₀. Measured, E[f] sits far below f₀ = 0.5 for
+any policy that does not crash on most steps (issue 15: λ stayed 0 in every run), so "hinge" is offered: the
+per-state excess E[max(0, f − f₀)] ≤ `risk_budget`; it binds on the risky states alone, whatever the mean.
+
+At test time `shielded_act` is the risk shield: when the risk of the policy's action exceeds
 `shield_threshold`, Gaussian-perturbed candidates around it are scored by the world model and the one with
-the lowest f is taken.
+the lowest risk is taken. The risk is the one the app's overlay shows (`shield_risk = "path"`): the
+probability of a violation along the m*-step path with the action held, 1 − Π(1 − ĉ_t), calibrated when the
+checkpoint carries a `RiskCalibration`; "one_step" scores f(s, a) as before.
 """
 from __future__ import annotations
 
@@ -33,6 +40,7 @@ import torch
 from gtr2l.agents.model_based import ModelBasedAgent, ModelBasedConfig
 from gtr2l.agents.safety import c_star, dual_step
 from gtr2l.models import Barrier
+from gtr2l.models.calibration import RiskCalibration
 from gtr2l.scenarios.spec import ScenarioSpec
 
 
@@ -46,10 +54,23 @@ class GTR2LConfig(ModelBasedConfig):
     adaptive_horizon: bool = True  # ablation switch (w/o AH), passed to the world model config
     game_reasoning: bool = True  # ablation switch (w/o GR): K-level reasoning or level 0 only
     reachability: bool = True  # ablation switch (w/o RC): barrier-adjusted imagination
-    shield_threshold: float = 0.5  # test-time shield acts when f(s, a) exceeds this
+    risk_reading: str = "lookahead"  # f in Eq. 22-26: "lookahead" = f(s^m, a^m) (Eq. 12) | "one_step" = f(s, a)
+    constraint: str = "mean"  # "mean": E[f] <= f0 (Eq. 17) | "hinge": E[max(0, f - f0)] <= risk_budget
+    risk_budget: float = 0.01  # the hinge constraint's bound on the mean excess risk
+    shield_threshold: float = 0.5  # test-time shield acts when the risk of the policy's action exceeds this
+    shield_risk: str = "path"  # "path": (calibrated) path probability of the held action | "one_step": f(s, a)
     shield_candidates: int = 32  # Gaussian-perturbed candidate actions scored by the shield
     shield_noise: float = 0.3  # std of the perturbation (normalised action units)
     shield_seed: int = 12345  # seed of the shield's own generator (deterministic evaluation)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        bad = [f"{name}={value!r} (choose {' or '.join(ok)})" for name, value, ok in (
+            ("risk_reading", self.risk_reading, ("lookahead", "one_step")),
+            ("constraint", self.constraint, ("mean", "hinge")),
+            ("shield_risk", self.shield_risk, ("path", "one_step"))) if value not in ok]
+        if bad:
+            raise ValueError("GTR2LConfig: " + "; ".join(bad))
 
 
 class GTR2LAgent(ModelBasedAgent):
@@ -63,6 +84,7 @@ class GTR2LAgent(ModelBasedAgent):
         self.barrier = Barrier(obs_dim, self.world_model.semantics, self.world_model.config)
         self.lam = float(self.config.init_lambda)
         self.shield_rng = torch.Generator().manual_seed(self.config.shield_seed)
+        self.risk_calibration: RiskCalibration | None = None  # fitted by `main.py risk-quality --calibrate`
         self._actor_obs: torch.Tensor | None = None
         self._actor_f: torch.Tensor | None = None
 
@@ -87,10 +109,31 @@ class GTR2LAgent(ModelBasedAgent):
         with torch.no_grad():
             next_act, next_logp = self.actor(batch["next_obs"])
             v = self.critic_target.min_q(batch["next_obs"], next_act) - self.alpha * next_logp
-            if self.model_ready:
-                v = v - self.lam * self.world_model.risk(batch["next_obs"], next_act).f
+            if self.model_ready and self.lam > 0.0:
+                v = v - self.lam * self.penalised(self.constrained_risk(batch["next_obs"], next_act))
             y_safe = batch["rew"] + self.config.gamma * (1.0 - batch["done"]) * v
             return torch.where(batch["cost"] > 0, torch.full_like(y_safe, -self.c_star()), y_safe)
+
+    def constrained_risk(self, obs: torch.Tensor, act: torch.Tensor, grad: bool = False) -> torch.Tensor:
+        """f of Eq. 22-26 for states obs [B, D] with first actions act [B, A] (see `risk_reading`)."""
+        if self.config.risk_reading == "one_step":
+            with torch.set_grad_enabled(grad):
+                return self.world_model.risk(obs, act).f
+        first = [act]
+
+        def policy(o):  # the scored action first, then π for the rest of the m* steps
+            return first.pop() if first else self.policy_for_imagination(o)
+
+        return self.world_model.imagine(obs, policy, barrier=self.barrier, grad=grad).final_risk()
+
+    def penalised(self, f: torch.Tensor) -> torch.Tensor:
+        """The per-state quantity the constraint bounds: f ("mean") or max(0, f − f0) ("hinge")."""
+        return f if self.config.constraint == "mean" else torch.clamp(f - self.config.f0, min=0.0)
+
+    def constraint_violation(self, f: torch.Tensor) -> float:
+        """E[penalised f] minus its bound (f0 for "mean", risk_budget for "hinge"): dJ_d/dλ with a minus sign."""
+        bound = self.config.f0 if self.config.constraint == "mean" else self.config.risk_budget
+        return float(self.penalised(f).mean()) - bound
 
     # -- line 28: actor on D ∪ D' with −λ·f -------------------------------------------------------------------
     def actor_states(self, batch):
@@ -100,10 +143,9 @@ class GTR2LAgent(ModelBasedAgent):
         if not self.model_ready:
             self._actor_f = None
             return None
-        with torch.set_grad_enabled(self.lam > 0.0):  # at λ = 0 the term has no gradient: skip the backward
-            f = self.world_model.risk(obs, act).f
+        f = self.constrained_risk(obs, act, grad=self.lam > 0.0)  # at λ = 0 the term has no gradient
         self._actor_obs, self._actor_f = obs.detach(), f.detach()
-        return self.lam * f
+        return self.lam * self.penalised(f)
 
     # -- line 29: barrier and dual --------------------------------------------------------------------------
     def after_update(self, batch):
@@ -111,8 +153,9 @@ class GTR2LAgent(ModelBasedAgent):
         if self._actor_f is None:
             return {"lambda": self.lam}
         f_mean = float(self._actor_f.mean())
-        self.lam = dual_step(self.lam, self.config.dual_lr, f_mean - self.config.f0)
-        info = {"lambda": self.lam, "f": f_mean}
+        self.lam = dual_step(self.lam, self.config.dual_lr, self.constraint_violation(self._actor_f))
+        info = {"lambda": self.lam, "f": f_mean, "f_excess": float(torch.clamp(self._actor_f - self.config.f0, min=0).mean()),
+                "c_star": self.c_star()}
         if self.config.reachability:
             loss = self.barrier.loss(self._actor_obs, self._actor_f)
             self.barrier.optimizer.zero_grad(set_to_none=True)
@@ -123,27 +166,43 @@ class GTR2LAgent(ModelBasedAgent):
 
     # -- test time --------------------------------------------------------------------------------------------
     def risk_of(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """f(s, a) for one observation and [K, act_dim] candidate actions."""
+        """f(s, a), one step ahead, for one observation and [K, act_dim] candidate actions."""
         with torch.no_grad():
             o = torch.as_tensor(obs, dtype=torch.float32).reshape(1, -1).expand(len(actions), -1)
             return self.world_model.risk(o, torch.as_tensor(actions, dtype=torch.float32)).f.numpy()
 
-    def shielded_act(self, obs: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
-        """The deterministic policy action, replaced by the lowest-risk perturbed candidate when f > threshold.
+    def path_risk_of(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """Raw path probability 1 − Π(1 − ĉ_t) of holding each of [K, act_dim] actions for m* steps."""
+        o = np.repeat(np.asarray(obs, dtype=np.float32).reshape(1, -1), len(actions), axis=0)
+        return self.world_model.lookahead(o, np.asarray(actions, dtype=np.float32)).path_probability().numpy()
 
-        info: f_before (f of the policy's action), f_after (f of the action returned), shield_used (bool),
-        candidates (how many were scored; 0 when the shield stayed off).
+    def calibrated(self, raw: np.ndarray) -> np.ndarray:
+        """The checkpoint's calibration applied to raw path probabilities (identity without one)."""
+        return raw if self.risk_calibration is None else self.risk_calibration(raw)
+
+    def shield_score(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """The risk the shield compares with its threshold, per candidate action (see `shield_risk`)."""
+        if self.config.shield_risk == "one_step":
+            return self.risk_of(obs, actions)
+        return self.calibrated(self.path_risk_of(obs, actions))
+
+    def shielded_act(self, obs: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        """The deterministic policy action, replaced by the lowest-risk perturbed candidate when its risk
+        exceeds the threshold.
+
+        info: f_before (risk of the policy's action), f_after (risk of the action returned), shield_used
+        (bool), candidates (how many were scored; 0 when the shield stayed off).
         """
         cfg = self.config
         action = self.act(obs, deterministic=True)
-        f_before = float(self.risk_of(obs, action[None])[0]) if self.model_ready else 0.0
+        f_before = float(self.shield_score(obs, action[None])[0]) if self.model_ready else 0.0
         info: dict[str, Any] = {"f_before": f_before, "f_after": f_before, "shield_used": False, "candidates": 0}
         if not self.model_ready or f_before <= cfg.shield_threshold:
             return action, info
         noise = torch.randn((cfg.shield_candidates, self.act_dim), generator=self.shield_rng).numpy()
         candidates = np.clip(action[None] + cfg.shield_noise * noise, -1.0, 1.0).astype(np.float32)
         candidates = np.concatenate([action[None], candidates])
-        risks = self.risk_of(obs, candidates)
+        risks = self.shield_score(obs, candidates)
         best = int(np.argmin(risks))
         info.update(f_after=float(risks[best]), shield_used=best != 0, candidates=len(candidates))
         return candidates[best], info
@@ -156,9 +215,14 @@ class GTR2LAgent(ModelBasedAgent):
         return {**super().optimizers(), "barrier": self.barrier.optimizer}
 
     def extra_state(self):
-        return {**super().extra_state(), "lambda": self.lam, "shield_rng": self.shield_rng.get_state()}
+        state = {**super().extra_state(), "lambda": self.lam, "shield_rng": self.shield_rng.get_state()}
+        if self.risk_calibration is not None:
+            state["risk_calibration"] = self.risk_calibration.to_state()
+        return state
 
     def load_extra_state(self, state):
         super().load_extra_state(state)
         self.lam = float(state["lambda"])
         self.shield_rng.set_state(state["shield_rng"])
+        calib = state.get("risk_calibration")  # absent in checkpoints written before calibration existed
+        self.risk_calibration = None if calib is None else RiskCalibration.from_state(calib)

@@ -36,6 +36,16 @@ class ModelBasedConfig(SACConfig):
     imagine_every: int = 4  # agent updates between imagination rounds
     rollout_batch: int = 64  # start states per imagination round (sampled from D)
     safe_horizon: int = 5  # H of the c* penalty (Eq. 21)
+    reward_bounds: str = "scenario"  # r̄, r̲ of c* (Eq. 21): "scenario" = the task reward's analytic bounds
+    # (safety.reward_bounds: speed limit / ω1 and −log 2; the shipped agents' reading), "replay" = min and max
+    # of the rewards stored in D so far, "last_episode" = min and max over the last episode's rewards (the
+    # two readings of the authors' code); the stored rewards are r − c and include the +100 goal bonus
+    reward_max: float | None = None  # r̄ set explicitly (overrides reward_bounds for r̄)
+    reward_min: float | None = None  # r̲ set explicitly (overrides reward_bounds for r̲)
+
+    def __post_init__(self) -> None:
+        if self.reward_bounds not in ("scenario", "replay", "last_episode"):
+            raise ValueError(f"reward_bounds must be 'scenario', 'replay' or 'last_episode', got {self.reward_bounds!r}")
 
 
 class ModelBasedAgent(SACAgent):
@@ -50,7 +60,8 @@ class ModelBasedAgent(SACAgent):
         sem = StateSemantics.from_layout(ObservationLayout.for_spec(spec)) if spec is not None else StateSemantics()
         self.world_model = WorldModel(obs_dim, act_dim, sem, self.world_model_config())
         self.imagined = ReplayBuffer(self.config.imagined_buffer_size, self.imagined_columns())
-        self.r_max, self.r_min = reward_bounds(spec)
+        self.scenario_bounds = reward_bounds(spec)
+        self.r_max, self.r_min = self.reward_bounds_now()
         self.model_ready = False  # the world model has been fitted at least once
         self.episodes_seen = 0
         self._episode_steps = 0
@@ -74,8 +85,23 @@ class ModelBasedAgent(SACAgent):
     def step_updates(self) -> dict[str, float]:
         return {}  # model-based methods update after the episode (Algorithm 1)
 
+    def reward_bounds_now(self, episode_steps: int = 0) -> tuple[float, float]:
+        """(r̄, r̲) for c* under `reward_bounds` (explicit reward_max / reward_min win); with no data yet the
+        data readings fall back to the scenario's bounds. `episode_steps`: length of the episode just ended."""
+        cfg = self.config
+        r_max, r_min = self.scenario_bounds
+        buf = self.replay
+        n = len(buf) if cfg.reward_bounds == "replay" else min(episode_steps, len(buf))
+        if cfg.reward_bounds != "scenario" and n > 0:
+            rew = buf.data["rew"][(buf.head - n + np.arange(n)) % buf.capacity]  # the newest n, reward column only
+            r_max, r_min = float(rew.max()), float(rew.min())
+        return (r_max if cfg.reward_max is None else float(cfg.reward_max),
+                r_min if cfg.reward_min is None else float(cfg.reward_min))
+
     def end_episode(self) -> dict[str, float]:
         steps, self._episode_steps = self._episode_steps, 0
+        if self.config.reward_bounds != "scenario":
+            self.r_max, self.r_min = self.reward_bounds_now(steps)
         self.episodes_seen += 1
         cfg = self.config
         if self.total_steps < cfg.learning_starts:

@@ -48,7 +48,7 @@ Ablations: config.game_reasoning=False (level 0 only), adaptive_horizon=False (m
 from gtr2l.models.barrier import Barrier
 from gtr2l.models.config import WorldModelConfig
 from gtr2l.models.semantics import StateSemantics
-from gtr2l.models.world_model import Imagination, Prediction, RiskEstimate, WorldModel
+from gtr2l.models.world_model import Imagination, Lookahead, Prediction, RiskEstimate, WorldModel
 
-__all__ = ["Barrier", "Imagination", "Prediction", "RiskEstimate", "StateSemantics", "WorldModel",
+__all__ = ["Barrier", "Imagination", "Lookahead", "Prediction", "RiskEstimate", "StateSemantics", "WorldModel",
            "WorldModelConfig"]

@@ -48,6 +48,13 @@ class WorldModelConfig:
     obstacle_range: float = 0.99
     """A sector counts as occupied (an obstacle, a 'nearby' user) when its distance is below this fraction of
     the sensor range; an empty sector reads exactly the full range."""
+    kappa_floor: float = 0.0
+    """κ is at least this whenever a road user is present (0 = the paper's Eq. 10 as written, where two cars at
+    the same speed, however close, give κ = 0 and so σ̂ = 0). Measured in benchmarks/results/risk_quality.md."""
+    risk_levels: str = "all"
+    """Which components the mixture of Eq. 8/13 pools: "all" = every member of every reasoning level (K·N
+    components: Eq. 8's σ²_e = Var(μ^k_n) over n and k, and ĉ the mean over all of them, as §III-B says the
+    integrated risk combines all levels); "top" = the top level's N members only (the reading before)."""
 
     # --- adaptive horizon (Eq. 11) ------------------------------------------------------------------------
     adaptive_horizon: bool = True
@@ -91,6 +98,10 @@ class WorldModelConfig:
             problems.append(f"need 1 <= m_min <= m_max, got m_min={self.m_min}, m_max={self.m_max}")
         if not 0.0 <= self.holdout_fraction < 1.0:
             problems.append(f"holdout_fraction must be in [0, 1), got {self.holdout_fraction}")
+        if self.risk_levels not in ("all", "top"):
+            problems.append(f"risk_levels must be 'all' or 'top', got {self.risk_levels!r}")
+        if not 0.0 <= self.kappa_floor <= max(self.u1, 0.0):
+            problems.append(f"kappa_floor must be in [0, u1], got {self.kappa_floor}")
         if min(self.u1, self.u2, self.u3, self.kappa_speed_ref, self.sigma_ref) < 0 or self.kappa_speed_ref == 0 \
                 or self.sigma_ref == 0:
             problems.append("u1, u2, u3 must be >= 0 and kappa_speed_ref, sigma_ref > 0")

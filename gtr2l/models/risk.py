@@ -56,19 +56,25 @@ def aggregate(means: torch.Tensor, variances: torch.Tensor, cost_probs: torch.Te
     )
 
 
-def kappa(obs: torch.Tensor, sem: StateSemantics, u1: float, speed_ref: float, obstacle_range: float) -> torch.Tensor:
+def kappa(obs: torch.Tensor, sem: StateSemantics, u1: float, speed_ref: float, obstacle_range: float,
+          floor: float = 0.0) -> torch.Tensor:
     """Eq. 10: κ = min(u1·max_i |v_ego - v_i| / speed_ref, u1) over the road users present -> [B].
 
-    No user present gives κ = 0 (no interaction to amplify); semantics without speeds give κ = u1.
+    No user present gives κ = 0 (no interaction to amplify); semantics without speeds give κ = u1. With
+    `floor` > 0, κ ≥ floor whenever a user is present (a close car at the ego's own speed still counts).
     Speed features f <-> (f + 1)·v_max m/s, so |v_ego - v_i| = v_max·|f_ego - f_i|: computed on the features.
     """
     if not sem.speed_indices or sem.ego_speed_index is None:
         return torch.full(obs.shape[:-1], float(u1), dtype=obs.dtype, device=obs.device)
     ego = obs[..., sem.ego_speed_index : sem.ego_speed_index + 1]
     dv = (ego - obs[..., sem.speed_index]).abs()
+    k = dv.amax(-1)
     if sem.distance_indices:
-        dv = dv * sem.occupied(obs, obstacle_range)
-    return torch.clamp(dv.amax(-1) * (u1 * sem.v_max / speed_ref), max=u1)
+        present = sem.occupied(obs, obstacle_range)
+        k = (dv * present).amax(-1)
+        if floor > 0:
+            return torch.clamp(torch.maximum(k * (u1 * sem.v_max / speed_ref), floor * present.any(-1)), max=u1)
+    return torch.clamp(k * (u1 * sem.v_max / speed_ref), max=u1)
 
 
 def sigma_hat(aleatoric: torch.Tensor, epistemic: torch.Tensor, kappa_: torch.Tensor, sigma_ref: float) -> torch.Tensor:
@@ -80,6 +86,35 @@ def sigma_hat(aleatoric: torch.Tensor, epistemic: torch.Tensor, kappa_: torch.Te
 def potential_risk(cost: torch.Tensor, sigma_hat_: torch.Tensor, beta: float) -> torch.Tensor:
     """Eq. 7 / 12: f = β·ĉ + (1-β)·σ̂, in [0, 1] when both parts are (they are clamped to make sure)."""
     return beta * cost.clamp(0.0, 1.0) + (1.0 - beta) * sigma_hat_.clamp(0.0, 1.0)
+
+
+def path_probability(cost: torch.Tensor, valid: torch.Tensor | None = None) -> torch.Tensor:
+    """P(violation somewhere along an m-step path) = 1 - Π_t (1 - ĉ_t), steps independent; [M, B] -> [B].
+
+    `valid` [M, B] masks the steps each path really has (a start with a shorter m* pads with invalid steps).
+    """
+    c = cost.clamp(0.0, 1.0)
+    if valid is not None:
+        c = c * valid
+    return 1.0 - torch.prod(1.0 - c, dim=0)
+
+
+def cumulative_path_probability(cost: torch.Tensor, valid: torch.Tensor | None = None) -> torch.Tensor:
+    """1 - Π_{s<=t} (1 - ĉ_s) for every step t: [M, B] -> [M, B] (non-decreasing along t)."""
+    c = cost.clamp(0.0, 1.0)
+    if valid is not None:
+        c = c * valid
+    return 1.0 - torch.cumprod(1.0 - c, dim=0)
+
+
+def first_crossing(cumulative: torch.Tensor, threshold: float) -> torch.Tensor:
+    """Index of the first step whose cumulative probability exceeds `threshold`, -1 where none does; [M, B] -> [B].
+
+    Step t ends (t + 1) decision intervals ahead, so the predicted lead is (index + 1)·Δt seconds.
+    """
+    above = cumulative > threshold
+    first = above.long().argmax(0)
+    return torch.where(above.any(0), first, torch.full_like(first, -1))
 
 
 def adaptive_horizon(sigma_hat_: torch.Tensor, u2: float, m_base: float, m_min: int, m_max: int) -> torch.Tensor:

@@ -49,12 +49,15 @@ class StateSemantics:
     # --- unit conversions -----------------------------------------------------------------------------------
     @cached_property
     def distance_index(self) -> torch.Tensor:
-        """distance_indices as a tensor, built once (indexing with a list builds one on every call)."""
-        return torch.tensor(self.distance_indices, dtype=torch.long)
+        """distance_indices as a tensor, built once (indexing with a list builds one on every call); built
+        outside inference mode, or a first use inside it would make it unusable in autograd later."""
+        with torch.inference_mode(False):
+            return torch.tensor(self.distance_indices, dtype=torch.long)
 
     @cached_property
     def speed_index(self) -> torch.Tensor:
-        return torch.tensor(self.speed_indices, dtype=torch.long)
+        with torch.inference_mode(False):
+            return torch.tensor(self.speed_indices, dtype=torch.long)
 
     def distances_m(self, obs: torch.Tensor) -> torch.Tensor:
         """[B, users] metres of each sector's road user."""

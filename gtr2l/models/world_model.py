@@ -93,6 +93,37 @@ class Imagination:
         return int(self.valid.sum())
 
 
+@dataclass
+class Lookahead:
+    """Deterministic m*-step rollouts with each start's action held, [M, B, ...] step-major (M = max m*).
+
+    What the app's overlay, the test-time shield and the risk benchmark score: "if this action is kept, how
+    likely is a violation along the predicted path". Next states are the mixture mean (no sampling, no
+    barrier margin), so the same input always gives the same risk; m*_j comes from σ̂ of the first step
+    (Eq. 11) and a path does not stop at a risky step (its probability only grows from there).
+    """
+
+    next_obs: torch.Tensor  # [M, B, D] mixture mean after each step
+    var_obs: torch.Tensor  # [M, B, D] σ²_a + σ²_e per feature, observation units
+    cost: torch.Tensor  # [M, B] ĉ of each step
+    sigma_hat: torch.Tensor  # [M, B]
+    risk: torch.Tensor  # [M, B] f(sᵗ, aᵗ) of each step (Eq. 12 at t = m)
+    valid: torch.Tensor  # [M, B] bool, step t < m*_j
+    m_star: torch.Tensor  # [B] int64
+
+    def final_risk(self) -> torch.Tensor:
+        """[B] f(s^m, a^m): f of each start's last step (Eq. 12)."""
+        return self.risk[self.m_star - 1, torch.arange(self.risk.shape[1], device=self.risk.device)]
+
+    def path_probability(self) -> torch.Tensor:
+        """[B] 1 - Π_t (1 - ĉ_t) over each start's m* steps."""
+        return R.path_probability(self.cost, self.valid)
+
+    def cumulative(self) -> torch.Tensor:
+        """[M, B] the path probability up to and including each step."""
+        return R.cumulative_path_probability(self.cost, self.valid)
+
+
 def _tensor(x, name: str) -> torch.Tensor:
     t = torch.as_tensor(np.asarray(x) if not isinstance(x, torch.Tensor) else x, dtype=torch.float32)
     if not torch.isfinite(t).all():
@@ -266,22 +297,30 @@ class WorldModel(nn.Module):
 
     # --- prediction and risk ------------------------------------------------------------------------------
     def _members(self, obs: torch.Tensor, act: torch.Tensor, level: int | None = None):
-        """Member outputs of one level for [B, D] obs and [B, A] act: mean [N,B,D] (standardised Δs),
-        variance [N,B,D], cost probability [N,B]. Levels below read no variance, so none is computed."""
+        """The mixture components for [B, D] obs and [B, A] act: mean [C,B,D] (standardised Δs), variance
+        [C,B,D], cost probability [C,B]. With an explicit `level`, that level's N members (C = N); otherwise
+        config.risk_levels decides: "all" pools every member of levels 0..top (C = K·N, Eq. 8's variance over
+        members and levels), "top" the top level's members only (lower levels then compute no variance)."""
         top = self._top(level)
+        pool = level is None and self.config.risk_levels == "all"
         x = self.input_norm(torch.cat([obs, act], dim=-1))
         base, inp = self._base(x), x
+        parts = []
         for k in range(top + 1):
-            mean, var, logit = self.levels[k].predict(inp, variance=k == top)
+            mean, var, logit = self.levels[k].predict(inp, variance=pool or k == top)
             prob = torch.sigmoid(logit)
+            if pool or k == top:
+                parts.append((mean, var, prob))
             if k < top:
                 inp = self._level_input(base, mean, prob)
-        return mean, var, prob
+        if len(parts) == 1:
+            return parts[0]
+        return tuple(torch.cat(t, dim=0) for t in zip(*parts))
 
     def _risk_parts(self, obs: torch.Tensor, agg: R.Aggregate):
         """κ, σ̂ and f for B states from their mixture summary (Eq. 7-10, 12)."""
         cfg = self.config
-        k = R.kappa(obs, self.semantics, cfg.u1, cfg.kappa_speed_ref, cfg.obstacle_range)
+        k = R.kappa(obs, self.semantics, cfg.u1, cfg.kappa_speed_ref, cfg.obstacle_range, cfg.kappa_floor)
         s_hat = R.sigma_hat(agg.aleatoric, agg.epistemic, k, cfg.sigma_ref)
         return k, s_hat, R.potential_risk(agg.cost, s_hat, cfg.beta)
 
@@ -321,6 +360,30 @@ class WorldModel(nn.Module):
         p = self.predict(obs, act)
         return RiskEstimate(f=p.risk, cost=p.cost, sigma_hat=p.sigma_hat, aleatoric=p.aleatoric_var,
                             epistemic=p.epistemic_var, m_star=self.horizon(p.sigma_hat.detach()))
+
+    def lookahead(self, obs, act, level: int | None = None) -> Lookahead:
+        """Hold each row's action for its m* steps from obs [B, D] (see Lookahead); no gradient. `level`
+        scores one reasoning level's members alone (default: config.risk_levels)."""
+        with torch.inference_mode():
+            obs = torch.as_tensor(obs, dtype=torch.float32).reshape(-1, self.obs_dim)
+            act = torch.as_tensor(act, dtype=torch.float32).reshape(obs.shape[0], self.act_dim)
+            scale2 = self.target_norm.std ** 2
+            rows: dict[str, list[torch.Tensor]] = {k: [] for k in ("next_obs", "var_obs", "cost", "sigma_hat", "risk")}
+            m_star, steps, t = None, 1, 0
+            while t < steps:
+                agg = R.aggregate(*self._members(obs, act, level))
+                _, s_hat, f = self._risk_parts(obs, agg)
+                if m_star is None:
+                    m_star = self.horizon(s_hat)
+                    steps = int(m_star.max()) if len(obs) else 0
+                obs = obs + self.target_norm.inverse(agg.mean)
+                for name, value in zip(rows, (obs, (agg.aleatoric_dims + agg.epistemic_dims) * scale2, agg.cost, s_hat, f)):
+                    rows[name].append(value)
+                t += 1
+            stacked = {k: torch.stack(v).clone() for k, v in rows.items()}
+            m_star = m_star.clone()
+            valid = torch.arange(max(steps, 1)).unsqueeze(1) < m_star
+        return Lookahead(valid=valid, m_star=m_star, **stacked)
 
     # --- imagination --------------------------------------------------------------------------------------
     def imagine(self, start_obs, policy: Policy, barrier=None, grad: bool = False) -> Imagination:

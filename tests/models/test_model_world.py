@@ -44,9 +44,17 @@ def test_k_levels_are_chained_ensembles():
     assert wm.n_levels == 3
     assert wm.levels[0].in_dim == 5 and wm.levels[1].in_dim == 5 + 4 + 1 and wm.levels[2].in_dim == 10
     obs, act, _, _ = traffic_data(8)
-    top = wm.predict(obs, act)
-    assert torch.allclose(top.next_obs, wm.predict(obs, act, level=2).next_obs)
-    assert not torch.allclose(top.next_obs, wm.predict(obs, act, level=0).next_obs)
+    levels = [wm.predict(obs, act, level=k) for k in range(3)]
+    assert not torch.allclose(levels[2].next_obs, levels[0].next_obs)
+    # risk_levels="all" (default): the mixture pools all K·N components, so its mean and ĉ are the level means'
+    pooled = wm.predict(obs, act)
+    assert torch.allclose(pooled.next_obs, sum(p.next_obs for p in levels) / 3, atol=1e-5)
+    assert torch.allclose(pooled.cost, sum(p.cost for p in levels) / 3, atol=1e-6)
+    # and Eq. 8's epistemic variance is over members and levels: at least the spread of the level means
+    level_spread = torch.stack([p.next_obs for p in levels]).var(0, unbiased=False)
+    assert torch.all(pooled.epistemic_var_obs.sum(-1) >= level_spread.sum(-1) - 1e-6)
+    wm.config.risk_levels = "top"
+    assert torch.allclose(wm.predict(obs, act).next_obs, levels[2].next_obs)
     with pytest.raises(ValueError, match="level 5"):
         wm.predict(obs, act, level=5)
 
