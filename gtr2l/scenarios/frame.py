@@ -24,6 +24,8 @@ RED_LIGHT = "red_light_violation"
 GOAL = "goal_reached"
 EMERGENCY = "emergency"
 TIMEOUT = "timeout"
+# A physical overlap that the collision model in use does not count (collision="paper" reports these).
+OVERLAP = "overlap"
 
 
 @dataclass(frozen=True)

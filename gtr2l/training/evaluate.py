@@ -42,8 +42,23 @@ def evaluate_policy(env: DrivingEnv, policy: Policy, seeds: list[int], desc: str
     return [run_episode(env, policy, s) for s in tqdm(seeds, desc=desc, unit="ep", leave=False)]
 
 
+RULE_METHODS = ("idm", "reference")  # need no checkpoint
+
+
 def make_policy(method: str, env: DrivingEnv, checkpoint: str | None, shield: bool) -> Policy:
-    """IDM needs no checkpoint; a learned method acts from its checkpoint (deterministic, optional risk shield)."""
+    """IDM and the reference driver need no checkpoint; a learned method acts from its checkpoint
+    (deterministic, optional risk shield)."""
+    if method == "reference":
+        from gtr2l.agents.reference import ReferenceDriver
+
+        drivers: list[ReferenceDriver] = []  # built at the first step: the road map exists after a reset
+
+        def reference(obs, frame):
+            if not drivers:
+                drivers.append(ReferenceDriver(env.scenario, env.road_map()))
+            return drivers[0].act(frame)
+
+        return reference
     if method == "idm":
         from gtr2l.agents.idm import IDMDriver
 
@@ -60,7 +75,8 @@ def make_policy(method: str, env: DrivingEnv, checkpoint: str | None, shield: bo
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--method", default="idm", choices=("idm", *LEARNED_METHODS))
+    p.add_argument("--method", default="idm", choices=(*RULE_METHODS, *LEARNED_METHODS),
+                   help="reference = the ground-truth gap-acceptance driver that certifies a scenario passable")
     p.add_argument("--scenario", default="left-turn", help=f"one of: {', '.join(SCENARIOS)}")
     p.add_argument("--flow", default=None, help="flow option of the scenario (S1-S3: 1 or 2; S4: mixed, 1, 2)")
     p.add_argument("--episodes", type=int, default=50, help="episodes per run seed")

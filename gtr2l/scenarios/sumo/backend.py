@@ -7,8 +7,13 @@ executes without checking the gaps (lane-change mode 0), so collisions and red-l
 are the driver's fault. Background traffic is SUMO's stochastic drivers.
 
 Events each step:
-- collision: reported by SUMO (`--collision.action warn`, junction checks on, physical overlap only) or found
-  by geometry (the ego's footprint overlapping any vehicle's or pedestrian's oriented rectangle);
+- collision, under the default collision model "physical" (what a person sees): reported by SUMO
+  (`--collision.action warn`, junction checks on, physical overlap only) or found by geometry (the ego's
+  footprint overlapping any vehicle's or pedestrian's oriented rectangle). Under `collision="paper"` (the rule
+  of the paper's SUMO setup, FNI-RL, for comparison with its tables): junctions are built `unregulated`, and a
+  collision is one SUMO reports or, checked once per simulated second, a front bumper nearer to the ego's than
+  2.0 m ahead, 1.5 m behind or 1.0 m to a side (`paper_rule_hit`); the geometric overlaps that rule misses are
+  reported as `overlap` events, which end nothing;
 - red-light violation: the ego's front crosses the stop line of its signalised lane while its signal is red;
 - goal: the ego's centre reaches the goal point on its route (Frame distances are from the ego's centre).
 
@@ -27,6 +32,7 @@ person context subscription ~10 µs a step even at 25 m.
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import math
 import shutil
 import tempfile
@@ -36,8 +42,8 @@ from pathlib import Path
 import numpy as np
 
 from gtr2l.errors import UserError
-from gtr2l.scenarios.frame import (COLLISION, GOAL, PEDESTRIAN, RED_LIGHT, VEHICLE, Control, EgoState, Event, Frame,
-                                   LightState, RoadMap, RoadUser)
+from gtr2l.scenarios.frame import (COLLISION, GOAL, OVERLAP, PEDESTRIAN, RED_LIGHT, VEHICLE, Control, EgoState, Event,
+                                   Frame, LightState, RoadMap, RoadUser)
 from gtr2l.scenarios.geometry import rectangles_overlap
 from gtr2l.scenarios.observation import SENSOR_RANGE
 from gtr2l.scenarios.sumo.binaries import load_libsumo
@@ -94,6 +100,11 @@ LANE_CHANGE_MODE_NONE = 0  # no lane changes of its own; ours are executed witho
 LANE_CHANGE_TIMEOUT = 5.0  # s: give up waiting for a requested lane change to finish
 INSERT_WAIT = 4.0  # s the ego waits for its start position (under --max-depart-delay 5) before trying elsewhere
 INSERT_ATTEMPTS = 8
+COLLISION_MODELS = ("physical", "paper")
+# The paper rule's front-bumper distance thresholds (m) by the other vehicle's bearing from the ego's heading:
+# ahead within 10 degrees, behind within 10 degrees, and any other bearing (FNI-RL's check_collision).
+PAPER_FRONT, PAPER_REAR, PAPER_SIDE = 2.0, 1.5, 1.0
+PAPER_CHECK_STEPS = 10  # checked once per simulated second, as the paper's 1 s steps
 LIGHT_STATE = {"r": "r", "R": "r", "u": "r", "y": "y", "Y": "y", "g": "g", "G": "g", "s": "g", "o": "g", "O": "g"}
 SUMO_OPTIONS = (
     "--step-length", str(DT), "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
@@ -101,6 +112,23 @@ SUMO_OPTIONS = (
     "--collision.mingap-factor", "0", "--time-to-teleport", "-1", "--max-depart-delay", "5",
     "--lanechange.duration", "1.5",
 )
+
+
+def paper_rule_hit(ego_front: tuple[float, float], heading: float, others: list[tuple[float, float]]) -> str:
+    """The paper's (FNI-RL's) distance rule: "front", "rear" or "side" where the nearest front bumper in that
+    zone is nearer to the ego's front bumper than the zone's threshold, else "". Zones are by bearing from the
+    ego's heading (FNI-RL takes them in the map frame; its ego drives along the map's axes, where they agree)."""
+    nearest = {"front": math.inf, "rear": math.inf, "side": math.inf}
+    ex, ey = ego_front
+    for x, y in others:
+        d = math.hypot(x - ex, y - ey)
+        bearing = abs(math.degrees((math.atan2(y - ey, x - ex) - heading + math.pi) % (2 * math.pi) - math.pi))
+        zone = "front" if bearing <= 10.0 else "rear" if bearing >= 170.0 else "side"
+        nearest[zone] = min(nearest[zone], d)
+    for zone, limit in (("front", PAPER_FRONT), ("rear", PAPER_REAR), ("side", PAPER_SIDE)):
+        if nearest[zone] < limit:
+            return zone
+    return ""
 
 
 def light_watch(speed: float) -> float:
@@ -143,14 +171,24 @@ class SumoBackend:
         flow = str(flow)
         if flow not in layout.flows:
             raise UserError(f"unknown flow {flow!r} for scenario {scenario!r}; choose one of: {', '.join(layout.flows)}")
-        unknown = set(options) - {"warmup"}
+        unknown = set(options) - {"warmup", "collision", "rate"}
         if unknown:
-            raise UserError(f"unknown option(s) {', '.join(sorted(unknown))} for the SUMO backend; valid: warmup")
+            raise UserError(f"unknown option(s) {', '.join(sorted(unknown))} for the SUMO backend; "
+                            "valid: warmup, collision, rate")
+        self.collision = str(options.get("collision", "physical"))
+        if self.collision not in COLLISION_MODELS:
+            raise UserError(f"unknown collision model {self.collision!r}; choose one of: {', '.join(COLLISION_MODELS)}")
+        if options.get("rate") is not None:  # vehicles per second per approach instead of the flow option's
+            if flow not in dict(layout.flow_rates) or not 0.0 < float(options["rate"]) <= 1.0:
+                raise UserError(f"rate= needs a probability in (0, 1] and a flow of {', '.join(dict(layout.flow_rates))}")
+            rates = {**dict(layout.flow_rates), flow: float(options["rate"])}
+            layout = dataclasses.replace(layout, flow_rates=tuple(rates.items()))
         self.layout: SumoLayout = layout
         self.flow = flow
         self.warmup = float(options.get("warmup", layout.warmup))
         self._sumo = load_libsumo()
-        self.net_path: Path = build_net(layout.name, layout.netconvert_options)
+        junction_type = "unregulated" if self.collision == "paper" else None
+        self.net_path: Path = build_net(layout.name, layout.netconvert_options, junction_type=junction_type)
         self._net = load_net(self.net_path)
         self.route = route_geometry(self._net, layout)
         self._road_map: RoadMap | None = None
@@ -695,8 +733,13 @@ class SumoBackend:
                     other = c.victim if c.collider == EGO_ID else c.collider
                     hit.add(other)
                     events.append(Event(COLLISION, f"sumo:{c.type}", other))
+        overlap = COLLISION if self.collision == "physical" else OVERLAP
         for uid, kind in self._geometric_hits(ego, hit):
-            events.append(Event(COLLISION, f"geometry:{kind}", uid))
+            events.append(Event(overlap, f"geometry:{kind}", uid))
+        if self.collision == "paper" and self._step % PAPER_CHECK_STEPS == 0 and not hit:
+            zone = self._paper_rule(ego)
+            if zone:
+                events.append(Event(COLLISION, f"paper:{zone}"))
         if self.route.stops:
             s_prev = self._s_prev
             for k, stop in enumerate(self.route.stops):
@@ -706,6 +749,12 @@ class SumoBackend:
             self._goal_reached = True
             events.append(Event(GOAL))
         return tuple(events) if events else ()
+
+    def _paper_rule(self, ego: dict) -> str:
+        """The zone whose threshold the paper's distance rule finds broken this step, or "" (see paper_rule_hit)."""
+        get_pos = self._vehicle_getters[0]
+        others = [get_pos(vid) for vid in self._vehicle_getters[4]() if vid != EGO_ID]
+        return paper_rule_hit(ego["front"], ego["heading"], others)
 
     def _stop_link(self, stop, ego: dict) -> int:
         on_approach = ego["route_index"] == stop.edge_index and not ego["lane_id"].startswith(":")

@@ -1,6 +1,6 @@
 """The SUMO route file of an episode, generated from the scenario layout, the flow option and the seed.
 
-Background vehicles are SUMO's stochastic Krauss drivers (sigma 0.5, speed factors spread around the limit).
+Background vehicles are SUMO's stochastic Krauss drivers of the layout's `vehicle_types` (layouts.VEHICLE_TYPES).
 Probability flows (`probability` = chance of a vehicle per second) make arrivals random but determined by
 SUMO's `--seed`; what depends on our own seed (the "mixed" rates, Scenario 5's vehicles) is drawn here with
 numpy from the same seed, so one seed fixes the whole episode.
@@ -11,14 +11,12 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from gtr2l.scenarios.sumo.layouts import FLOW_RATES, SumoLayout
+from gtr2l.scenarios.sumo.layouts import VEHICLE_TYPES, SumoLayout
 
 EGO_ID = "ego"
 EGO_ROUTE_ID = "ego_route"
 EGO_TYPE = '<vType id="ego" vClass="passenger" length="4.5" width="1.8" minGap="2.0" maxSpeed="40" accel="3" ' \
            'decel="4.5" emergencyDecel="9" sigma="0" color="1,0.1,0.1"/>'
-CAR_TYPE = '<vType id="car" vClass="passenger" length="4.5" width="1.8" minGap="2.5" accel="2.6" decel="4.5" ' \
-           'sigma="0.5" speedFactor="normc(1,0.1,0.2,2)" color="0.75,0.75,0.8"/>'
 PEDESTRIAN_TYPE = '<vType id="walker" vClass="pedestrian" desiredMaxSpeed="1.25" ' \
                   'speedFactor="normc(1,0.1,0.8,1.2)" color="0.2,0.5,1"/>'
 FOREVER = 100000  # end time of vehicle flows, seconds
@@ -31,16 +29,16 @@ def approach_rates(layout: SumoLayout, flow: str, seed: int) -> dict[str, float]
     """Vehicles per second entering at each approach for this flow option (and seed, for "mixed")."""
     if flow == "mixed":
         rng = np.random.default_rng([seed, 1])
-        base = {a.name: float(rng.choice([FLOW_RATES["1"], FLOW_RATES["2"]])) for a in layout.approaches}
+        base = {a.name: float(rng.choice([layout.rate("1"), layout.rate("2")])) for a in layout.approaches}
     else:
-        base = {a.name: FLOW_RATES[flow] for a in layout.approaches}
+        base = {a.name: layout.rate(flow) for a in layout.approaches}
     return {a.name: base[a.name] * a.rate_scale for a in layout.approaches}
 
 
 def route_xml(layout: SumoLayout, flow: str, seed: int) -> str:
     """The route file's text: types, routes, then what departs, sorted by departure time as SUMO requires
     (pedestrian and vehicle flows begin at 0, Scenario 5's single vehicles after)."""
-    lines = ["<routes>", f"    {EGO_TYPE}", f"    {CAR_TYPE}"]
+    lines = ["<routes>", f"    {EGO_TYPE}", *(f"    {t}" for t in VEHICLE_TYPES[layout.vehicle_types])]
     if layout.walkers:
         lines.append(f"    {PEDESTRIAN_TYPE}")
     lines.append(f'    <route id="{EGO_ROUTE_ID}" edges={quoteattr(" ".join(layout.ego_route))}/>')

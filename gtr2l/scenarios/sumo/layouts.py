@@ -4,13 +4,32 @@ The net geometry itself is in ``nets/<name>/`` (plain XML); this module says how
 `demand.write_routes` turns a layout plus the flow option and seed into a SUMO route file.
 
 Flows (paper §V): flow "1" spawns a vehicle with probability 0.5 per second per approach, flow "2" with 0.8;
-"mixed" (Scenario 4) draws 0.5 or 0.8 for each approach from the episode's seed.
+"mixed" (Scenario 4) draws 0.5 or 0.8 for each approach from the episode's seed. A layout may set its own
+`flow_rates` where the reference driver cannot pass at the paper's (docs/scenarios/README.md has the curve).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 FLOW_RATES = {"1": 0.5, "2": 0.8}  # vehicles per second per approach
+
+# Background vehicle types. "car": SUMO's Krauss driver with a spread of desired speeds (S3-S5). "fni-rl": the
+# four foe types of the paper's SUMO setup (FNI-RL): max speed 10-15 m/s, accel 1-3, decel 1.6-4, sigma 0.1-0.3,
+# minGap 1, length 4, drawn per vehicle (S1, S2).
+VEHICLE_TYPES = {
+    "car": ('<vType id="car" vClass="passenger" length="4.5" width="1.8" minGap="2.5" accel="2.6" decel="4.5" '
+            'sigma="0.5" speedFactor="normc(1,0.1,0.2,2)" color="0.75,0.75,0.8"/>',),
+    "fni-rl": ('<vTypeDistribution id="car">',
+               '    <vType id="car.0" vClass="passenger" length="4" width="1.8" minGap="1" tau="1" accel="1" '
+               'decel="2" maxSpeed="15" sigma="0.2" probability="0.25" color="0.75,0.75,0.8"/>',
+               '    <vType id="car.1" vClass="passenger" length="4" width="1.8" minGap="1" tau="1" accel="3" '
+               'decel="4" maxSpeed="12" sigma="0.1" probability="0.25" color="0.7,0.8,0.8"/>',
+               '    <vType id="car.2" vClass="passenger" length="4" width="1.8" minGap="1" tau="1" accel="1" '
+               'decel="1.6" maxSpeed="14" sigma="0.3" probability="0.25" color="0.8,0.8,0.7"/>',
+               '    <vType id="car.3" vClass="passenger" length="4" width="1.8" minGap="1" tau="1" accel="2" '
+               'decel="3" maxSpeed="10" sigma="0.2" probability="0.25" color="0.8,0.7,0.8"/>',
+               '</vTypeDistribution>'),
+}
 
 
 @dataclass(frozen=True)
@@ -55,6 +74,12 @@ class SumoLayout:
     vehicle_speed: tuple[float, float] = (20 / 3.6, 50 / 3.6)  # m/s, range of desired speeds
     walkers: tuple[Walkers, ...] = ()
     flows: tuple[str, ...] = ("1", "2")
+    flow_rates: tuple[tuple[str, float], ...] = tuple(FLOW_RATES.items())  # flow option -> veh/s per approach
+    vehicle_types: str = "car"  # a key of VEHICLE_TYPES
+
+    def rate(self, flow: str) -> float:
+        """Vehicles per second per approach of flow option `flow` ("1" or "2")."""
+        return dict(self.flow_rates)[flow]
 
 
 def _turns(origin: str, straight: str, left: str, right: str, p=(0.6, 0.2, 0.2)) -> tuple[tuple[str, float], ...]:
@@ -68,28 +93,36 @@ def _add(layout: SumoLayout) -> None:
     LAYOUTS[layout.name] = layout
 
 
-# Scenario 1: the ego (south approach, minor road) turns left to the west across oncoming traffic from the
-# north and the major east-west flows. Arms are 150 m; the ego starts 70 m before the junction.
+# Scenario 1: the ego (south approach, on the major road) turns left to the west across the oncoming
+# southbound flow and the two lateral flows, as the paper's setup (FNI-RL): single-lane straight flows only, so
+# no foe waits inside the junction; the lateral (minor) flows yield at their stop lines. Arms are 150 m; the ego
+# starts 80 m before the junction, its goal is 60 m past it (the manoeuvre is the task, not the straight after). Rates: the paper's 0.5 / 0.8 veh/s per approach where the reference driver
+# passes them (see flow_rates and docs/scenarios/README.md).
 _add(SumoLayout(
     name="left-turn",
-    ego_route=("S2C", "C2W"), ego_lane=1, ego_depart_pos=70.0, ego_depart_speed=8.0, goal_edge="C2W",
+    ego_route=("S2C", "C2W"), ego_lane=0, ego_depart_pos=70.0, ego_depart_speed=8.0, goal_edge="C2W",
+    goal_before_end=90.0,
     approaches=(
-        Approach("north", _turns("N2C", "C2S", "C2E", "C2W")),
-        Approach("east", _turns("E2C", "C2W", "C2S", "C2N", p=(0.8, 0.1, 0.1))),
-        Approach("west", _turns("W2C", "C2E", "C2N", "C2S", p=(0.8, 0.1, 0.1))),
+        Approach("north", (("N2C C2S", 1.0),)),
+        Approach("east", (("E2C C2W", 1.0),)),
+        Approach("west", (("W2C C2E", 1.0),)),
     ),
+    vehicle_types="fni-rl",
 ))
 
-# Scenario 2: the ego (south approach, minor road, right lane) drives straight through to the north, across
-# the three-lane major road, while most traffic from the north turns left (east) across its path.
+# Scenario 2: the ego (south approach, major road) drives straight through to the north across the path of
+# left-turners from the north (who pass without waiting in the junction, crossing.con.xml) and the two lateral
+# straight flows (minor, yielding at their stop lines).
 _add(SumoLayout(
     name="crossing",
     ego_route=("S2C", "C2N"), ego_lane=0, ego_depart_pos=70.0, ego_depart_speed=8.0, goal_edge="C2N",
+    goal_before_end=90.0,
     approaches=(
-        Approach("north", _turns("N2C", "C2S", "C2E", "C2W", p=(0.3, 0.6, 0.1))),
-        Approach("east", _turns("E2C", "C2W", "C2S", "C2N", p=(0.7, 0.15, 0.15))),
-        Approach("west", _turns("W2C", "C2E", "C2N", "C2S", p=(0.7, 0.15, 0.15))),
+        Approach("north", (("N2C C2E", 1.0),)),
+        Approach("east", (("E2C C2W", 1.0),)),
+        Approach("west", (("W2C C2E", 1.0),)),
     ),
+    vehicle_types="fni-rl",
 ))
 
 # Scenario 3: the ego drives east along the arterial through two signalised intersections 470 m apart, with

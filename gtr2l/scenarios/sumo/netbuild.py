@@ -57,10 +57,14 @@ def sources_hash(files: list[Path], options: tuple[str, ...]) -> str:
     return h.hexdigest()[:12]
 
 
-def build_net(name: str, options: tuple[str, ...] = (), nets_dir: Path = NETS_DIR, cache: Path | None = None) -> Path:
-    """The path of scenario `name`'s built net, running netconvert first if its sources changed."""
+def build_net(name: str, options: tuple[str, ...] = (), nets_dir: Path = NETS_DIR, cache: Path | None = None,
+              junction_type: str | None = None) -> Path:
+    """The path of scenario `name`'s built net, running netconvert first if its sources changed.
+    `junction_type` (e.g. "unregulated", for the paper's collision model) replaces the type of every node that is
+    not a dead end."""
     files = source_files(name, nets_dir)
-    out_dir = (cache or cache_root()) / "nets" / f"{name}-{sources_hash(files, options)}"
+    variant = () if junction_type is None else ("junction-type", junction_type)
+    out_dir = (cache or cache_root()) / "nets" / f"{name}-{sources_hash(files, tuple(options) + variant)}"
     net = out_dir / f"{name}.net.xml"
     if net.is_file():
         return net
@@ -68,6 +72,8 @@ def build_net(name: str, options: tuple[str, ...] = (), nets_dir: Path = NETS_DI
     tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=out_dir.parent))
     try:
         cmd = [str(sumo_binary("netconvert"))]
+        if junction_type is not None:
+            files = [_retyped_nodes(f, junction_type, tmp) if f.name.endswith(".nod.xml") else f for f in files]
         for f in files:
             cmd += [next(opt for kind, opt in SOURCE_KINDS.items() if f.name.endswith(kind)), str(f)]
         cmd += [*BASE_OPTIONS, *options, "--output-file", str(tmp / net.name)]
@@ -82,6 +88,20 @@ def build_net(name: str, options: tuple[str, ...] = (), nets_dir: Path = NETS_DI
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return net
+
+
+def _retyped_nodes(nodes: Path, junction_type: str, folder: Path) -> Path:
+    """A copy of a node file in `folder` whose junctions (all but dead ends) have type `junction_type`."""
+    import xml.etree.ElementTree as ET
+
+    tree = ET.parse(nodes)
+    for node in tree.getroot().iter("node"):
+        if node.get("type") != "dead_end":
+            node.set("type", junction_type)
+    out = folder / "sources" / nodes.name
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tree.write(out)
+    return out
 
 
 def _sumo_version() -> str:

@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<!-- Scenario 1: an unsignalised 4-way junction C. East-west is the major road; the ego comes from the
-     south (minor road) and turns left (west), yielding to oncoming (north) and lateral (east/west) traffic. -->
+<!-- Scenario 1: an unsignalised 4-way junction C. The ego comes from the south and turns left (west) across
+     the oncoming southbound flow and the two lateral east-west flows, merging into the westbound one. -->
 <nodes>
     <node id="C" x="0.0" y="0.0" type="priority"/>
     <node id="N" x="0.0" y="150.0" type="dead_end"/>
