@@ -41,7 +41,8 @@ TRAIN_SEED_BASE = 100_000  # episode seeds of run seed n: n*TRAIN_SEED_BASE + i 
 CHECKPOINT_NAME = "latest.pt"
 FINAL_NAME = "final.pt"
 PLOT_EVERY = 100  # episodes between redraws of training.png
-LOSS_KEYS = ("critic_loss", "actor_loss", "alpha", "lambda", "model_loss", "barrier_loss", "f", "horizon")
+LOSS_KEYS = ("critic_loss", "actor_loss", "alpha", "lambda", "model_loss", "barrier_loss", "f", "f_excess", "c_star",
+             "horizon")  # GTR2L: f = mean constrained risk (Eq. 12 by default), f_excess = mean max(0, f - f0)
 
 
 def episode_seed(run_seed: int, episode: int) -> int:
