@@ -278,6 +278,22 @@ class TrialRunner:
         self.recordings = RecordingsIndex(self.root)
         self.drives = plan(protocol, index)
         self._monitors: dict[str, object] = {}
+        self._lock = None
+
+    def lock(self) -> None:
+        """Hold the participant's folder for this process: a second run for the same person would drive the same
+        drives twice. The lock goes with the process, however it ends (SIGKILL included)."""
+        import fcntl
+
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self._lock = open(self.folder / ".lock", "w")
+        try:
+            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self._lock.close()
+            self._lock = None
+            raise UserError(f"{self.participant} is already driving {self.protocol.name} in another window or process;"
+                            " finish or close that one first") from None
 
     def done(self) -> dict[int, dict]:
         """Finished drives by index (their index rows); a recording that does not fit the plan is a UserError."""
@@ -356,6 +372,9 @@ class TrialRunner:
         for monitor in self._monitors.values():
             if monitor is not None:
                 monitor.close()
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
 
 
 def describe(drive: Drive) -> str:
@@ -522,6 +541,7 @@ def run_window(runner: TrialRunner, view, auto_advance: float | None = None,
             session.run(on_frame=on_frame)
             outcome = session.episode.outcome
             frame = session.frame
+            last_hud = {**session.hud(), "notice": "", "outcome": "", "risk_available": False}
         finally:
             session.close()
         if not outcome:
@@ -529,8 +549,7 @@ def run_window(runner: TrialRunner, view, auto_advance: float | None = None,
         finished += 1
 
         def background() -> None:
-            view.render(frame, frame, 1.0, None, {"notice": "", "risk_available": False, "speed": frame.ego.speed,
-                                                  "time": frame.time})
+            view.render(frame, frame, 1.0, None, last_hud)
 
         colour = {"goal": theme.OK, "collision": theme.DANGER}.get(outcome, theme.WARN)
         left = len(runner.drives) - drive.index - 1
@@ -597,6 +616,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--headless drives without a person; add --synthetic careful|reckless, or drop --headless")
     runner = TrialRunner(protocol, participant, index, driver_factory(args, protocol, participant), args.recordings)
     try:
+        runner.lock()
         if args.headless:
             run_headless(runner, log=lambda s: print(s, flush=True))
         else:

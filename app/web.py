@@ -231,14 +231,15 @@ class WebView:
         options = tuple(self._library_paths) or ("-",)
         if tuple(self.library_pick.options) != options:
             self.library_pick.options = options
-        head = "| date | scenario | seed | driver | participant | s | outcome | min TTC | peak f |\n|---|---|---|---|---|---|---|---|---|"
+        head = "| date | scenario | seed | driver | who | s | outcome | TTC | f |\n|---|---|---|---|---|---|---|---|---|"
         lines = [head]
         for r in rows[:LIBRARY_ROWS]:
             num = lambda v: "-" if v is None else f"{v:.1f}"  # noqa: E731
             outcome = f"**{UNREADABLE}**" if r["outcome"] == UNREADABLE else r["outcome"]
-            lines.append(f"| {(r['started_at'] or '')[:16].replace('T', ' ')} | {r['scenario'] or '-'} | "
-                         f"{r['seed'] or '-'} | {r['driver'] or '-'} | {r['participant'] or '-'} | "
-                         f"{num(r['duration'])} | {outcome} | {num(r['min_ttc'])} | {num(r['peak_f'])} |")
+            lines.append(f"| {(r['started_at'] or '')[5:16].replace('T', '&nbsp;')} | {r['scenario'] or '-'} | "
+                         f"{r['seed'] or '-'} | {(r['driver'] or '-').replace('synthetic-', 'syn-')} | "
+                         f"{r['participant'] or '-'} | {num(r['duration'])} | {outcome} | {num(r['min_ttc'])} | "
+                         f"{num(r['peak_f'])} |")
         more = f"\n\n{len(rows) - LIBRARY_ROWS} more in the menu above" if len(rows) > LIBRARY_ROWS else ""
         self.library_table.content = "\n".join(lines) + more
 

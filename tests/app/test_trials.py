@@ -277,3 +277,17 @@ def test_instruction_screen_draws_and_is_saved(tmp_path):
     assert screens.wait("instructions", "S5: drive 1 of 3", ["Turn left at the junction."])
     assert pygame.image.tostring(view.screen, "RGB") != blank
     assert pygame.image.load(str(tmp_path / "instructions.png")).get_size() == (960, 600)
+
+
+def test_one_participant_cannot_run_twice_at_once(tmp_path):
+    proto = load_protocol(_protocol(tmp_path))
+    first = TrialRunner(proto, "P05", 5, _synthetic("careful"), tmp_path / "rec")
+    second = TrialRunner(proto, "P05", 5, _synthetic("careful"), tmp_path / "rec")
+    first.lock()
+    try:
+        with pytest.raises(UserError, match="already driving"):
+            second.lock()
+    finally:
+        first.close()
+    second.lock()  # free again once the first has stopped
+    second.close()
