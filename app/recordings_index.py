@@ -41,6 +41,7 @@ COLUMNS = (  # name, SQL type; the order of `rows()` dicts and of the CSV export
     ("record", "TEXT"), ("moments", "TEXT"), ("metadata", "TEXT"),
 )
 NAMES = tuple(name for name, _ in COLUMNS)
+HEAVY = ("record", "moments", "metadata")  # JSON columns only the trial report reads (`rows(full=True)`)
 
 
 def index_root(path: str | Path) -> Path:
@@ -118,14 +119,25 @@ class RecordingsIndex:
                 self.path.unlink(missing_ok=True)
         raise AssertionError("unreachable")
 
-    def files(self) -> dict[str, os.stat_result]:
-        """Every .mcap file under the folder, by its path relative to the folder."""
-        out = {}
-        for p in self.root.rglob("*.mcap"):
+    def files(self) -> dict[str, tuple[int, int]]:
+        """(size, mtime_ns) of every .mcap file under the folder, by its path relative to the folder."""
+        out: dict[str, tuple[int, int]] = {}
+        stack = [(self.root, "")]
+        while stack:
+            folder, prefix = stack.pop()
             try:
-                out[p.relative_to(self.root).as_posix()] = p.stat()
-            except OSError:  # deleted meanwhile
-                pass
+                entries = list(os.scandir(folder))
+            except OSError:  # removed meanwhile
+                continue
+            for e in entries:
+                try:
+                    if e.is_dir(follow_symlinks=False):
+                        stack.append((e.path, f"{prefix}{e.name}/"))
+                    elif e.name.endswith(".mcap"):
+                        st = e.stat()
+                        out[prefix + e.name] = (st.st_size, st.st_mtime_ns)
+                except OSError:  # deleted meanwhile
+                    pass
         return out
 
     def refresh(self) -> int:
@@ -136,7 +148,7 @@ class RecordingsIndex:
                 known = {p: (s, m) for p, s, m in db.execute("SELECT path, size, mtime_ns FROM recordings")}
                 on_disk = self.files()
                 gone = [p for p in known if p not in on_disk]
-                changed = [p for p, st in on_disk.items() if known.get(p) != (st.st_size, st.st_mtime_ns)]
+                changed = [p for p, stamp in on_disk.items() if known.get(p) != stamp]
                 if gone:
                     db.executemany("DELETE FROM recordings WHERE path = ?", [(p,) for p in gone])
                 for rel in changed:
@@ -163,15 +175,17 @@ class RecordingsIndex:
                    [row[n] for n in NAMES])
 
     # -- queries ----------------------------------------------------------------------------------------
-    def rows(self, refresh: bool = True, **where: str | None) -> list[dict]:
-        """Index rows, newest first, where each given column equals its value (None / "" = any)."""
+    def rows(self, refresh: bool = True, full: bool = False, **where: str | None) -> list[dict]:
+        """Index rows, newest first, where each given column equals its value (None / "" = any); `full` adds the
+        HEAVY columns (the scored record, key moments, all metadata)."""
         if refresh:
             self.refresh()
         clauses = [(k, v) for k, v in where.items() if v not in (None, "")]
         for k, _ in clauses:
             if k not in NAMES:
                 raise ValueError(f"no column {k!r}")
-        sql = "SELECT * FROM recordings" + (" WHERE " + " AND ".join(f"{k} = ?" for k, _ in clauses) if clauses else "")
+        names = NAMES if full else tuple(n for n in NAMES if n not in HEAVY)
+        sql = f"SELECT {', '.join(names)} FROM recordings" + (" WHERE " + " AND ".join(f"{k} = ?" for k, _ in clauses) if clauses else "")
         with self._lock:
             db = self._connect()
             try:

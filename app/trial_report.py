@@ -77,7 +77,7 @@ def human_drives(target: str, recordings: Path) -> tuple[str, Path, list[DriveVa
     if path.is_dir():
         root = index_root(path / "probe.mcap")
         under = path.resolve().relative_to(root).as_posix() if path.resolve() != root else ""
-        rows = [r for r in RecordingsIndex(root).rows() if r["path"].startswith(under) and r["protocol"]]
+        rows = [r for r in RecordingsIndex(root).rows(full=True) if r["path"].startswith(under) and r["protocol"]]
         names = sorted({r["protocol"] for r in rows})
         if len(names) != 1:
             raise UserError(f"{path} holds drives of {len(names)} protocols ({', '.join(names) or 'none'}); "
@@ -85,7 +85,7 @@ def human_drives(target: str, recordings: Path) -> tuple[str, Path, list[DriveVa
         name = names[0]
     else:
         name, root = load_protocol(target).name, recordings.resolve()
-        rows = RecordingsIndex(root).rows(protocol=name)
+        rows = RecordingsIndex(root).rows(full=True, protocol=name)
     measured = [r for r in rows if r["phase"] == MEASURED and r["outcome"] in FINISHED and r["record"]]
     latest: dict[tuple, dict] = {}
     for r in sorted(measured, key=lambda r: r["path"]):  # a drive redone after an interruption: its finished one
@@ -100,8 +100,6 @@ def agent_drives(protocol: str, root: Path, seeds: dict[str, list[int]], sac: di
                  log=print) -> tuple[list[DriveValues], list[str]]:
     """Every agent on every (scenario, seed) the people drove, recorded once and reused; and notes on skipped ones."""
     from app.recordings_index import RecordingsIndex
-    from drivers import DRIVERS
-
     index = RecordingsIndex(root)
     notes: list[str] = []
     out: list[DriveValues] = []
@@ -114,27 +112,65 @@ def agent_drives(protocol: str, root: Path, seeds: dict[str, list[int]], sac: di
             notes.append(f"{scenario}: no shipped GTR2L checkpoint, GTR2L not compared")
         if scenario in sac:
             methods["sac"] = sac[scenario]
-        if "reference" in DRIVERS:
-            methods["reference"] = None
-        else:
-            notes.append("the reference driver is not in drivers/ yet: not compared")
+        methods["reference"] = None
         for method, checkpoint in methods.items():
-            have = {}
-            for r in index.rows(protocol=protocol, phase="agent", driver=method, scenario=scenario, refresh=False):
-                md = json.loads(r["metadata"])
-                if r["record"] and md.get("checkpoint", "") == str(checkpoint or ""):
-                    have.setdefault(int(r["seed"]), r)
+            have = _agent_rows(index, protocol, scenario, method, checkpoint)
             missing = [s for s in scenario_seeds if s not in have]
             if missing:
                 log(f"{method} on {scenario}: driving {len(missing)} seed(s)")
                 for seed in missing:
                     _drive_agent(protocol, root, scenario, seed, method, checkpoint)
                 index.refresh()
-                for r in index.rows(protocol=protocol, phase="agent", driver=method, scenario=scenario, refresh=False):
-                    if r["record"] and json.loads(r["metadata"]).get("checkpoint", "") == str(checkpoint or ""):
-                        have.setdefault(int(r["seed"]), r)
+                have = _agent_rows(index, protocol, scenario, method, checkpoint)
             out += [_values(have[s], method) for s in scenario_seeds if s in have]
     return out, sorted(set(notes))
+
+
+def _agent_rows(index, protocol: str, scenario: str, method: str, checkpoint: Path | None) -> dict[int, dict]:
+    """The finished recorded drives of this agent (and checkpoint) on this scenario, by seed."""
+    have: dict[int, dict] = {}
+    for r in index.rows(protocol=protocol, phase="agent", driver=method, scenario=scenario, refresh=False, full=True):
+        if r["record"] and json.loads(r["metadata"]).get("checkpoint", "") == str(checkpoint or ""):
+            have.setdefault(int(r["seed"]), r)
+    return have
+
+
+class _ReferenceAgent:
+    """gtr2l.agents.reference.ReferenceDriver as an app driver, deciding once per decision interval like the IDM
+    driver (used until drivers/ has one; it needs the road map, which the session reads first)."""
+
+    name, human, road_map = "reference", False, None
+
+    def __init__(self, spec) -> None:
+        from drivers.base import DecisionHold
+
+        self.spec, self.hold, self.policy = spec, DecisionHold(), None
+
+    def reset(self, spec) -> None:
+        self.spec, self.policy = spec, None
+        self.hold.reset()
+
+    def handle_event(self, event) -> None:
+        pass
+
+    def act(self, frame, obs):
+        from drivers.base import DriverOutput
+        from gtr2l.agents.reference import ReferenceDriver
+
+        if self.policy is None:
+            self.policy = ReferenceDriver(self.spec, self.road_map)
+        decided = self.hold.due(frame.time)
+        if decided:
+            self.hold.hold(self.policy.act(frame), frame.time, self.spec.decision_interval)
+        return DriverOutput(self.hold.action.copy(), {"decided": decided})
+
+    def status(self):
+        from drivers.base import DriverStatus
+
+        return DriverStatus(True, "")
+
+    def close(self) -> None:
+        pass
 
 
 def _drive_agent(protocol: str, root: Path, scenario: str, seed: int, method: str, checkpoint: Path | None) -> None:
@@ -145,8 +181,15 @@ def _drive_agent(protocol: str, root: Path, scenario: str, seed: int, method: st
     from drivers import make_driver
     from gtr2l.scenarios.registry import get_spec
 
+    from drivers import DRIVERS
+
     spec = get_spec(scenario)
-    driver = make_driver("agent", spec, checkpoint=checkpoint) if checkpoint else make_driver(method, spec)
+    if checkpoint:
+        driver = make_driver("agent", spec, checkpoint=checkpoint)
+    elif method == "reference" and "reference" not in DRIVERS:
+        driver = _ReferenceAgent(spec)
+    else:
+        driver = make_driver(method, spec)
     folder = root / "trials" / protocol / "agents" / method
 
     def factory(spec, flow, seed, driver_name, road_map):
@@ -156,6 +199,8 @@ def _drive_agent(protocol: str, root: Path, scenario: str, seed: int, method: st
         return Recorder(recording_path(spec.name, method, seed, folder).resolve(), road_map, md)
 
     session = Session(spec, None, seed, driver, (), factory)
+    if hasattr(driver, "road_map"):
+        driver.road_map = session.road_map
     try:
         while not session.done:
             session.step()

@@ -7,8 +7,9 @@ road users, a risk every decision step, some ending in a collision) into a fresh
 side in one run:
 
 1. build: `main.py recordings` on a folder with no index (every file read and scored);
-2. listing: `RecordingsIndex.rows()` with the index up to date: the staleness check (a stat per file) plus the
-   query, median over `--rounds`; and the query alone (`refresh=False`); target < 0.5 s for 1,000 files;
+2. listing: `RecordingsIndex.rows()` (what `main.py recordings` lists) with the index up to date: the staleness
+   check (a stat per file) plus the query, median over `--rounds`; and the query alone (`refresh=False`);
+   target < 0.5 s for 1,000 files;
 3. after 10 files are added, 10 deleted and 10 truncated behind the index's back: the listing's time, and whether
    its rows equal those of an index built from nothing (correctness, not just speed).
 """
@@ -20,6 +21,7 @@ import shutil
 import statistics
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -76,7 +78,11 @@ def main(argv=None) -> int:
     print(f"generated {args.files} recordings of {args.steps} steps in {t_gen:.1f} s "
           f"({sum(f.stat().st_size for f in root.rglob('*.mcap')) / 1e6:.1f} MB) under {root}")
 
+    for thread in threading.enumerate():  # the Recorder's hook indexes each file as it closes: let it finish,
+        if thread.name == "recordings-index":  # then measure a build from nothing
+            thread.join()
     index = RecordingsIndex(root)
+    index.path.unlink(missing_ok=True)
     t_build = timed(index.rows)
     rows = index.rows()
     listing = [timed(index.rows) for _ in range(args.rounds)]

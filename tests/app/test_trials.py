@@ -123,7 +123,7 @@ def test_two_synthetic_participants_run_the_protocol_and_the_report_compares_the
             assert runner.remaining() == []
         finally:
             runner.close()
-    rows = RecordingsIndex(root).rows(protocol="t-ped")
+    rows = RecordingsIndex(root).rows(protocol="t-ped", full=True)
     assert len(rows) == 8
     for row in rows:
         md = json.loads(row["metadata"])
