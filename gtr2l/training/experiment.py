@@ -55,12 +55,12 @@ from pathlib import Path
 from typing import Any
 
 from gtr2l.errors import UserError
+from gtr2l.training.evaluate import RULE_METHODS  # no training and no checkpoint
 
 VALIDATION_SEED_BASE = 20_000_000
 MAX_RUN_SEED = 99  # keeps training seeds (n·100,000 + i) below the test range at 10,000,000
 MAX_EPISODES = 100_000  # training episodes per run: one run seed's share of the training range
 MAX_EVAL_EPISODES = 1000  # evaluation episodes per run seed in each evaluation range
-RULE_BASED = ("idm", "reference")  # no training and no checkpoint
 METHOD_NAMES = {"gtr2l": "GTR2L", "sac": "SAC", "sac-lag": "SAC-Lag", "smbpo": "SMBPO", "fni-rl": "FNI-RL",
                 "idm": "IDM", "reference": "Reference"}
 RESULT_NAME = "result.json"
@@ -104,7 +104,7 @@ class RunSpec:
 
     @property
     def learned(self) -> bool:
-        return self.method not in RULE_BASED
+        return self.method not in RULE_METHODS
 
     def seed_ranges(self) -> dict[str, list[int]]:
         """First and last episode seed of each range (both inclusive)."""
@@ -182,8 +182,8 @@ def _group_runs(group: Any, top: dict, where: str) -> list[RunSpec]:
     _check_keys(group, GROUP_KEYS, where)
     methods = _strings(group.get("methods"), "methods", where)
     for m in methods:
-        if m not in METHODS and m not in RULE_BASED:
-            raise UserError(f"{where}: unknown method {m!r}; choose from: {', '.join([*METHODS, *RULE_BASED])}")
+        if m not in METHODS and m not in RULE_METHODS:
+            raise UserError(f"{where}: unknown method {m!r}; choose from: {', '.join([*METHODS, *RULE_METHODS])}")
     scenarios = _strings(group.get("scenarios"), "scenarios", where)
     for s in scenarios:
         if s not in SCENARIOS:
@@ -209,8 +209,8 @@ def _group_runs(group: Any, top: dict, where: str) -> list[RunSpec]:
                                 "their own group)")
             for method in methods:
                 for variant, extra in variant_sets.items():
-                    overrides = {**base, **extra} if method not in RULE_BASED else {}
-                    if method not in RULE_BASED:
+                    overrides = {**base, **extra} if method not in RULE_METHODS else {}
+                    if method not in RULE_METHODS:
                         _check_overrides(method, overrides, where)
                     runs += [RunSpec(method, scenario, flow, seed, episodes, val, test, overrides, variant)
                              for seed in seeds]
@@ -256,15 +256,16 @@ def episodes_done(run_dir: Path) -> int:
         return 0
 
 
-def execute_run(run: RunSpec, run_dir: str) -> dict[str, Any]:
-    """Train (or resume) and evaluate one run in this process; its output and any traceback go to run.log."""
+def execute_run(run: RunSpec, run_dir: str, command: str = "") -> dict[str, Any]:
+    """Train (or resume) and evaluate one run in this process; its output and any traceback go to run.log.
+    `command` is the experiment's command line, recorded in config.json (the worker's own is Ray's)."""
     run_dir_p = Path(run_dir)
     run_dir_p.mkdir(parents=True, exist_ok=True)
     with (run_dir_p / LOG_NAME).open("a", buffering=1) as log, contextlib.redirect_stdout(log), \
             contextlib.redirect_stderr(log):
         print(f"=== {time.strftime('%Y-%m-%d %H:%M:%S')} start on {socket.gethostname()} pid {os.getpid()}")
         try:
-            result = _train_and_evaluate(run, run_dir_p)
+            result = _train_and_evaluate(run, run_dir_p, command)
         except BaseException:
             traceback.print_exc(file=log)
             raise
@@ -272,7 +273,7 @@ def execute_run(run: RunSpec, run_dir: str) -> dict[str, Any]:
     return result
 
 
-def _train_and_evaluate(run: RunSpec, run_dir: Path) -> dict[str, Any]:
+def _train_and_evaluate(run: RunSpec, run_dir: Path, command: str) -> dict[str, Any]:
     import torch
 
     from gtr2l.scenarios import get_spec, make_env
@@ -295,7 +296,7 @@ def _train_and_evaluate(run: RunSpec, run_dir: Path) -> dict[str, Any]:
             (run_dir / "progress.csv").unlink(missing_ok=True)  # rows of a start that never reached a checkpoint
             trainer = Trainer(run_dir, run.method, spec, run.flow, run.episodes, run.seed, run.overrides)
             trainer.write_config()
-        _note_experiment(run, run_dir)
+        _note_experiment(run, run_dir, command)
         env = trainer.env
         try:
             trainer.train(progress=False)
@@ -305,7 +306,7 @@ def _train_and_evaluate(run: RunSpec, run_dir: Path) -> dict[str, Any]:
         records, checkpoint = trainer.records, str(run_dir / FINAL_NAME)
     else:
         env = make_env(run.scenario, flow=run.flow)
-        records, checkpoint = _drive_training_episodes(run, run_dir, env), None
+        records, checkpoint = _drive_training_episodes(run, run_dir, env, command), None
     try:
         write_episodes_csv(run_dir / "train-episodes.csv", {run.seed: records})
         result: dict[str, Any] = {"run": asdict(run), "train": run_metrics(records, spec.v_max),
@@ -326,16 +327,17 @@ def _train_and_evaluate(run: RunSpec, run_dir: Path) -> dict[str, Any]:
     return result
 
 
-def _note_experiment(run: RunSpec, run_dir: Path) -> None:
+def _note_experiment(run: RunSpec, run_dir: Path, command: str) -> None:
     """Add the run's grid cell and its three episode-seed ranges to config.json."""
     path = run_dir / "config.json"
     cfg = json.loads(path.read_text())
+    cfg["command"] = command
     cfg["experiment"] = {"label": run.label, "variant": run.variant, "validation_episodes": run.validation_episodes,
                          "test_episodes": run.test_episodes, "episode_seeds": run.seed_ranges()}
     path.write_text(json.dumps(cfg, indent=2, default=str) + "\n")
 
 
-def _drive_training_episodes(run: RunSpec, run_dir: Path, env) -> list:
+def _drive_training_episodes(run: RunSpec, run_dir: Path, env, command: str) -> list:
     """A rule-based method on the training episodes, logged per window like a trained one (no checkpoint:
     an interrupted one starts over)."""
     from gtr2l.training.evaluate import make_policy, run_episode
@@ -346,7 +348,7 @@ def _drive_training_episodes(run: RunSpec, run_dir: Path, env) -> list:
     cfg = {"method": run.method, "scenario": run.scenario, "flow": run.flow, "episodes": run.episodes,
            "seed": run.seed, "overrides": {}}
     (run_dir / "config.json").write_text(json.dumps(cfg, indent=2) + "\n")
-    _note_experiment(run, run_dir)
+    _note_experiment(run, run_dir, command)
     policy = make_policy(run.method, env, None, shield=False)
     records, t0 = [], time.perf_counter()
     for i in range(run.episodes):
@@ -400,7 +402,7 @@ def run_grid(grid: Grid, out_dir: Path, runs: list[RunSpec] | None = None, worke
     a run that raises is recorded with its log and the others go on."""
     from tqdm import tqdm
 
-    out_dir = Path(out_dir)
+    out_dir = Path(out_dir).resolve()  # Ray workers need not share this process's working directory
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / GRID_COPY).write_text(grid.source.read_text())
     runs = list(grid.runs if runs is None else runs)
@@ -416,8 +418,10 @@ def run_grid(grid: Grid, out_dir: Path, runs: list[RunSpec] | None = None, worke
 
         start_ray(workers, address)
         task = ray.remote(num_cpus=1, max_calls=1, max_retries=0)(execute_run)
-        refs = {task.remote(run, str(out_dir / run.rel_dir)): run for run in pending}
+        command = f"main.py experiment {grid.source}"
+        refs = {task.remote(run, str(out_dir / run.rel_dir), command): run for run in pending}
         started = time.time()
+        write_status(out_dir, runs, outcome, pending)
         while refs:
             ready, _ = ray.wait(list(refs), num_returns=1, timeout=2.0)
             for ref in ready:
@@ -432,6 +436,8 @@ def run_grid(grid: Grid, out_dir: Path, runs: list[RunSpec] | None = None, worke
                 except Exception as err:  # noqa: BLE001 - any failure of one run is reported, the grid goes on
                     outcome.failed[run] = _last_line(err)
                     bar.write(f"FAILED  {run.rel_dir}: {outcome.failed[run]}\n        log: {log}")
+            if ready:
+                write_status(out_dir, runs, outcome, list(refs.values()))
             running = [r for r in refs.values() if _started_since(out_dir / r.rel_dir, started)]
             finished = outcome.skipped + outcome.done
             n = sum(r.episodes for r in finished) + sum(min(episodes_done(out_dir / r.rel_dir), r.episodes)
@@ -441,7 +447,7 @@ def run_grid(grid: Grid, out_dir: Path, runs: list[RunSpec] | None = None, worke
                                 f"queued {len(refs) - len(running)}, failed {len(outcome.failed)}")
             bar.refresh()
     bar.close()
-    write_status(out_dir, runs, outcome)
+    write_status(out_dir, runs, outcome, [])
     return outcome
 
 
@@ -458,14 +464,16 @@ def _last_line(err: Exception) -> str:
     return lines[-1].strip() if lines else type(err).__name__
 
 
-def write_status(out_dir: Path, runs: list[RunSpec], outcome: GridOutcome) -> None:
-    """status.csv: every run of this invocation with its state, training episodes logged and log path."""
+def write_status(out_dir: Path, runs: list[RunSpec], outcome: GridOutcome, pending: list[RunSpec]) -> None:
+    """status.csv: every run of this invocation with its state (pending, done, skipped = finished before,
+    failed), training episodes logged and log path; rewritten as runs end."""
     with (Path(out_dir) / "status.csv").open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["run", "method", "scenario", "flow", "seed", "variant", "status", "episodes", "budget", "log",
                     "error"])
         for run in runs:
-            state = "failed" if run in outcome.failed else "skipped" if run in outcome.skipped else "done"
+            state = ("failed" if run in outcome.failed else "skipped" if run in outcome.skipped
+                     else "pending" if run in pending else "done")
             w.writerow([run.rel_dir.as_posix(), run.method, run.scenario, run.flow, run.seed, run.variant or "",
                         state, episodes_done(Path(out_dir) / run.rel_dir), run.episodes,
                         (run.rel_dir / LOG_NAME).as_posix(), outcome.failed.get(run, "")])

@@ -13,7 +13,7 @@ Writes EXPERIMENT_DIR/report/: report.md with
               interval over runs (resampled within each config)
   model selection  per config and learned method, the seed with the best validation SR, reported on test seeds
   ablation    for grids with variants: SR and CR over the last 10% of training, and Fig. 10
-and the figures curves-<config>.png (SR, CR, VR and λ against episode, mean ± std over seeds shaded: Fig. 6),
+and the figures curves-<config>.png (SR, CR, VR, λ and the mean risk f against episode, mean ± std over seeds shaded: Fig. 6),
 ablation-<config>.png, plus table2.csv and table3.csv. Only finished runs (result.json) enter the tables; the
 curves also draw runs still in progress.
 """
@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -37,6 +38,7 @@ from gtr2l.training.train import FINAL_NAME, read_progress
 BOOTSTRAP = 2000  # resamples of every interval
 TABLE2_METRICS = ("DS", "SR", "CR", "VR", "TNC")
 ABLATION_TAIL = 0.1  # the ablation table's "final phase": the last 10% of training episodes
+RATES = ("SR", "CR", "VR")
 
 
 @dataclass
@@ -206,7 +208,9 @@ def statistics(exp: Experiment) -> str:
                     elif np.var(a) + np.var(b) == 0:
                         cells.append(f"{np.mean(a) - np.mean(b):+.2f} (no spread across seeds: t undefined)")
                     else:
-                        t, p = welch_t_test(a, b)
+                        with warnings.catch_warnings():  # scipy warns when the values nearly coincide
+                            warnings.simplefilter("ignore", RuntimeWarning)
+                            t, p = welch_t_test(a, b)
                         cells.append(f"{np.mean(a) - np.mean(b):+.2f} (t={t:.2f}, p={p:.3g})")
         out += [f"**{cfg.title}**", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head),
                 *["| " + " | ".join(c) + " |" for c in rows], ""]
@@ -268,7 +272,7 @@ def ablation_table(exp: Experiment, cfg: Config) -> str:
         tails = []
         for r in done:
             recs = exp.records(r, "train")
-            tails.append(run_metrics(recs[-max(10, int(len(recs) * ABLATION_TAIL)):], spec.v_max))
+            tails.append(run_metrics(recs[-tail_length(len(recs)):], spec.v_max))
         sr, cr = [m["SR"] for m in tails], [m["CR"] for m in tails]
         ref = ref or (label, float(np.mean(cr)))
         rows.append(f"| {label} | {cell(sr)} | {cell(cr)} | {np.mean(cr) - ref[1]:+.3f} | {len(done)} |")
@@ -276,8 +280,12 @@ def ablation_table(exp: Experiment, cfg: Config) -> str:
         return ""
     n = max(r.episodes for runs in cfg.runs.values() for r in runs)
     head = f"| Variant | SR | CR | CR − {ref[0]} | seeds |\n|---|---|---|---|---|"
-    return (f"**{cfg.title}**: the last {int(ABLATION_TAIL * 100)}% of {n} training episodes, mean (std) over "
-            f"seeds\n\n{head}\n" + "\n".join(rows))
+    return (f"**{cfg.title}**: training episodes {n - tail_length(n) + 1}–{n} (the last {int(ABLATION_TAIL * 100)}%, "
+            f"at least one window of 10), mean (std) over seeds\n\n{head}\n" + "\n".join(rows))
+
+
+def tail_length(episodes: int) -> int:
+    return min(episodes, max(10, int(episodes * ABLATION_TAIL)))
 
 
 # -- figures --------------------------------------------------------------------------------------------------------
@@ -300,6 +308,18 @@ def curve(exp: Experiment, runs: list[RunSpec], key: str, smooth: int) -> tuple[
     return episodes, np.array([np.mean(v) for v in vals]), np.array([np.std(v) for v in vals])
 
 
+def thresholds(exp: Experiment, runs: list[RunSpec]) -> set[float]:
+    """The f0 values in the runs' configs (GTR2L's risk-constraint threshold)."""
+    out = set()
+    for r in runs:
+        path = exp.dir(r) / "config.json"
+        if path.is_file():
+            f0 = json.loads(path.read_text()).get("agent_config", {}).get("f0")
+            if isinstance(f0, (int, float)):
+                out.add(float(f0))
+    return out
+
+
 def smoothing_for(exp: Experiment, runs: list[RunSpec]) -> int:
     """Windows of 10 episodes averaged in the curves: about 1/20 of the longest run."""
     return max(1, round(max(r.episodes for r in runs) / 10 / 20))
@@ -318,19 +338,29 @@ def plot_curves(exp: Experiment, groups: dict[str, list[RunSpec]], keys: list[tu
     keys = [(k, name) for k, name in keys if any(v is not None for v in data[k].values())]
     if not keys:
         return False
-    fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.6), squeeze=False)
+    ncols = 3 if len(keys) > 4 else len(keys)
+    nrows = -(-len(keys) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.4 * nrows + 0.4), squeeze=False)
+    for ax in axes.flat[len(keys):]:
+        ax.set_visible(False)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for ax, (k, name) in zip(axes[0], keys):
+    for ax, (k, name) in zip(axes.flat, keys):
         for i, (label, c) in enumerate(data[k].items()):
             if c is None:
                 continue
             ep, mean, std = c
-            scale = 100.0 if percent and k != "lambda" else 1.0
+            scale = 100.0 if percent and k in RATES else 1.0
+            lo, hi = np.maximum(mean - std, 0.0), mean + std  # rates, λ and f are never negative
+            hi = np.minimum(hi, 1.0) if k in RATES else hi
             ax.plot(ep, mean * scale, color=colors[i % len(colors)], label=label, marker="o" if len(ep) == 1 else None)
-            ax.fill_between(ep, (mean - std) * scale, (mean + std) * scale, color=colors[i % len(colors)], alpha=0.2)
+            ax.fill_between(ep, lo * scale, hi * scale, color=colors[i % len(colors)], alpha=0.2)
+        if k == "f":  # the constraint's threshold: λ grows only while the mean f is above it
+            for f0 in sorted(thresholds(exp, all_runs)):
+                ax.axhline(f0, color="grey", ls="--", lw=1, label=f"f0 = {f0:g}")
+            ax.legend(fontsize=8)
         ax.set_title(name)
         ax.set_xlabel("episode")
-        if k in ("SR", "CR", "VR"):
+        if k in RATES:
             ax.set_ylim(-5 if percent else -0.05, 105 if percent else 1.05)
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=8)
@@ -395,7 +425,8 @@ def write_report(root: Path) -> Path:
     lines += ["## Training curves (Fig. 6)", ""]
     for cfg in exp.configs.values():
         png = out / f"curves-{cfg.name}.png"
-        keys = [("SR", "success rate"), ("CR", "collision rate"), ("VR", "violation rate"), ("lambda", "λ (dual)")]
+        keys = [("SR", "success rate"), ("CR", "collision rate"), ("VR", "violation rate"), ("lambda", "λ (dual)"),
+                ("f", "mean f of the actor's states")]
         if plot_curves(exp, cfg.runs, keys, cfg.title, png):
             lines += [f"![{cfg.title}]({png.name})", ""]
     for cfg in exp.configs.values():
@@ -404,7 +435,8 @@ def write_report(root: Path) -> Path:
             continue
         png = out / f"ablation-{cfg.name}.png"
         lines += ["## Ablation (Fig. 10)", "", ablation_table(exp, cfg), ""]
-        if plot_curves(exp, variants, [("SR", "success rate (%)"), ("CR", "collision rate (%)"), ("lambda", "λ")],
+        if plot_curves(exp, variants, [("SR", "success rate (%)"), ("CR", "collision rate (%)"), ("lambda", "λ"),
+                                       ("f", "mean f")],
                        f"ablation, {cfg.title}", png, percent=True):
             lines += [f"![ablation {cfg.title}]({png.name})", ""]
     path = out / "report.md"

@@ -155,3 +155,12 @@ def test_train_one_episode_exits_0_with_its_plot(tmp_path):
     rows = list(csv.DictReader((run_dir / "progress.csv").open()))
     assert [r["episode"] for r in rows] == ["1"]
     assert (run_dir / "training.png").is_file() and (run_dir / "final.pt").is_file()
+
+
+def test_list_and_only_select_runs_without_running_them(tmp_path, capsys):
+    assert main.main(["experiment", str(SMOKE), "--out", str(tmp_path), "--list", "--only", "*/idm/*"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [ln.split()[0] for ln in lines] == ["two-signals-flow1/idm/seed-0", "two-signals-flow1/idm/seed-1"]
+    assert all(ln.endswith("0/3 episodes") for ln in lines) and not any(tmp_path.iterdir())
+    assert main.main(["experiment", str(SMOKE), "--out", str(tmp_path), "--list", "--only", "nope/*"]) == 2
+    assert "matches none of the 4 runs" in capsys.readouterr().err
