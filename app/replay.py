@@ -384,16 +384,17 @@ def play(player: ReplayPlayer, view, seconds: float | None = None, fps: float = 
 
 
 def play_library(index, view, seconds: float | None = None, fps: float = 30.0, refresh_every: float = 5.0,
-                 on_frame=None, where: dict | None = None) -> None:
+                 on_frame=None, where: dict | None = None, stop=None) -> None:
     """The browser's recordings library (app/recordings_index.py): the list, and any recording opened from it
-    replayed in the same page. A file that cannot be opened is said so under the list; nothing else changes."""
+    replayed in the same page. A file that cannot be opened is said so under the list; nothing else changes.
+    Runs until Ctrl+C, `seconds` of wall time, or `stop` (a threading.Event) is set."""
     from app.web import OPEN
 
     view.show_library(index.rows(**(where or {})))
     view.library_message("pick a recording and press Open")
     player, shown_at = None, time.perf_counter()
     began = last = time.perf_counter()
-    while seconds is None or time.perf_counter() - began < seconds:
+    while (seconds is None or time.perf_counter() - began < seconds) and not (stop is not None and stop.is_set()):
         for item in view.handle_events():
             if isinstance(item, str) and item.startswith(OPEN):
                 rel = item[len(OPEN):]

@@ -154,9 +154,9 @@ def test_the_browser_library_lists_recordings_and_opens_one(tmp_path):
     (root / "broken.mcap").write_bytes(b"not mcap")
     view = WebView(port=0)
     index = RecordingsIndex(root)
-    opened = []
+    opened, stop = [], threading.Event()
     worker = threading.Thread(target=play_library, args=(index, view),
-                              kwargs={"seconds": 6.0, "on_frame": lambda p: opened.append(p.rec.path.name)})
+                              kwargs={"stop": stop, "on_frame": lambda p: opened.append(p.rec.path.name)})
     try:
         worker.start()
         wait_until(lambda: getattr(view, "library_pick", None) is not None and len(view.library_pick.options) == 3,
@@ -168,5 +168,41 @@ def test_the_browser_library_lists_recordings_and_opens_one(tmp_path):
         wait_until(lambda: "drive-1.mcap" in opened, timeout=20)
         assert view.road_map is not None and "playing" in view.library_note.content
     finally:
+        stop.set()
+        worker.join(timeout=30)
+        view.close()
+
+
+def test_a_real_browser_shows_the_library_and_opens_a_recording_from_it(tmp_path):
+    import threading
+
+    import pytest
+
+    from headless_chromium import Chromium, chromium_path
+
+    if chromium_path() is None:
+        pytest.skip("Debian chromium is not installed (apt-get install -y chromium; .ci/run does)")
+    from app.replay import play_library
+    from app.web import WebView
+
+    root = _folder(tmp_path, n=2)
+    (root / "broken.mcap").write_bytes(b"not mcap")
+    view = WebView(port=0)
+    opened, stop = [], threading.Event()
+    worker = threading.Thread(target=play_library, args=(RecordingsIndex(root), view),
+                              kwargs={"stop": stop, "on_frame": lambda p: opened.append(p.rec.path.name)})
+    worker.start()
+    browser = Chromium(view.url)
+    try:
+        assert browser.wait_for(lambda: "unreadable" in browser.text() and "P01" in browser.text(), timeout=40)
+        clicked = browser.evaluate(
+            "(() => { const b = [...document.querySelectorAll('button')].find(b => b.innerText.trim() === 'Open');"
+            " if (b) b.click(); return !!b; })()")
+        assert clicked
+        wait_until(lambda: bool(opened), timeout=30)  # the recording picked in the menu plays in the page
+        assert browser.wait_for(lambda: "playing" in browser.text(), timeout=20)
+    finally:
+        browser.close()
+        stop.set()
         worker.join(timeout=30)
         view.close()
