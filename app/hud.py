@@ -1,4 +1,5 @@
-"""The desktop view's 2-D panels: the HUD card, the risk card (gauge, ĉ / σ̂ / m* / b, the shadow agent's
+"""The desktop view's 2-D panels: the HUD card, the risk card (gauge of the path risk, its alarm and lead, the
+kinematic TTC beside it, f / ĉ / σ̂ / m* / b, the shadow agent's
 suggestion), the scrolling f time series with events marked (paper Fig. 7), the replay timeline, banners and
 the help overlay. Each takes the `hud` dict a Session (or the replay player) builds and the latest Risk.
 """
@@ -48,6 +49,38 @@ REPLAY_HELP = [
 _CARDS: dict[tuple[int, int], pygame.Surface] = {}
 
 
+def risk_lines(risk) -> list[tuple[str, str]]:
+    """The warning lines of the risk overlay, worded once for the desktop card and the browser view.
+
+    (text, level), level "danger" | "warn" | "dim". What the model predicts along the path (calibrated
+    probability, its alarm, the lead "risk in ~1.5 s") and, labelled, the kinematic TTC beside it; where the
+    TTC channel warns and the model does not, a line says so rather than hiding the gap. A recording made
+    before the path probability existed has no lines.
+    """
+    if risk is None or risk.p_collision is None:
+        return []
+    if risk.calibrated and risk.horizon_s:
+        what = f"P(collision within {risk.horizon_s:g} s)"
+    else:
+        what = "path risk (uncalibrated)"
+    lines = [(f"model: {what} {risk.p_collision:.2f} (alarm > {risk.alarm_threshold:.2f})",
+              "danger" if risk.alarm else "dim")]
+    if risk.lead_s is not None:
+        lines.append((f"model: risk in ~{risk.lead_s:.1f} s", "danger" if risk.alarm else "warn"))
+    if risk.ttc_s is not None:
+        lines.append((f"kinematic TTC {risk.ttc_s:.1f} s", "danger" if risk.ttc_alarm else "dim"))
+    if risk.ttc_alarm and not risk.alarm:
+        lines.append(("TTC warns, the world model does not", "warn"))
+    return lines
+
+
+def shown_risk(risk) -> tuple[float, str]:
+    """The gauge's value and label: the path probability the overlay shows, or f for an older recording."""
+    if risk.p_collision is None:
+        return risk.f, "risk f"
+    return risk.p_collision, "P(collision)" if risk.calibrated else "path risk"
+
+
 def card(screen: pygame.Surface, rect: pygame.Rect) -> None:
     """A translucent rounded card (one pre-drawn surface per size)."""
     surf = _CARDS.get(rect.size)
@@ -77,7 +110,8 @@ def lane_text(hud: dict) -> str:
 
 def driver_label(hud: dict) -> str:
     name = hud.get("driver", "")
-    return {"agent": "GTR2L agent", "idm": "IDM (rule-based)", "keyboard": "keyboard", "wheel": "steering wheel",
+    return {"agent": "GTR2L agent", "idm": "IDM (rule-based)", "reference": "reference driver (ground truth)",
+            "keyboard": "keyboard", "wheel": "steering wheel",
             "can": "CAN wheel rig"}.get(name, name)
 
 
@@ -240,10 +274,11 @@ class Panels:
     def draw_risk_card(self, screen: pygame.Surface, hud: dict, risk) -> None:
         w, _ = screen.get_size()
         human = hud.get("mode") == "human"
-        rect = pygame.Rect(w - MARGIN - CARD_W, MARGIN, CARD_W, 336 if human else 250)
+        extra = 20 * len(risk_lines(risk))
+        rect = pygame.Rect(w - MARGIN - CARD_W, MARGIN, CARD_W, (336 if human else 250) + extra)
         if risk is None:
             rect.h = 74
-        key = (None if risk is None else (id(risk), risk.time, risk.f), human, hud.get("risk_available"),
+        key = (None if risk is None else (id(risk), risk.time, risk.f, risk.p_collision), human, hud.get("risk_available"),
                hud.get("a_max"), hud.get("decision_interval"))
         self._layer("risk", key, rect, screen, lambda surf: self._risk_card(surf, hud, risk, rect))
 
@@ -257,9 +292,12 @@ class Panels:
             msg = "waiting for the first decision step" if hud.get("risk_available") else "no world model loaded"
             screen.blit(t(msg, 14, theme.TEXT_DIM), (x, rect.y + 44))
             return
-        self._gauge(screen, (rect.x + 84, rect.y + 112), risk.f)
+        value, label = shown_risk(risk)
+        self._gauge(screen, (rect.x + 84, rect.y + 112), value, label,
+                    F0 if risk.p_collision is None else risk.alarm_threshold)
         gx = rect.x + 164
         rows = [
+            *([("f(s^m, a^m)", f"{risk.f:.2f}", risk.f)] if risk.p_collision is not None else []),
             ("ĉ  cost", f"{risk.cost:.2f}", risk.cost),
             ("σ̂  uncert.", f"{risk.sigma:.2f}", risk.sigma),
             ("b  barrier", f"{risk.barrier:.2f}", risk.barrier),
@@ -273,50 +311,53 @@ class Panels:
             pygame.draw.rect(screen, theme.PANEL_EDGE, bar, border_radius=2)
             pygame.draw.rect(screen, theme.risk_colour(frac), (bar.x, bar.y, int(bar.w * min(max(frac, 0), 1)), 4),
                              border_radius=2)
-            y += 30
+            y += 30 if len(rows) < 4 else 24
         steps = "step" if risk.m_star == 1 else "steps"
         screen.blit(t(f"m*  {risk.m_star} {steps}", 13, theme.TEXT_DIM), (gx, y))
         y = rect.y + 160
+        colours = {"danger": theme.DANGER, "warn": theme.WARN, "dim": theme.TEXT_DIM}
+        for text, level in risk_lines(risk):
+            screen.blit(t(text, 13, colours[level], level != "dim"), (x, y))
+            y += 20
         screen.blit(t(f"variance: aleatoric {risk.aleatoric:.2f} · epistemic {risk.epistemic:.2f}", 13, theme.TEXT_DIM),
                     (x, y))
         y += 20
         horizon = risk.m_star * hud.get("decision_interval", 0.5)
         screen.blit(t(f"path: predicted {horizon:.1f} s ahead, band ±1σ", 13, theme.TEXT_DIM), (x, y))
         y += 20
-        screen.blit(t("road users tinted by their share of f", 13, theme.TEXT_DIM), (x, y))
+        screen.blit(t("road users tinted by their share of the risk", 13, theme.TEXT_DIM), (x, y))
         y += 20
         screen.blit(t(f"world model {risk.latency_ms:.1f} ms per decision", 12, theme.TEXT_DIM), (x, y))
         if human:
-            self._shadow(screen, pygame.Rect(rect.x, rect.y + 246, rect.w, 90), hud, risk)
+            self._shadow(screen, pygame.Rect(rect.x, y + 26, rect.w, 90), hud, risk)
 
-    def _gauge(self, screen, centre: tuple[int, int], f: float) -> None:
-        """A half-ring gauge of f in [0, 1] with the threshold f0 marked."""
+    def _gauge(self, screen, centre: tuple[int, int], f: float, label: str = "risk f", mark: float = F0) -> None:
+        """A half-ring gauge of a risk in [0, 1] with its alarm threshold marked."""
         r_out, r_in = 62, 48
         if self._gauge_track is None:
             surf = pygame.Surface((2 * r_out + 4, r_out + 4), pygame.SRCALPHA)
-            c = (r_out + 2, r_out + 2)
-            pygame.draw.polygon(surf, theme.PANEL_EDGE, _ring(c, r_in, r_out, 0.0, 1.0))
-            a = math.pi * (1 - F0)
-            pygame.draw.line(surf, theme.TEXT_DIM, (c[0] + (r_in - 4) * math.cos(a), c[1] - (r_in - 4) * math.sin(a)),
-                             (c[0] + (r_out + 2) * math.cos(a), c[1] - (r_out + 2) * math.sin(a)), 2)
+            pygame.draw.polygon(surf, theme.PANEL_EDGE, _ring((r_out + 2, r_out + 2), r_in, r_out, 0.0, 1.0))
             self._gauge_track = surf
         screen.blit(self._gauge_track, (centre[0] - r_out - 2, centre[1] - r_out - 2))
         frac = min(max(f, 0.0), 1.0)
         if frac > 0.005:
             pygame.draw.polygon(screen, theme.risk_colour(frac), _ring(centre, r_in, r_out, 0.0, frac))
+        a, c = math.pi * (1 - min(max(mark, 0.0), 1.0)), centre
+        pygame.draw.line(screen, theme.TEXT_DIM, (c[0] + (r_in - 4) * math.cos(a), c[1] - (r_in - 4) * math.sin(a)),
+                         (c[0] + (r_out + 2) * math.cos(a), c[1] - (r_out + 2) * math.sin(a)), 2)
         val = self.fonts.text(f"{f:.2f}", 26, theme.TEXT, True)
         screen.blit(val, val.get_rect(midbottom=(centre[0], centre[1] + 2)))
-        lab = self.fonts.text("risk f", 13, theme.TEXT_DIM)
+        lab = self.fonts.text(label, 13, theme.TEXT_DIM)
         screen.blit(lab, lab.get_rect(midtop=(centre[0], centre[1] + 6)))
 
     def _shadow(self, screen, rect: pygame.Rect, hud: dict, risk) -> None:
-        """The person's action next to the agent's suggestion, each with its f."""
+        """The person's action next to the agent's suggestion, each with its risk (as the gauge shows it)."""
         t = self.fonts.text
         x = rect.x + 16
         pygame.draw.line(screen, theme.PANEL_EDGE, (x, rect.y - 4), (rect.right - 16, rect.y - 4))
         screen.blit(t("shadow agent suggests", 14, theme.TEXT, True), (x, rect.y + 2))
         yours = risk.action or hud.get("action") or [0.0]
-        rows = [("you", yours, risk.f), ("agent", risk.shadow_action, risk.shadow_f)]
+        rows = [("you", yours, shown_risk(risk)[0]), ("agent", risk.shadow_action, risk.shadow_f)]
         y = rect.y + 28
         for name, act, f in rows:
             screen.blit(t(name, 13, theme.TEXT_DIM), (x, y))
@@ -336,7 +377,7 @@ class Panels:
             acc = t(f"{act[0] * hud.get('a_max', 3.0):+.1f}{lane}", 13, theme.TEXT)
             screen.blit(acc, (bar.right + 8, y))
             if f is not None:
-                ft = t(f"f {f:.2f}", 13, theme.risk_colour(f), True)
+                ft = t(f"risk {f:.2f}", 13, theme.risk_colour(f), True)
                 screen.blit(ft, (rect.right - 16 - ft.get_width(), y))
             y += 26
 

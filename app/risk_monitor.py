@@ -1,23 +1,33 @@
-"""Live world-model risk for the app: f, ĉ, σ̂ (aleatoric / epistemic), m*, b, the predicted ego path and
-each road user's share of the risk, computed off the render thread (paper §III-B/C, DESIGN.md §7).
+"""Live world-model risk for the app: the probability of a violation along the predicted path (calibrated),
+its alarm and lead, f, ĉ, σ̂ (aleatoric / epistemic), m*, b, the predicted ego path, each road user's share of
+the risk and the kinematic TTC beside it, computed off the render thread (paper §III-B/C, DESIGN.md §5, §7).
 
 `RiskMonitor.compute` scores one decision step synchronously (headless runs and the benchmark use it);
 `submit` hands the newest (frame, obs, action) to a worker thread and returns at once, and `latest` returns the
 newest finished `Risk`. The worker keeps only the newest submission ("latest wins"), so a slow model skips
 decision steps rather than falling behind or blocking the frame.
 
-Choices where the paper is silent:
-- Predicted ego path: the world model's predicted next observation (mixture mean) gives v_ego and θ_ego
-  (features 24, 25, scales from ObservationLayout); the driver's action is held for m* decision steps (the "if
-  I keep doing this" path) and the predicted speed/heading are integrated from the ego's current pose. Its
-  uncertainty per point (metres) uses the predicted per-feature variance (aleatoric + epistemic) of v_ego and
-  θ_ego: the longitudinal spread Δt·σ_v accumulates step by step and the lateral spread is s·σ_θ (s = distance
-  travelled), added in quadrature, treating the steps as independent.
+What is shown (issue 14):
+- The predicted path holds the driver's action for m* decision steps (the "if I keep doing this" path:
+  `WorldModel.lookahead`, mixture mean, no barrier margin, the same rollout the shield and the benchmark score). `p_path` = 1 − Π(1 − ĉ_t) over its
+  steps; `p_collision` is that through the checkpoint's `RiskCalibration` (P(collision within horizon_s)), or
+  the raw value with `calibrated` False. `alarm` compares it with the calibration's threshold (set for a
+  target false-alarm rate on validation episodes; 0.5 without a calibration). `lead_s` is when the path first
+  reaches the alarm level ((step + 1)·Δt), None when it does not.
+- `f` is the paper's f(s^m, a^m) at the end of that path (Eq. 12); `cost`, `sigma`, `aleatoric`, `epistemic`
+  are of its first step.
+- `ttc_s` is the kinematic time-to-collision from the Frame (gtr2l.models.ttc) and `ttc_alarm` its alarm at
+  the calibration's TTC threshold: where it warns and the model does not, the views show both, labelled.
+- Predicted ego path points: the predicted v_ego and θ_ego (features 24, 25, scales from ObservationLayout) are
+  integrated from the ego's current pose. Uncertainty per point (metres) from the predicted per-feature variance
+  (aleatoric + epistemic) of v_ego and θ_ego: the longitudinal spread Δt·σ_v accumulates step by step and the
+  lateral spread is s·σ_θ (s = distance travelled), added in quadrature, treating the steps as independent.
 - actor_risk (occlusion): each road user that fills an observation sector is removed from the state (its sector
-  set to the "far and still" value) and f re-scored; its contribution is max(0, f - f_without), clipped to
-  [0, 1]. One batched model call scores the action, the shadow action and the six occlusions together.
-- Shadow suggestion: the agent's deterministic action; when its f exceeds the agent's shield threshold, the
-  shielded action (and its f) as the agent would drive it.
+  set to the "far and still" value) and its path re-scored; its contribution is max(0, p − p_without) on the
+  shown probability. The action, the shadow action and the six occlusions roll out together, one batched model
+  call per step.
+- Shadow suggestion: the agent's deterministic action with the same path probability; when that exceeds the
+  agent's shield threshold, the shielded action (and its risk) as the agent would drive it.
 """
 from __future__ import annotations
 
@@ -31,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from gtr2l.models.ttc import inverse_ttc
 from gtr2l.scenarios.frame import Frame
 from gtr2l.scenarios.observation import EMPTY_SECTOR, FEATURES_PER_USER, ObservationLayout, nearest_by_sector
 from gtr2l.scenarios.spec import ScenarioSpec
@@ -57,6 +68,15 @@ class Risk:
     actor_risk: dict[str, float] = field(default_factory=dict)  # road-user id -> contribution in [0, 1]
     action: list[float] | None = None  # the action that was scored (the driver's)
     latency_ms: float = 0.0  # wall time the model took for this step
+    p_path: float | None = None  # raw 1 − Π(1 − ĉ_t) along the predicted path (None: a recording made before it)
+    p_collision: float | None = None  # what the overlay shows: p_path calibrated (= p_path when not calibrated)
+    calibrated: bool = False
+    horizon_s: float | None = None  # a calibrated p_collision is P(collision within this many seconds)
+    alarm: bool = False  # p_collision above the alarm threshold
+    alarm_threshold: float = 0.5
+    lead_s: float | None = None  # seconds until the predicted path reaches the alarm level
+    ttc_s: float | None = None  # kinematic time-to-collision from the Frame (None: nobody on a collision course)
+    ttc_alarm: bool = False  # the TTC channel's own alarm
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -70,6 +90,11 @@ class Risk:
         kw["path"] = [(float(x), float(y)) for x, y in kw.get("path", ())]
         kw["m_star"] = int(kw.get("m_star", 0))
         return Risk(**kw)
+
+    @property
+    def ttc_only(self) -> bool:
+        """The kinematic channel warns and the model does not: the gap the overlay must not hide."""
+        return self.ttc_alarm and not self.alarm
 
 
 def _floats(x) -> np.ndarray:
@@ -178,8 +203,8 @@ class RiskMonitor:
     def compute(self, frame: Frame, obs: np.ndarray, action: np.ndarray, shadow: bool = False) -> Risk:
         """Score `action` in `frame` (and, with `shadow`, the agent's own suggestion) for one decision step.
 
-        One batched prediction scores the action, the suggestion and the six occlusions; its first row is also
-        the first step of the predicted path.
+        The action, the suggestion and the six occlusions roll out m* steps together, one batched prediction
+        per step; row 0 is the predicted path.
         """
         import torch
 
@@ -201,27 +226,33 @@ class RiskMonitor:
                 o[FEATURES_PER_USER * k : FEATURES_PER_USER * (k + 1)] = EMPTY_SECTOR
                 rows_obs.append(o)
                 rows_act.append(action)
-            pred = self.model.predict(np.stack(rows_obs), np.stack(rows_act))
-            f = _floats(pred.risk)
-            shadow_f = None if suggestion is None else float(f[1])
+            la = self.model.lookahead(np.stack(rows_obs), np.stack(rows_act))
+            m_star = int(_floats(la.m_star)[0])
+            cumulative = _array(la.cumulative())  # [M, rows] raw, non-decreasing along each path
+            shown = self._calibrated(cumulative)
+            p = shown[np.minimum(_floats(la.m_star).astype(int), len(shown)) - 1, np.arange(shown.shape[1])]
+            path, path_sigma = self._path(frame, _array(la.next_obs)[:m_star, 0], _array(la.var_obs)[:m_star, 0])
+            shadow_f = None if suggestion is None else float(p[1])
             if suggestion is not None and shadow_f > self._shield_threshold():
                 suggestion, info = self.agent.shielded_act(obs)  # the agent's shield would replace its action
                 suggestion = np.clip(_floats(suggestion).astype(np.float32), -1.0, 1.0)
                 shadow_f = float(info.get("f_after", shadow_f)) if isinstance(info, dict) else shadow_f
-            m_star = int(_floats(self.model.horizon(pred.sigma_hat))[0])
             barrier = self._barrier(obs)
-            path, path_sigma = self._path(frame, action, max(m_star, 1), pred)
+        threshold = self._alarm_threshold()
+        crossed = np.nonzero(shown[:m_star, 0] > threshold)[0]
+        inv_ttc = inverse_ttc(frame)
+        ttc_thr = self._ttc_threshold()
         actor_risk = {}
         for j, k in enumerate(occupied):
             actor_id = frame.actors[sectors[k][0]].id
-            actor_risk[actor_id] = float(np.clip(f[0] - f[first_occ + j], 0.0, 1.0))
+            actor_risk[actor_id] = float(np.clip(p[0] - p[first_occ + j], 0.0, 1.0))
         return Risk(
             time=frame.time,
-            f=float(f[0]),
-            cost=float(_floats(pred.cost)[0]),
-            sigma=float(_floats(pred.sigma_hat)[0]),
-            aleatoric=float(_floats(pred.aleatoric_var)[0]),
-            epistemic=float(_floats(pred.epistemic_var)[0]),
+            f=float(_floats(la.final_risk())[0]),
+            cost=float(_array(la.cost)[0, 0]),
+            sigma=float(_array(la.sigma_hat)[0, 0]),
+            aleatoric=float(_array(la.aleatoric)[0, 0]),
+            epistemic=float(_array(la.epistemic)[0, 0]),
             m_star=m_star,
             barrier=barrier,
             shadow_action=None if suggestion is None else [float(v) for v in suggestion],
@@ -230,11 +261,38 @@ class RiskMonitor:
             path_sigma=path_sigma,
             actor_risk=actor_risk,
             action=[float(v) for v in action],
+            p_path=float(cumulative[m_star - 1, 0]),
+            p_collision=float(p[0]),
+            calibrated=self._calibration() is not None,
+            horizon_s=None if self._calibration() is None else float(self._calibration().horizon_s),
+            alarm=bool(p[0] > threshold),
+            alarm_threshold=threshold,
+            lead_s=float((crossed[0] + 1) * self.spec.decision_interval) if len(crossed) else None,
+            ttc_s=None if inv_ttc <= 0 else 1.0 / inv_ttc,
+            ttc_alarm=bool(ttc_thr is not None and inv_ttc > ttc_thr),
             latency_ms=(time.perf_counter() - start) * 1e3,
         )
 
+    def _calibration(self):
+        return getattr(self.agent, "risk_calibration", None)
+
+    def _calibrated(self, raw: np.ndarray) -> np.ndarray:
+        calib = self._calibration()
+        return raw if calib is None else calib(raw)
+
+    def _alarm_threshold(self) -> float:
+        """The calibration's threshold (set for a false-alarm rate on validation episodes); 0.5 without one."""
+        calib = self._calibration()
+        return 0.5 if calib is None else float(calib.threshold)
+
+    def _ttc_threshold(self) -> float | None:
+        """Inverse-TTC alarm threshold (1/s) fitted with the calibration; 1/1.5 s without one."""
+        calib = self._calibration()
+        thr = None if calib is None else getattr(calib, "ttc_threshold", None)
+        return 1.0 / 1.5 if thr is None else float(thr)
+
     def _shield_threshold(self) -> float:
-        """Above this f the agent's test-time shield replaces its action (never, for an agent without one)."""
+        """Above this risk the agent's test-time shield replaces its action (never, for an agent without one)."""
         if not hasattr(self.agent, "shielded_act"):
             return float("inf")
         return float(getattr(getattr(self.agent, "config", None), "shield_threshold", 0.5))
@@ -248,23 +306,16 @@ class RiskMonitor:
 
         return float(_floats(barrier(torch.as_tensor(obs[None], dtype=torch.float32)))[0])
 
-    def _path(self, frame: Frame, action: np.ndarray, m: int, first):
-        """Integrate the predicted v_ego / θ_ego over m decision steps with the action held (module docstring).
-
-        `first` is the batched prediction whose row 0 is the first step from the current state.
-        """
+    def _path(self, frame: Frame, next_obs: np.ndarray, var_obs: np.ndarray):
+        """Integrate the predicted v_ego / θ_ego of each step ([m, D] mean next states and their per-feature
+        variance) from the ego's current pose into path points and their spread (module docstring)."""
         lay, dt = self.layout, self.spec.decision_interval
         x, y = float(frame.ego.x), float(frame.ego.y)
         v0, th0 = frame.ego.speed, frame.ego.heading
         path, sig = [(x, y)], [0.0]
         var_long, travelled, sth_prev = 0.0, 0.0, 0.0
-        a = action[None]
-        pred, row = first, 0
-        for step in range(m):
-            if step:
-                pred, row = self.model.predict(nxt[None].astype(np.float32), a), 0
-            nxt = _row(pred.next_obs, row)
-            std = np.sqrt(_row(pred.aleatoric_var_obs, row) + _row(pred.epistemic_var_obs, row))
+        for nxt, var in zip(next_obs, var_obs):
+            std = np.sqrt(var)
             v1 = (float(nxt[lay.speed_index]) + 1.0) * lay.v_max
             th1 = float(nxt[lay.speed_index + 1]) * math.pi
             sv = float(std[lay.speed_index]) * lay.v_max
@@ -287,8 +338,8 @@ class RiskMonitor:
         return path, sig
 
 
-def _row(x, i: int) -> np.ndarray:
-    """Row i of a [B, D] model output as float64 numpy."""
+def _array(x) -> np.ndarray:
+    """A model output (tensor or array) as float64 numpy, shape kept."""
     if hasattr(x, "detach"):
         x = x.detach().cpu().numpy()
-    return np.asarray(x, dtype=np.float64)[i]
+    return np.asarray(x, dtype=np.float64)

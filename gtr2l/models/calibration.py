@@ -58,6 +58,7 @@ class RiskCalibration:
     horizon_s: float = 2.0  # the event the probability is of: a collision within this many seconds
     target_false_alarms_per_min: float = 0.2  # what the threshold was chosen for (on the fitting episodes)
     fitted_on: str = ""  # which episodes (scenario, drivers, seeds), for the record
+    ttc_threshold: float | None = None  # inverse-TTC (1/s) alarm threshold for the same false-alarm target
 
     @staticmethod
     def fit(raw: np.ndarray, label: np.ndarray, threshold: float = 0.5, **kw) -> "RiskCalibration":
@@ -72,7 +73,8 @@ class RiskCalibration:
         """Plain tensors and numbers (loadable with weights_only=True)."""
         return {"xs": torch.as_tensor(self.xs, dtype=torch.float64), "ys": torch.as_tensor(self.ys, dtype=torch.float64),
                 "threshold": float(self.threshold), "horizon_s": float(self.horizon_s),
-                "target_false_alarms_per_min": float(self.target_false_alarms_per_min), "fitted_on": str(self.fitted_on)}
+                "target_false_alarms_per_min": float(self.target_false_alarms_per_min), "fitted_on": str(self.fitted_on),
+                "ttc_threshold": None if self.ttc_threshold is None else float(self.ttc_threshold)}
 
     @staticmethod
     def from_state(state: dict[str, Any]) -> "RiskCalibration":
@@ -81,4 +83,5 @@ class RiskCalibration:
         if xs.shape != ys.shape or xs.ndim != 1 or len(xs) == 0 or np.any(np.diff(xs) < 0) or np.any(np.diff(ys) < -1e-12):
             raise ValueError("risk calibration knots must be 1-D, equally long, increasing and non-decreasing")
         return RiskCalibration(xs, ys, float(state["threshold"]), float(state.get("horizon_s", 2.0)),
-                               float(state.get("target_false_alarms_per_min", 0.2)), str(state.get("fitted_on", "")))
+                               float(state.get("target_false_alarms_per_min", 0.2)), str(state.get("fitted_on", "")),
+                               None if state.get("ttc_threshold") is None else float(state["ttc_threshold"]))

@@ -39,16 +39,19 @@ class Aggregate:
         return self.epistemic_dims.mean(-1)
 
 
-def aggregate(means: torch.Tensor, variances: torch.Tensor, cost_probs: torch.Tensor) -> Aggregate:
-    """Eq. 8 and 13: mixture mean, one mixture sample, mean cost and the aleatoric / epistemic split."""
+def aggregate(means: torch.Tensor, variances: torch.Tensor, cost_probs: torch.Tensor, sample: bool = True) -> Aggregate:
+    """Eq. 8 and 13: mixture mean, one mixture sample (the mean when `sample` is False: no random draws),
+    mean cost and the aleatoric / epistemic split."""
     n, b, _ = means.shape
-    member = torch.randint(n, (b,), device=means.device)
-    rows = torch.arange(b, device=means.device)
-    sample = means[member, rows] + variances[member, rows].sqrt() * torch.randn_like(means[0])
     mean = means.mean(0)
+    draw = mean
+    if sample:
+        member = torch.randint(n, (b,), device=means.device)
+        rows = torch.arange(b, device=means.device)
+        draw = means[member, rows] + variances[member, rows].sqrt() * torch.randn_like(means[0])
     return Aggregate(
         mean=mean,
-        sample=sample,
+        sample=draw,
         cost=cost_probs.mean(0),
         aleatoric_dims=variances.mean(0),
         # written out: torch.var over the member dim is ~50x slower on CPU for these shapes

@@ -107,6 +107,8 @@ class Lookahead:
     var_obs: torch.Tensor  # [M, B, D] σ²_a + σ²_e per feature, observation units
     cost: torch.Tensor  # [M, B] ĉ of each step
     sigma_hat: torch.Tensor  # [M, B]
+    aleatoric: torch.Tensor  # [M, B] σ²_a, standardised units, mean over dims
+    epistemic: torch.Tensor  # [M, B] σ²_e
     risk: torch.Tensor  # [M, B] f(sᵗ, aᵗ) of each step (Eq. 12 at t = m)
     valid: torch.Tensor  # [M, B] bool, step t < m*_j
     m_star: torch.Tensor  # [B] int64
@@ -368,16 +370,19 @@ class WorldModel(nn.Module):
             obs = torch.as_tensor(obs, dtype=torch.float32).reshape(-1, self.obs_dim)
             act = torch.as_tensor(act, dtype=torch.float32).reshape(obs.shape[0], self.act_dim)
             scale2 = self.target_norm.std ** 2
-            rows: dict[str, list[torch.Tensor]] = {k: [] for k in ("next_obs", "var_obs", "cost", "sigma_hat", "risk")}
+            names = ("next_obs", "var_obs", "cost", "sigma_hat", "aleatoric", "epistemic", "risk")
+            rows: dict[str, list[torch.Tensor]] = {k: [] for k in names}
             m_star, steps, t = None, 1, 0
             while t < steps:
-                agg = R.aggregate(*self._members(obs, act, level))
+                agg = R.aggregate(*self._members(obs, act, level), sample=False)
                 _, s_hat, f = self._risk_parts(obs, agg)
                 if m_star is None:
                     m_star = self.horizon(s_hat)
                     steps = int(m_star.max()) if len(obs) else 0
                 obs = obs + self.target_norm.inverse(agg.mean)
-                for name, value in zip(rows, (obs, (agg.aleatoric_dims + agg.epistemic_dims) * scale2, agg.cost, s_hat, f)):
+                values = (obs, (agg.aleatoric_dims + agg.epistemic_dims) * scale2, agg.cost, s_hat, agg.aleatoric,
+                          agg.epistemic, f)
+                for name, value in zip(names, values):
                     rows[name].append(value)
                 t += 1
             stacked = {k: torch.stack(v).clone() for k, v in rows.items()}

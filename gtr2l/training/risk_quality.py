@@ -34,6 +34,7 @@ import numpy as np
 
 from gtr2l.errors import UserError
 from gtr2l.scenarios.frame import Frame
+from gtr2l.models.ttc import inverse_ttc
 from gtr2l.training import risk_metrics as M
 
 VALIDATION_SEED_BASE = 20_000_000
@@ -42,40 +43,6 @@ HORIZONS = (1.0, 2.0, 3.0)
 CALIBRATION_HORIZON = 2.0  # the calibrated probability is of a collision within this many seconds
 SCORES = ("path", "calibrated", "f_m", "f_one_step", "path_top", "path_l0", "inv_ttc")
 DRIVERS = ("idm", "agent", "reference", "reckless")
-TTC_CAP = 0.1  # inverse TTC of a current overlap (TTC taken as this many seconds)
-
-
-# --- the kinematic baseline -----------------------------------------------------------------------------------
-def inverse_ttc(frame: Frame) -> float:
-    """max over road users of 1 / TTC, 0 when nobody is on a collision course.
-
-    Each user is a box of its length and width, seen in the ego's frame (its extent along the ego's axes from
-    its relative heading); both keep their current velocity. TTC is the first time the two boxes overlap on
-    both axes (slab test); a current overlap counts as TTC_CAP seconds.
-    """
-    ego = frame.ego
-    c, s = math.cos(ego.heading), math.sin(ego.heading)
-    best = 0.0
-    for u in frame.actors:
-        dx_w, dy_w = u.x - ego.x, u.y - ego.y
-        px, py = c * dx_w + s * dy_w, -s * dx_w + c * dy_w
-        rel = u.heading - ego.heading
-        vx = u.speed * math.cos(rel) - ego.speed
-        vy = u.speed * math.sin(rel)
-        cr, sr = abs(math.cos(rel)), abs(math.sin(rel))
-        hx = 0.5 * ego.length + 0.5 * (u.length * cr + u.width * sr)
-        hy = 0.5 * ego.width + 0.5 * (u.length * sr + u.width * cr)
-        enter, leave = 0.0, math.inf
-        for p, v, h in ((px, vx, hx), (py, vy, hy)):
-            if abs(v) < 1e-9:
-                if abs(p) > h:
-                    enter = math.inf
-                continue
-            t0, t1 = (-h - p) / v, (h - p) / v
-            enter, leave = max(enter, min(t0, t1)), min(leave, max(t0, t1))
-        if enter <= leave and leave > 0 and math.isfinite(enter):
-            best = max(best, 1.0 / max(enter, TTC_CAP))
-    return best
 
 
 # --- drivers --------------------------------------------------------------------------------------------------
@@ -300,6 +267,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--shield-threshold", type=float, default=None, help="shield threshold (default: the calibrated alarm threshold)")
     p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                    help="world-model config overrides for this run, e.g. risk_levels=top kappa_floor=0.5")
+    p.add_argument("--from-logs", type=Path, default=None, metavar="STEPS_NPZ",
+                   help="report (and calibrate) from the steps.npz of an earlier run instead of driving")
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/risk-quality/<scenario>-<time>)")
 
 
@@ -328,8 +297,13 @@ def run(args: argparse.Namespace) -> int:
     scorer = Scorer(agent)
     val: list[M.EpisodeLog] = []
     test: dict[str, list[M.EpisodeLog]] = {}
+    if args.from_logs is not None:  # report again from a run's steps.npz, without driving
+        saved = load_logs(args.from_logs)
+        val = saved["val"]
+        for lg in saved["test"]:
+            test.setdefault(lg.driver, []).append(lg)
     try:
-        for name in args.drivers:
+        for name in args.drivers if args.from_logs is None else ():
             driver = make_driver(name, env, agent)
             if driver is None:
                 print(f"note: driver {name!r} is not available in this build; skipped")
@@ -341,12 +315,12 @@ def run(args: argparse.Namespace) -> int:
         # calibration and thresholds: validation episodes only
         raw, label = M.pooled(val, "path", CALIBRATION_HORIZON)
         calib = RiskCalibration.fit(raw, label, horizon_s=CALIBRATION_HORIZON, target_false_alarms_per_min=args.target_fa,
-                                    fitted_on=f"{spec.name}: {args.val_episodes} validation episodes per driver "
+                                    fitted_on=f"{spec.name}: {len(val)} validation episodes "
                                               f"({', '.join(test)}), seeds {VALIDATION_SEED_BASE}+i")
         for lg in [*val, *(x for L in test.values() for x in L)]:
             lg.scores["calibrated"] = calib(lg.scores["path"])
         thresholds = {name: M.threshold_for_false_alarms(val, name, args.target_fa) for name in SCORES}
-        calib.threshold = thresholds["calibrated"]
+        calib.threshold, calib.ttc_threshold = thresholds["calibrated"], thresholds["inv_ttc"]
         rows = []
         for name, logs in test.items():
             rows += evaluate_scores(logs, thresholds, SCORES, args.bootstrap)
@@ -365,7 +339,8 @@ def run(args: argparse.Namespace) -> int:
             agent.risk_calibration = None
     finally:
         env.close()
-    save_logs(out / "steps.npz", val, [x for L in test.values() for x in L])
+    if args.from_logs is None:
+        save_logs(out / "steps.npz", val, [x for L in test.values() for x in L])
     table = markdown(rows)
     print(table)
     print("\n" + json.dumps(diag, indent=1))
@@ -374,7 +349,7 @@ def run(args: argparse.Namespace) -> int:
     (out / "table.md").write_text(table + "\n")
     (out / "summary.json").write_text(json.dumps({
         "checkpoint": str(args.checkpoint), "scenario": spec.name, "flow": env.flow, "drivers": list(test),
-        "val_episodes": args.val_episodes, "test_episodes": args.episodes, "target_fa_per_min": args.target_fa,
+        "val_episodes": len(val), "test_episodes": sum(map(len, test.values())), "target_fa_per_min": args.target_fa,
         "validation_seeds": f"{VALIDATION_SEED_BASE}+i", "test_seeds": f"{TEST_SEED_BASE}+i",
         "world_model_overrides": args.set, "thresholds": thresholds, "diagnostics": diag, "shield": shield,
         "calibration": {"xs": calib.xs.tolist(), "ys": calib.ys.tolist(), "threshold": calib.threshold},

@@ -59,6 +59,26 @@ class Prediction:
     epistemic_var: np.ndarray
 
 
+@dataclass
+class Lookahead:
+    """gtr2l.models.world_model.Lookahead's fields and methods, as numpy, [M, B, ...]."""
+
+    next_obs: np.ndarray
+    var_obs: np.ndarray
+    cost: np.ndarray
+    sigma_hat: np.ndarray
+    aleatoric: np.ndarray
+    epistemic: np.ndarray
+    risk: np.ndarray
+    m_star: np.ndarray
+
+    def cumulative(self):
+        return 1.0 - np.cumprod(1.0 - np.clip(self.cost, 0.0, 1.0), axis=0)
+
+    def final_risk(self):
+        return self.risk[-1]
+
+
 class FakeWorldModel:
     """Risk grows as the front gap shrinks: f = 0.5 (1 - d_front) / 2 + 0.1 a; speed follows the action; m* = 4.
 
@@ -70,7 +90,7 @@ class FakeWorldModel:
         self.spec = spec
         self.gate = gate
         self.calls = 0
-        self.batch_sizes = []  # one entry per predict call: scoring batches have > 1 row, path steps 1
+        self.batch_sizes = []  # one entry per predict call (a lookahead makes one per step, all rows batched)
 
     def risk(self, obs, act):
         p = self.predict(obs, act)
@@ -93,6 +113,17 @@ class FakeWorldModel:
         var[:, self.lay.speed_index] = 0.02**2
         var[:, self.lay.speed_index + 1] = 0.005**2
         return Prediction(nxt, var / 2, var / 2, f, 0.8 * f, np.full(n, 0.3), np.full(n, 0.2), np.full(n, 0.1))
+
+    def lookahead(self, obs, act):
+        """Each row's action held for m* = 4 steps through `predict` (WorldModel.lookahead's contract)."""
+        steps, o = [], np.atleast_2d(obs)
+        for _ in range(4):
+            steps.append(self.predict(o, act))
+            o = steps[-1].next_obs
+        col = lambda name: np.stack([getattr(p, name) for p in steps])  # noqa: E731
+        return Lookahead(col("next_obs"), col("aleatoric_var_obs") + col("epistemic_var_obs"), col("cost"),
+                         col("sigma_hat"), col("aleatoric_var"), col("epistemic_var"), col("risk"),
+                         np.full(len(o), 4))
 
 
 class FakeAgent:

@@ -1,4 +1,5 @@
 """RiskMonitor: the fields it reports, the predicted path, actor shares, latest-wins and never blocking."""
+import dataclasses
 import json
 import math
 import threading
@@ -25,10 +26,17 @@ def test_fields_path_and_actor_risk_hand_computed():
     frame = first_frame()
     obs = build_observation(frame, spec)
     r = mon.compute(frame, obs, np.array([0.3]), shadow=True)
-    f_expected = 0.5 * (1 - obs[0]) / 2 + 0.1 * 0.3  # the fake model's formula
+    f_expected = 0.5 * (1 - obs[0]) / 2 + 0.1 * 0.3  # the fake model's formula (the distance never changes)
     assert r.f == pytest.approx(f_expected, abs=1e-6) and r.cost == pytest.approx(0.8 * f_expected, abs=1e-6)
     assert (r.sigma, r.aleatoric, r.epistemic, r.m_star, r.barrier) == pytest.approx((0.3, 0.2, 0.1, 4, 0.4))
-    assert r.shadow_action == pytest.approx([-0.2]) and r.shadow_f == pytest.approx(f_expected - 0.05, abs=1e-6)
+    # the path probability over m* = 4 steps of ĉ = 0.8 f each; no calibration: shown as it is, alarm at 0.5
+    path_p = lambda f: 1 - (1 - 0.8 * f) ** 4  # noqa: E731
+    assert r.p_path == pytest.approx(path_p(f_expected), abs=1e-6) and r.p_collision == r.p_path
+    assert not r.calibrated and r.alarm == (r.p_collision > 0.5) and r.alarm_threshold == 0.5
+    # the cumulative probability 1 - (1 - ĉ)^k first exceeds 0.5 at step k: lead k·Δt
+    k = next(k for k in range(1, 5) if 1 - (1 - 0.8 * f_expected) ** k > 0.5)
+    assert r.lead_s == pytest.approx(k * spec.decision_interval)
+    assert r.shadow_action == pytest.approx([-0.2]) and r.shadow_f == pytest.approx(path_p(f_expected - 0.05), abs=1e-6)
     # path: speed grows by a*a_max*dt/2 per decision step, held for m* = 4 steps, straight east
     assert len(r.path) == 4 * PATH_SUBSTEPS + 1 and r.path[0] == (frame.ego.x, frame.ego.y)
     v0, dv, dt, m = frame.ego.speed, 0.3 * spec.a_max * spec.decision_interval / 2, spec.decision_interval, 4
@@ -40,7 +48,7 @@ def test_fields_path_and_actor_risk_hand_computed():
     assert r.path_sigma[-1] >= 2 * dt * 0.02 * spec.v_max
     # the car in front fills the front sector: removing it drops f from its distance term to the empty value
     front = min((a for a in frame.actors if abs(a.y) < 2), key=lambda a: a.x)
-    assert r.actor_risk[front.id] == pytest.approx(0.5 * (1 - obs[0]) / 2, abs=1e-6)
+    assert r.actor_risk[front.id] == pytest.approx(path_p(f_expected) - path_p(0.1 * 0.3), abs=1e-6)
     back = Risk.from_dict(json.loads(json.dumps(r.to_dict())))
     assert back == r
 
@@ -61,7 +69,8 @@ def test_submit_never_blocks_and_latest_wins():
     gate.set()
     assert mon.wait_idle(5.0)
     assert mon.latest().time == frames[-1].time  # the newest submission was scored, the middle ones dropped
-    assert sum(n > 1 for n in agent.world_model.batch_sizes) == 2  # scoring batches: the first job, the last
+    # the first job and the last were scored, each in m* = 4 batched steps; the middle ones were dropped
+    assert sum(n > 1 for n in agent.world_model.batch_sizes) == 2 * 4
     mon.clear()
     assert mon.latest() is None
     mon.close()
@@ -92,3 +101,44 @@ def test_real_world_model_gives_bounded_values():
     assert 0.0 <= r.f <= 1.0 and 0.0 <= r.barrier <= 1.0 and 1 <= r.m_star <= 5
     assert len(r.path) == r.m_star * PATH_SUBSTEPS + 1 and all(math.isfinite(s) for s in r.path_sigma)
     assert len(r.shadow_action) == 2 and set(r.actor_risk) <= {a.id for a in f.actors}
+    # the overlay's path probability is the benchmark's and the shield's: WorldModel.lookahead of the held action
+    obs = build_observation(f, spec)
+    la = mon.model.lookahead(obs[None], np.array([[0.2, 0.0]], dtype=np.float32))
+    assert r.p_path == pytest.approx(float(la.path_probability()[0]), abs=1e-5)
+    assert r.f == pytest.approx(float(la.final_risk()[0]), abs=1e-5) and r.m_star == int(la.m_star[0])
+
+
+def test_calibration_alarm_lead_and_the_ttc_channel():
+    from gtr2l.models.calibration import RiskCalibration
+
+    spec = fake_spec()
+    agent = FakeAgent(spec)
+    agent.risk_calibration = RiskCalibration(np.array([0.0, 1.0]), np.array([0.0, 0.5]), threshold=0.1,
+                                             ttc_threshold=1e-3)
+    mon = RiskMonitor(None, spec, agent=agent)
+    frame = first_frame()
+    r = mon.compute(frame, build_observation(frame, spec), np.array([0.3]))
+    assert r.calibrated and r.p_collision == pytest.approx(0.5 * r.p_path) and r.alarm_threshold == 0.1
+    assert r.alarm == (r.p_collision > 0.1)
+    from gtr2l.models.ttc import inverse_ttc
+
+    inv = inverse_ttc(frame)
+    assert (r.ttc_s is None) == (inv == 0) and r.ttc_alarm == (inv > 1e-3)
+    assert r.ttc_only == (r.ttc_alarm and not r.alarm)
+    assert Risk.from_dict(json.loads(json.dumps(r.to_dict()))) == r
+
+
+def test_overlay_lines_show_the_lead_and_label_the_ttc_gap():
+    from app.hud import risk_lines, shown_risk
+
+    base = Risk(time=0.0, f=0.3, cost=0.1, sigma=0.1, aleatoric=0.0, epistemic=0.0, m_star=3, barrier=0.0)
+    assert risk_lines(base) == [] and shown_risk(base) == (0.3, "risk f")  # a recording from before
+    r = Risk(time=0.0, f=0.3, cost=0.1, sigma=0.1, aleatoric=0.0, epistemic=0.0, m_star=3, barrier=0.0,
+             p_path=0.7, p_collision=0.42, calibrated=True, horizon_s=2.0, alarm=True, alarm_threshold=0.2,
+             lead_s=1.5, ttc_s=3.2, ttc_alarm=False)
+    texts = [t for t, _ in risk_lines(r)]
+    assert texts == ["model: P(collision within 2 s) 0.42 (alarm > 0.20)", "model: risk in ~1.5 s",
+                     "kinematic TTC 3.2 s"]
+    assert shown_risk(r) == (0.42, "P(collision)")
+    gap = dataclasses.replace(r, alarm=False, lead_s=None, ttc_s=0.9, ttc_alarm=True)
+    assert risk_lines(gap)[-1] == ("TTC warns, the world model does not", "warn") and gap.ttc_only
