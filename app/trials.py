@@ -7,7 +7,8 @@ counterbalanced across participants by a Latin square row chosen by the particip
 s5-s6-study.toml` is the paper's S5-S6 study and documents every key.
 
 `main.py trial run PROTOCOL --participant P` walks one person through it: an instruction screen per drive, a
-countdown, the drive, its outcome, and the next drive once the person presses Space (breaks between blocks).
+countdown, the drive, its outcome, and the next drive once the person presses Space (breaks between blocks), in
+the desktop window or (`--web`) the browser view.
 Every drive is its own recording under `recordings/trials/<protocol>/<participant>/`, its metadata naming the
 protocol, block, drive index, phase (practice / measured) and participant. Resuming needs nothing but those
 files: a drive counts as done when its recording holds a finished episode (the recordings index says so), so
@@ -494,16 +495,66 @@ class TrialScreens:
 OUTCOME_TEXT = {"goal": "Goal reached", "collision": "Collision", "time limit": "Time is up"}
 
 
+class WebTrialScreens:
+    """The same screens in the browser view: the text in a Trial panel with a Ready button; the page's session
+    controls (scenario, seed, driver, restart, pause) and the risk panel are taken away. Ctrl+C stops (as Esc
+    does in the window)."""
+
+    READY = "trial:ready"
+
+    def __init__(self, view, auto_advance: float | None = None, show_risk: bool = False) -> None:
+        import viser
+
+        self.view, self.auto_advance = view, auto_advance
+        with view.server.gui.add_folder("Trial", order=-1):
+            self.text = view.server.gui.add_markdown("")
+            self.ready = view.server.gui.add_button("Ready", icon=viser.Icon.PLAYER_PLAY)
+        self.ready.on_click(lambda _event: view.post(self.READY))
+        for control in (view.scenario, view.seed, view.driver, view.pause, view.restart, view.next_seed):
+            control.visible = False
+        for control in (view.overlay, view.risk_text, view.plot):
+            control.visible = show_risk
+
+    def save(self, name: str) -> None:
+        pass
+
+    def wait(self, name: str, title: str, lines: list[str], footer: str = "Press Ready when you are ready",
+             colour=None, min_seconds: float = 0.0, background=None) -> bool:
+        began = time.monotonic()
+        self.ready.visible = True
+        while True:
+            left = min_seconds - (time.monotonic() - began)
+            note = f"_{footer.replace('Space', 'Ready')}_" + (f" (in {left:.0f} s)" if left > 0 else "")
+            self.text.content = f"### {title}\n\n" + "\n\n".join(s for s in lines if s) + f"\n\n{note}"
+            ready = any(item == self.READY for item in self.view.handle_events())
+            auto = self.auto_advance is not None and time.monotonic() - began >= max(self.auto_advance, min_seconds)
+            if (ready and left <= 0) or auto:
+                self.ready.visible = False
+                return True
+            time.sleep(0.1)
+
+    def countdown(self, session, view: TrialView, seconds: int) -> bool:
+        for k in range(seconds, 0, -1):
+            self.text.content = f"## {k}"
+            end = time.monotonic() + 1.0
+            while time.monotonic() < end:
+                view.draw(session.frame, session.frame, 1.0, None, session.hud())
+                time.sleep(1 / 30)
+        self.text.content = "### Drive"
+        return True
+
+
 def run_window(runner: TrialRunner, view, auto_advance: float | None = None,
-               screenshot_dir: Path | None = None, drive_shot_at: float = 5.0) -> int:
-    """Walk the participant through every remaining drive in the desktop window; returns the drives finished.
+               screenshot_dir: Path | None = None, drive_shot_at: float = 5.0, screens=None) -> int:
+    """Walk the participant through every remaining drive in the desktop window (or, with WebTrialScreens, the
+    browser view); returns the drives finished.
 
     Esc / Q or closing the window stops the protocol: the finished drives stay done, an interrupted drive is
     redone next time.
     """
     from app import theme
 
-    screens = TrialScreens(view, auto_advance, screenshot_dir)
+    screens = screens or TrialScreens(view, auto_advance, screenshot_dir)
     protocol, remaining = runner.protocol, runner.remaining()
     if not remaining:
         screens.wait("done", "All drives are done", ["Nothing left to drive in this protocol."], "Press Space to close")
@@ -523,7 +574,7 @@ def run_window(runner: TrialRunner, view, auto_advance: float | None = None,
         last_block = drive.block_position
         lines = [s for s in drive.block.instructions.splitlines() if s.strip()]
         lines += ["", "This is a practice drive: it is not scored." if drive.phase == PRACTICE
-                  else "This drive is scored.", "Esc stops the session; you can continue later."]
+                  else "This drive is scored.", "You can stop at any time (Esc) and continue later."]
         if not screens.wait("instructions", describe(drive), lines):
             return finished
         shown = TrialView(view, drive.block.show_overlay)
@@ -548,7 +599,7 @@ def run_window(runner: TrialRunner, view, auto_advance: float | None = None,
             return finished  # stopped mid-drive: redone next time
         finished += 1
 
-        def background() -> None:
+        def background() -> None:  # the desktop's outcome card lies over the drive's last frame
             view.render(frame, frame, 1.0, None, last_hud)
 
         colour = {"goal": theme.OK, "collision": theme.DANGER}.get(outcome, theme.WARN)
@@ -557,7 +608,7 @@ def run_window(runner: TrialRunner, view, auto_advance: float | None = None,
                             [f"{describe(drive)}: {outcome} after {frame.time:.0f} s",
                              f"{left} drive(s) to go." if left else "That was the last drive. Thank you!"],
                             "Press Space for the next drive" if left else "Press Space to finish", colour,
-                            background=background):
+                            background=background if hasattr(view, "render") else None):
             return finished
     return finished
 
@@ -573,6 +624,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     r.add_argument("--synthetic", choices=("careful", "reckless"), default=None,
                    help="a scripted participant drives instead of a person (tests, demos)")
     r.add_argument("--headless", action="store_true", help="no window, drives back to back (needs --synthetic)")
+    r.add_argument("--web", action="store_true", help="in the browser view instead of the window (--host, --port)")
+    r.add_argument("--host", default="127.0.0.1", help="--web: address to bind (0.0.0.0 exposes it on purpose)")
+    r.add_argument("--port", type=int, default=8080, help="--web: port (the next free one if taken)")
     r.add_argument("--recordings", type=Path, default=Path("recordings"), help="recordings folder (default: recordings)")
     r.add_argument("--size", default="1280x720", help="window size WIDTHxHEIGHT")
     r.add_argument("--fps", type=float, default=60.0, help="display frame rate cap")
@@ -617,8 +671,22 @@ def run(args: argparse.Namespace) -> int:
     runner = TrialRunner(protocol, participant, index, driver_factory(args, protocol, participant), args.recordings)
     try:
         runner.lock()
+        auto = args.auto_advance if args.auto_advance is not None else (1.5 if args.synthetic else None)
         if args.headless:
             run_headless(runner, log=lambda s: print(s, flush=True))
+        elif args.web:
+            from app.web import WebView
+
+            try:
+                view = WebView(host=args.host, port=args.port, title=f"GTR2L trial - {protocol.title}")
+            except OSError as err:
+                raise UserError(f"cannot serve the trial on {args.host}:{args.port} ({err}); pick another --port")
+            print(f"trial in the browser: open {view.url} - Ctrl+C stops (finished drives are kept)", flush=True)
+            try:
+                show = any(b.show_overlay for b in protocol.blocks)
+                run_window(runner, view, screens=WebTrialScreens(view, auto, show_risk=show))
+            finally:
+                view.close()
         else:
             from app.cli import parse_size
             from app.desktop import DesktopView, has_display
@@ -627,7 +695,6 @@ def run(args: argparse.Namespace) -> int:
                 raise UserError("no display for the trial window; run it on the lab's desktop session (or under "
                                 "xvfb-run), or --headless --synthetic for a scripted participant")
             view = DesktopView(parse_size(args.size), title=f"GTR2L trial - {protocol.title}")
-            auto = args.auto_advance if args.auto_advance is not None else (1.5 if args.synthetic else None)
             try:
                 run_window(runner, view, auto_advance=auto, screenshot_dir=args.screenshot_dir)
             finally:

@@ -210,6 +210,10 @@ class WebView:
             gui.add_command(label, hotkey=key).on_trigger(lambda _event, c=command: self._commands.put(c))
         gui.add_command("Next camera", hotkey="C").on_trigger(lambda _event: self._set_view(camera="next"))
 
+    def post(self, command) -> None:
+        """Queue a command as if the page had sent it (buttons added from outside: the trial's Ready)."""
+        self._commands.put(command)
+
     def show_library(self, rows: list[dict]) -> None:
         """The recordings library panel (app/recordings_index.py rows): pick any recording and open it here."""
         from app.recordings_index import UNREADABLE
@@ -617,12 +621,14 @@ def _hud_markdown(hud: dict) -> str:
 def _risk_markdown(risk, hud: dict) -> str:
     if risk is None:
         return "waiting for the world model…" if hud.get("risk_available", True) else "no world model loaded"
-    rows = [f"f **{risk.f:.2f}** (f0 {F0}) · ĉ {risk.cost:.2f} · σ̂ {risk.sigma:.2f} "
-            f"(al {risk.aleatoric:.2f}, ep {risk.epistemic:.2f})",
-            f"m* {risk.m_star} · b {risk.barrier:.2f}"]
+    # the warning lines first, worded as on the desktop card (app/hud.py risk_lines); alarms in bold
+    rows = [f"**{text}**" if level != "dim" else text for text, level in hud_panels.risk_lines(risk)]
+    rows += [f"f(s^m, a^m) **{risk.f:.2f}** (f0 {F0}) · ĉ {risk.cost:.2f} · σ̂ {risk.sigma:.2f} "
+             f"(al {risk.aleatoric:.2f}, ep {risk.epistemic:.2f})",
+             f"m* {risk.m_star} · b {risk.barrier:.2f}"]
     if risk.shadow_action is not None:
         acts = ", ".join(f"{a:+.2f}" for a in risk.shadow_action)
-        shadow_f = "" if risk.shadow_f is None else f" (f {risk.shadow_f:.2f})"
+        shadow_f = "" if risk.shadow_f is None else f" (risk {risk.shadow_f:.2f})"
         rows.append(f"agent would do [{acts}]{shadow_f}")
     return "  \n".join(rows)
 

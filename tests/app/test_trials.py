@@ -291,3 +291,26 @@ def test_one_participant_cannot_run_twice_at_once(tmp_path):
         first.close()
     second.lock()  # free again once the first has stopped
     second.close()
+
+
+def test_the_browser_screens_wait_for_ready_and_take_the_session_controls_away():
+    import threading
+
+    from app.trials import WebTrialScreens
+    from app.web import WebView
+
+    view = WebView(port=0)
+    try:
+        screens = WebTrialScreens(view)
+        assert not view.restart.visible and not view.scenario.visible and not view.overlay.visible
+        result = []
+        waiting = threading.Thread(target=lambda: result.append(screens.wait("instructions", "S5: drive 1 of 3",
+                                                                             ["Turn left."])))
+        waiting.start()
+        time.sleep(0.3)
+        assert not result and "S5: drive 1 of 3" in screens.text.content and "Turn left." in screens.text.content
+        view.post(WebTrialScreens.READY)  # what the Ready button sends
+        waiting.join(timeout=10)
+        assert result == [True]
+    finally:
+        view.close()
