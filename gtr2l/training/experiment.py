@@ -35,7 +35,8 @@ Every method with run seed n faces the same episodes in each range, so compariso
 
 libsumo hosts one simulation per process: every task runs in a fresh Ray worker process that exits after it
 (max_calls=1), so no two runs share a simulator. With `--address`, the output folder must be on a file system
-every node sees.
+every node sees, and a cluster with token authentication (Ray 2.60's local clusters generate one in
+~/.ray/auth_token) is joined with RAY_AUTH_MODE=token set.
 """
 from __future__ import annotations
 
@@ -390,7 +391,12 @@ def start_ray(workers: int | None, address: str | None) -> None:
         return
     env = {"env_vars": {"TQDM_DISABLE": "1", "PYTHONHASHSEED": os.environ.get("PYTHONHASHSEED", "0")}}
     if address:
-        ray.init(address=address, runtime_env=env, log_to_driver=False)
+        try:
+            ray.init(address=address, runtime_env=env, log_to_driver=False)
+        except (ConnectionError, RuntimeError) as err:
+            raise UserError(f"cannot join the Ray cluster at {address} ({_last_line(err)}); start one with "
+                            "`ray start --head` on its head node, check the address, and set RAY_AUTH_MODE=token "
+                            "where the cluster uses token authentication") from None
     else:
         ray.init(num_cpus=workers or os.cpu_count(), include_dashboard=False, log_to_driver=False,
                  runtime_env=env)
@@ -419,36 +425,49 @@ def run_grid(grid: Grid, out_dir: Path, runs: list[RunSpec] | None = None, worke
         start_ray(workers, address)
         task = ray.remote(num_cpus=1, max_calls=1, max_retries=0)(execute_run)
         command = f"main.py experiment {grid.source}"
+        started = time.time()  # a run whose run.log is newer has started in this session
         refs = {task.remote(run, str(out_dir / run.rel_dir), command): run for run in pending}
-        started = time.time()
         write_status(out_dir, runs, outcome, pending)
-        while refs:
-            ready, _ = ray.wait(list(refs), num_returns=1, timeout=2.0)
-            for ref in ready:
-                run = refs.pop(ref)
-                log = out_dir / run.rel_dir / LOG_NAME
-                try:
-                    result = ray.get(ref)
-                    outcome.done.append(run)
-                    test = result["test"]
-                    bar.write(f"done    {run.rel_dir}  test SR {test['SR']:.2f} CR {test['CR']:.2f} "
-                              f"({result['wall_s'] / 60:.1f} min)")
-                except Exception as err:  # noqa: BLE001 - any failure of one run is reported, the grid goes on
-                    outcome.failed[run] = _last_line(err)
-                    bar.write(f"FAILED  {run.rel_dir}: {outcome.failed[run]}\n        log: {log}")
-            if ready:
-                write_status(out_dir, runs, outcome, list(refs.values()))
-            running = [r for r in refs.values() if _started_since(out_dir / r.rel_dir, started)]
-            finished = outcome.skipped + outcome.done
-            n = sum(r.episodes for r in finished) + sum(min(episodes_done(out_dir / r.rel_dir), r.episodes)
-                                                        for r in [*refs.values(), *outcome.failed])
-            bar.update(max(0, n - bar.n))
-            bar.set_postfix_str(f"runs done {len(finished)}/{len(runs)}, running {len(running)}, "
-                                f"queued {len(refs) - len(running)}, failed {len(outcome.failed)}")
-            bar.refresh()
+        try:
+            _wait(refs, started, out_dir, runs, outcome, bar)
+        except KeyboardInterrupt:  # the workers stop with Ray; every run resumes from its last checkpoint
+            bar.close()
+            write_status(out_dir, runs, outcome, list(refs.values()))
+            print(f"interrupted: {len(refs)} runs unfinished; the same command resumes them")
+            raise
     bar.close()
     write_status(out_dir, runs, outcome, [])
     return outcome
+
+
+def _wait(refs: dict, started: float, out_dir: Path, runs: list[RunSpec], outcome: GridOutcome, bar) -> None:
+    """Collect results as runs end (removing them from `refs`), updating the live view every 2 s."""
+    import ray
+
+    while refs:
+        ready, _ = ray.wait(list(refs), num_returns=1, timeout=2.0)
+        for ref in ready:
+            run = refs.pop(ref)
+            log = out_dir / run.rel_dir / LOG_NAME
+            try:
+                result = ray.get(ref)
+                outcome.done.append(run)
+                test = result["test"]
+                bar.write(f"done    {run.rel_dir}  test SR {test['SR']:.2f} CR {test['CR']:.2f} "
+                          f"({result['wall_s'] / 60:.1f} min)")
+            except Exception as err:  # noqa: BLE001 - any failure of one run is reported, the grid goes on
+                outcome.failed[run] = _last_line(err)
+                bar.write(f"FAILED  {run.rel_dir}: {outcome.failed[run]}\n        log: {log}")
+        if ready:
+            write_status(out_dir, runs, outcome, list(refs.values()))
+        running = [r for r in refs.values() if _started_since(out_dir / r.rel_dir, started)]
+        finished = outcome.skipped + outcome.done
+        n = sum(r.episodes for r in finished) + sum(min(episodes_done(out_dir / r.rel_dir), r.episodes)
+                                                    for r in [*refs.values(), *outcome.failed])
+        bar.update(max(0, n - bar.n))
+        bar.set_postfix_str(f"runs done {len(finished)}/{len(runs)}, running {len(running)}, "
+                            f"queued {len(refs) - len(running)}, failed {len(outcome.failed)}")
+        bar.refresh()
 
 
 def _started_since(run_dir: Path, t: float) -> bool:
