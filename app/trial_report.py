@@ -3,7 +3,7 @@
 Reads the measured drives of a protocol from the recordings index (app/recordings_index.py; each drive scored
 by app/drive_scoring.py with the metric code agents are evaluated with, gtr2l/training/metrics.py), and drives
 the agents on exactly the seeds the people drove: the shipped GTR2L checkpoint, SAC where `--sac` names a
-checkpoint, IDM, and the reference driver where the library has one. Agent drives run headless through the
+checkpoint, IDM, and the reference driver (`--agents` picks). Agent drives run headless through the
 same Session as a person's and are recorded beside the trial (`recordings/trials/<protocol>/agents/<method>/`),
 so they are scored by the same code and reused by the next report.
 
@@ -96,23 +96,27 @@ def human_drives(target: str, recordings: Path) -> tuple[str, Path, list[DriveVa
     return name, root, [_values(r, r["participant"]) for r in latest.values()]
 
 
+AGENTS = ("gtr2l", "sac", "idm", "reference")
+
+
 def agent_drives(protocol: str, root: Path, seeds: dict[str, list[int]], sac: dict[str, Path],
-                 log=print) -> tuple[list[DriveValues], list[str]]:
+                 agents: tuple[str, ...] = AGENTS, log=print) -> tuple[list[DriveValues], list[str]]:
     """Every agent on every (scenario, seed) the people drove, recorded once and reused; and notes on skipped ones."""
     from app.recordings_index import RecordingsIndex
     index = RecordingsIndex(root)
     notes: list[str] = []
     out: list[DriveValues] = []
     for scenario, scenario_seeds in seeds.items():
-        methods = {"idm": None}
+        methods: dict[str, Path | None] = {}
         gtr2l = Path(__file__).resolve().parent.parent / "gtr2l" / "pretrained" / f"{scenario}.pt"
-        if gtr2l.is_file():
-            methods["gtr2l"] = gtr2l
-        else:
-            notes.append(f"{scenario}: no shipped GTR2L checkpoint, GTR2L not compared")
-        if scenario in sac:
+        if "gtr2l" in agents:
+            if gtr2l.is_file():
+                methods["gtr2l"] = gtr2l
+            else:
+                notes.append(f"{scenario}: no shipped GTR2L checkpoint, GTR2L not compared")
+        if "sac" in agents and scenario in sac:
             methods["sac"] = sac[scenario]
-        methods["reference"] = None
+        methods.update({m: None for m in ("idm", "reference") if m in agents})
         for method, checkpoint in methods.items():
             have = _agent_rows(index, protocol, scenario, method, checkpoint)
             missing = [s for s in scenario_seeds if s not in have]
@@ -448,6 +452,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=None, help="output folder (default runs/trials/<protocol>/report)")
     parser.add_argument("--sac", action="append", default=[], metavar="SCENARIO=CHECKPOINT",
                         help="also compare a SAC checkpoint on that scenario (repeat per scenario)")
+    parser.add_argument("--agents", default=",".join(AGENTS),
+                        help=f"agents to compare, comma-separated (default: {','.join(AGENTS)}; sac needs --sac)")
     parser.add_argument("--no-agents", action="store_true", help="only the people's tables, no agent comparison")
 
 
@@ -461,12 +467,15 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"--sac {item!r}: write SCENARIO=CHECKPOINT with an existing file "
                             "(e.g. highway=runs/sac-highway/seed-0-.../final.pt)")
         sac[get_spec(scenario).name] = Path(ckpt)
+    agents_wanted = tuple(a.strip() for a in args.agents.split(",") if a.strip())
+    if unknown := sorted(set(agents_wanted) - set(AGENTS)):
+        raise UserError(f"--agents: unknown {', '.join(unknown)}; choose from {', '.join(AGENTS)}")
     protocol, root, humans = human_drives(args.target, args.recordings)
     seeds: dict[str, list[int]] = defaultdict(list)
     for d in sorted(humans, key=lambda d: d.seed):
         if d.seed not in seeds[d.scenario]:
             seeds[d.scenario].append(d.seed)
-    agents, notes = ([], []) if args.no_agents else agent_drives(protocol, root, dict(seeds), sac)
+    agents, notes = ([], []) if args.no_agents else agent_drives(protocol, root, dict(seeds), sac, agents_wanted)
     v_max = {s: SCENARIOS[s].v_max for s in seeds}
     out = args.out or Path("runs") / "trials" / protocol / "report"
     out.mkdir(parents=True, exist_ok=True)

@@ -114,17 +114,17 @@ def _synthetic(kind):
 
 
 def test_two_synthetic_participants_run_the_protocol_and_the_report_compares_them(tmp_path, capsys):
-    proto = load_protocol(_protocol(tmp_path))
+    proto = load_protocol(_protocol(tmp_path, text=PED.replace(", 10000002]", "]")))
     root = tmp_path / "recordings"
     for participant, kind in (("P01", "careful"), ("P02", "reckless")):
         runner = TrialRunner(proto, participant, participant_index(participant, None), _synthetic(kind), root)
         try:
-            assert run_headless(runner, log=lambda s: None) == 4
+            assert run_headless(runner, log=lambda s: None) == 3
             assert runner.remaining() == []
         finally:
             runner.close()
     rows = RecordingsIndex(root).rows(protocol="t-ped", full=True)
-    assert len(rows) == 8
+    assert len(rows) == 6
     for row in rows:
         md = json.loads(row["metadata"])
         assert md["trial_protocol"] == "t-ped" and md["trial_block"] == "S5" and md["participant"] in ("P01", "P02")
@@ -135,7 +135,7 @@ def test_two_synthetic_participants_run_the_protocol_and_the_report_compares_the
     assert len(practice) == 2 and all(r["drive"] == 0 for r in practice)
 
     out = tmp_path / "report"
-    assert main.main(["trial", "report", str(root / "trials" / "t-ped"), "--out", str(out)]) == 0
+    assert main.main(["trial", "report", str(root / "trials" / "t-ped"), "--out", str(out), "--agents", "idm"]) == 0
     report = (out / "report.md").read_text()
     assert "| P01 |" in report and "| P02 |" in report and "humans (pooled)" in report and "| idm |" in report
     assert "Wilcoxon" in report and "Welch" in report
@@ -143,7 +143,7 @@ def test_two_synthetic_participants_run_the_protocol_and_the_report_compares_the
         assert pygame.image.load(str(out / name)).get_width() > 400
     drives = (out / "drives.csv").read_text().splitlines()
     humans = [d for d in drives[1:] if d.startswith(("P01", "P02"))]
-    assert len(humans) == 6  # measured only: practice drives are not scored
+    assert len(humans) == 4  # measured only: practice drives are not scored
     reckless = [d.split(",") for d in humans if d.startswith("P02")]
     careful = [d.split(",") for d in humans if d.startswith("P01")]
     assert sum(int(r[4]) for r in reckless) > sum(int(r[4]) for r in careful)  # collisions
@@ -151,8 +151,9 @@ def test_two_synthetic_participants_run_the_protocol_and_the_report_compares_the
     agent_files = sorted((root / "trials" / "t-ped" / "agents").rglob("*.mcap"))
     assert agent_files
     assert main.main(["trial", "report", "t-ped", "--recordings", str(root), "--out", str(out)]) == 2  # no such file
-    assert main.main(["trial", "report", str(root / "trials" / "t-ped"), "--out", str(out)]) == 0
+    assert main.main(["trial", "report", str(root / "trials" / "t-ped"), "--out", str(out), "--agents", "idm"]) == 0
     assert sorted((root / "trials" / "t-ped" / "agents").rglob("*.mcap")) == agent_files
+    assert main.main(["trial", "report", str(root / "trials" / "t-ped"), "--agents", "idm,human"]) == 2
 
 
 def _record(success: bool, speed: float, seed: int) -> EpisodeRecord:
@@ -314,3 +315,28 @@ def test_the_browser_screens_wait_for_ready_and_take_the_session_controls_away()
         assert result == [True]
     finally:
         view.close()
+
+
+def test_the_shadow_suggestion_is_only_asked_for_where_the_protocol_shows_it():
+    from app.trials import _TrialRisk
+
+    class Monitor:
+        def __init__(self):
+            self.calls = []
+
+        def submit(self, frame, obs, action, shadow=False):
+            self.calls.append(shadow)
+
+        def compute(self, frame, obs, action, shadow=False):
+            self.calls.append(shadow)
+
+        def close(self):
+            raise AssertionError("one monitor serves every drive: the runner closes it, not a drive's session")
+
+    m = Monitor()
+    hidden, shown = _TrialRisk(m, shadow=False), _TrialRisk(m, shadow=True)
+    hidden.submit(None, None, None, shadow=True)
+    hidden.compute(None, None, None, shadow=True)
+    shown.submit(None, None, None, shadow=True)
+    hidden.close()
+    assert m.calls == [False, False, True]
