@@ -58,7 +58,7 @@ def test_mean_and_hinge_constraints_by_hand():
     hinge, _ = ready_agent(constraint="hinge", f0=0.5, risk_budget=0.01)
     f = torch.tensor([0.1, 0.2, 0.9, 0.7])
     assert mean_agent.constraint_violation(f) == pytest.approx(0.475 - 0.5)  # E[f] - f0: slack, λ falls
-    assert hinge.constraint_violation(f) == pytest.approx((0.4 + 0.2) / 4 - 0.01)  # E[max(0, f - f0)] - budget
+    assert hinge.constraint_violation(f) == pytest.approx((0.4 + 0.2) / 4 / 0.01 - 1)  # E[max(0, f - f0)] / budget - 1
     assert hinge.penalised(f).tolist() == pytest.approx([0.0, 0.0, 0.4, 0.2])
     with pytest.raises(UserError, match="constraint"):
         make_agent("gtr2l", fake_spec(), {"constraint": "median"})
@@ -115,3 +115,17 @@ def test_shipped_checkpoints_still_load_without_a_calibration():
 def test_bad_reward_bounds_reading_is_a_user_error():
     with pytest.raises(UserError, match="reward_bounds"):
         make_agent("gtr2l", fake_spec(), {"reward_bounds": "buffer"})
+
+
+def test_at_lambda_zero_the_dual_reads_the_imagination_rounds_m_step_risk():
+    agent, obs = ready_agent()
+    o = torch.as_tensor(obs[:16])
+    agent.imagine(o)
+    assert agent.actor_penalty(torch.as_tensor(obs[16:48]), agent.actor(torch.as_tensor(obs[16:48]))[0]) is None
+    assert torch.equal(agent._actor_obs, o) and torch.equal(agent._actor_f, agent._imagined_f[1])
+    info = agent.after_update({})
+    f_m = float(agent._imagined_f[1].mean())
+    assert info["f"] == pytest.approx(f_m) and info["lambda"] == pytest.approx(max(0.0, 1e-3 * (f_m - 0.5)))
+    agent.lam = 0.5  # with λ > 0 the actor's own states are rolled out, with gradient
+    act = agent.actor(torch.as_tensor(obs[16:48]))[0]
+    assert agent.actor_penalty(torch.as_tensor(obs[16:48]), act).requires_grad

@@ -56,7 +56,8 @@ class GTR2LConfig(ModelBasedConfig):
     reachability: bool = True  # ablation switch (w/o RC): barrier-adjusted imagination
     risk_reading: str = "lookahead"  # f in Eq. 22-26: "lookahead" = f(s^m, a^m) (Eq. 12) | "one_step" = f(s, a)
     constraint: str = "mean"  # "mean": E[f] <= f0 (Eq. 17) | "hinge": E[max(0, f - f0)] <= risk_budget
-    risk_budget: float = 0.01  # the hinge constraint's bound on the mean excess risk
+    risk_budget: float = 0.002  # the hinge's bound on E[max(0, f - f0)]; measured on S6 (seed 0, first 40
+    # episodes, f as Eq. 12): the excess ran 0.0003-0.0036 while E[f] was 0.08-0.10, far below f0
     shield_threshold: float = 0.5  # test-time shield acts when the risk of the policy's action exceeds this
     shield_risk: str = "path"  # "path": (calibrated) path probability of the held action | "one_step": f(s, a)
     shield_candidates: int = 32  # Gaussian-perturbed candidate actions scored by the shield
@@ -87,6 +88,7 @@ class GTR2LAgent(ModelBasedAgent):
         self.risk_calibration: RiskCalibration | None = None  # fitted by `main.py risk-quality --calibrate`
         self._actor_obs: torch.Tensor | None = None
         self._actor_f: torch.Tensor | None = None
+        self._imagined_f: tuple[torch.Tensor, torch.Tensor] | None = None  # the last imagination round's f(s^m, a^m)
 
     def world_model_overrides(self):
         cfg = self.config
@@ -96,10 +98,15 @@ class GTR2LAgent(ModelBasedAgent):
     # -- lines 21-26: imagination into D' ------------------------------------------------------------------
     def imagine(self, start_obs: torch.Tensor) -> dict[str, float]:
         img = self.world_model.imagine(start_obs, self.policy_for_imagination, barrier=self.barrier)
+        self._imagined_f = (start_obs.detach(), img.final_risk())  # f(s^m, a^m) of these D states (Eq. 12)
         flat = img.flat()
         self.imagined.add_batch(obs=flat["obs"], act=flat["act"], cost=flat["cost"], next_obs=flat["next_obs"],
                                 risk=flat["risk"])
         return {"horizon": float(img.m_star.float().mean()), "imagined_risk": float(flat["risk"].mean())}
+
+    def end_episode(self) -> dict[str, float]:
+        self._imagined_f = None  # not in checkpoints: each episode's updates start without it (exact resume)
+        return super().end_episode()
 
     # -- line 27: critics on real data, −c* for unsafe transitions ------------------------------------------
     def c_star(self) -> float:
@@ -131,9 +138,11 @@ class GTR2LAgent(ModelBasedAgent):
         return f if self.config.constraint == "mean" else torch.clamp(f - self.config.f0, min=0.0)
 
     def constraint_violation(self, f: torch.Tensor) -> float:
-        """E[penalised f] minus its bound (f0 for "mean", risk_budget for "hinge"): dJ_d/dλ with a minus sign."""
-        bound = self.config.f0 if self.config.constraint == "mean" else self.config.risk_budget
-        return float(self.penalised(f).mean()) - bound
+        """−dJ_d/dλ: E[f] − f0 ("mean", Eq. 26); for "hinge" the relative excess E[max(0, f − f0)] / risk_budget
+        − 1, so that dual_lr moves λ at the same pace as in the mean form although the excess is ~10⁻³."""
+        if self.config.constraint == "mean":
+            return float(f.mean()) - self.config.f0
+        return float(self.penalised(f).mean()) / self.config.risk_budget - 1.0
 
     # -- line 28: actor on D ∪ D' with −λ·f -------------------------------------------------------------------
     def actor_states(self, batch):
@@ -143,7 +152,12 @@ class GTR2LAgent(ModelBasedAgent):
         if not self.model_ready:
             self._actor_f = None
             return None
-        f = self.constrained_risk(obs, act, grad=self.lam > 0.0)  # at λ = 0 the term has no gradient
+        if self.lam == 0.0 and self.config.risk_reading == "lookahead" and self._imagined_f is not None:
+            # at λ = 0 the term has no gradient: the dual and the barrier read the m-step risk of the last
+            # imagination round (states from D, their own rollouts) instead of rolling out the actor states again
+            self._actor_obs, self._actor_f = self._imagined_f
+            return None
+        f = self.constrained_risk(obs, act, grad=self.lam > 0.0)
         self._actor_obs, self._actor_f = obs.detach(), f.detach()
         return self.lam * self.penalised(f)
 

@@ -256,7 +256,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", required=True, help="a GTR2L checkpoint (its world model is scored)")
     p.add_argument("--scenario", default=None, help="scenario (default: the checkpoint's)")
     p.add_argument("--flow", default=None)
-    p.add_argument("--drivers", nargs="+", default=list(DRIVERS), help=f"from {', '.join(DRIVERS)}, agent_shield")
+    p.add_argument("--drivers", nargs="*", default=list(DRIVERS),
+                   help=f"from {', '.join(DRIVERS)}, agent_shield; none (with --shield-episodes): only the shield "
+                        "comparison, with the checkpoint's own calibration")
     p.add_argument("--val-episodes", type=int, default=20, help="validation episodes per driver (calibration, thresholds)")
     p.add_argument("--episodes", type=int, default=40, help="test episodes per driver (what is reported)")
     p.add_argument("--target-fa", type=float, default=0.2, help="false alarms per minute the thresholds are set for")
@@ -293,6 +295,8 @@ def run(args: argparse.Namespace) -> int:
         setattr(agent.world_model.config, k, v)
     out = args.out or Path("runs") / "risk-quality" / f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     out.mkdir(parents=True, exist_ok=True)
+    if not args.drivers and args.from_logs is None:
+        return run_shield_only(args, agent, spec, out)
     env = make_env(spec.name, flow=args.flow)
     scorer = Scorer(agent)
     val: list[M.EpisodeLog] = []
@@ -359,6 +363,32 @@ def run(args: argparse.Namespace) -> int:
         agent.save(args.write_checkpoint)
         print(f"wrote {args.write_checkpoint} (calibration threshold {calib.threshold:.3f})")
     print(f"wrote {out}/table.md, summary.json, reliability.png")
+    return 0
+
+
+def run_shield_only(args, agent, spec, out: Path) -> int:
+    """Shield off vs on over the test seeds, the shield scoring the checkpoint's calibrated path risk."""
+    import json
+
+    from gtr2l.scenarios import make_env
+
+    if not args.shield_episodes:
+        raise UserError("nothing to do: give --drivers, or --shield-episodes N for the shield comparison alone")
+    if agent.risk_calibration is None:
+        raise UserError(f"{args.checkpoint} carries no risk calibration; write one first with "
+                        "`main.py risk-quality --checkpoint ... --write-checkpoint FILE`")
+    agent.config.shield_threshold = (agent.risk_calibration.threshold if args.shield_threshold is None
+                                     else args.shield_threshold)
+    env = make_env(spec.name, flow=args.flow)
+    try:
+        result = shield_comparison(env, agent, [TEST_SEED_BASE + i for i in range(args.shield_episodes)])
+    finally:
+        env.close()
+    result.update(checkpoint=str(args.checkpoint), scenario=spec.name, shield_threshold=agent.config.shield_threshold,
+                  shield_risk=agent.config.shield_risk, test_seeds=f"{TEST_SEED_BASE}+i")
+    print(json.dumps(result, indent=1))
+    (out / "shield.json").write_text(json.dumps(result, indent=1))
+    print(f"wrote {out}/shield.json")
     return 0
 
 
