@@ -20,12 +20,13 @@ budget, with optional agent overrides (`set`, the keys of `main.py train --set`)
     set = { batch_size = 64 }          # learned methods only
     variants = { "Full" = {}, "w/o AH" = { adaptive_horizon = false } }
 
-Each run lives in ``runs/experiments/<name>/<scenario>-flow<flow>/<label>/seed-<n>/`` with what
+Each run lives in ``runs/experiments/<name>/<scenario>[-flow<flow>]/<label>/seed-<n>/`` with what
 `main.py train` writes there (config.json, progress.csv, latest.pt, final.pt, training.png) plus run.log (its
 output and any traceback), train-/validation-/test-episodes.csv and result.json, written last: a run with a
 result.json for its budget is finished and a rerun skips it; any other run resumes from its latest.pt. The
 rule-based methods (idm, reference) do not learn: they drive the same training episodes (so Table II compares
-everyone on identical traffic) and are then evaluated like the others.
+everyone on identical traffic) and are then evaluated like the others; learned methods act deterministically
+from final.pt, GTR2L with its test-time risk shield.
 
 Episode seeds of run seed n (n in 0..99), three disjoint ranges, written into each run's config.json:
   training     n·100,000 + i          for i < episodes        (`train.episode_seed`; below 10,000,000)
@@ -96,7 +97,8 @@ class RunSpec:
 
     @property
     def config_name(self) -> str:
-        return f"{self.scenario}-flow{self.flow}"
+        """The scenario, with its flow where it has several (S1-S4)."""
+        return self.scenario if self.flow == "default" else f"{self.scenario}-flow{self.flow}"
 
     @property
     def rel_dir(self) -> Path:
@@ -280,35 +282,20 @@ def _train_and_evaluate(run: RunSpec, run_dir: Path, command: str) -> dict[str, 
     from gtr2l.scenarios import get_spec, make_env
     from gtr2l.training.evaluate import episode_seeds, evaluate_policy, make_policy
     from gtr2l.training.metrics import run_metrics, write_episodes_csv
-    from gtr2l.training.train import FINAL_NAME, Trainer, resume_trainer
+    from gtr2l.training.train import FINAL_NAME
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     spec = get_spec(run.scenario)
-    if run.learned:
-        if (run_dir / "latest.pt").is_file():
-            trained_with = json.loads((run_dir / "config.json").read_text()).get("overrides")
-            if trained_with != run.overrides:
-                raise UserError(f"{run_dir} was trained with set {trained_with}, the grid now says {run.overrides}; "
-                                "move that folder away or give the changed run a new variant name")
-            print(f"resuming from latest.pt ({episodes_done(run_dir)} episodes logged) to {run.episodes}")
-            trainer = resume_trainer(run_dir, episodes=run.episodes)
-        else:
-            (run_dir / "progress.csv").unlink(missing_ok=True)  # rows of a start that never reached a checkpoint
-            trainer = Trainer(run_dir, run.method, spec, run.flow, run.episodes, run.seed, run.overrides)
-            trainer.write_config()
-        _note_experiment(run, run_dir, command)
-        env = trainer.env
-        try:
-            trainer.train(progress=False)
-        except BaseException:
-            env.close()
-            raise
-        records, checkpoint = trainer.records, str(run_dir / FINAL_NAME)
-    else:
-        env = make_env(run.scenario, flow=run.flow)
-        records, checkpoint = _drive_training_episodes(run, run_dir, env, command), None
+    env = make_env(run.scenario, flow=run.flow)
     try:
+        if run.learned:
+            trainer = _trainer(run, run_dir, spec, env)
+            _note_experiment(run, run_dir, command)
+            trainer.train(progress=False)
+            records, checkpoint = trainer.records, str(run_dir / FINAL_NAME)
+        else:
+            records, checkpoint = _drive_training_episodes(run, run_dir, env, command), None
         write_episodes_csv(run_dir / "train-episodes.csv", {run.seed: records})
         result: dict[str, Any] = {"run": asdict(run), "train": run_metrics(records, spec.v_max),
                                   "TNC": int(sum(r.collision for r in records))}
@@ -326,6 +313,23 @@ def _train_and_evaluate(run: RunSpec, run_dir: Path, command: str) -> dict[str, 
     tmp.write_text(json.dumps(result, indent=2) + "\n")
     tmp.replace(run_dir / RESULT_NAME)
     return result
+
+
+def _trainer(run: RunSpec, run_dir: Path, spec, env):
+    """The run's Trainer: resumed from latest.pt when there is one, else new."""
+    from gtr2l.training.train import Trainer, resume_trainer
+
+    if (run_dir / "latest.pt").is_file():
+        trained_with = json.loads((run_dir / "config.json").read_text()).get("overrides")
+        if trained_with != run.overrides:
+            raise UserError(f"{run_dir} was trained with set {trained_with}, the grid now says {run.overrides}; "
+                            "move that folder away or give the changed run a new variant name")
+        print(f"resuming from latest.pt ({episodes_done(run_dir)} episodes logged) to {run.episodes}")
+        return resume_trainer(run_dir, episodes=run.episodes, env=env, spec=spec)
+    (run_dir / "progress.csv").unlink(missing_ok=True)  # rows of a start that never reached a checkpoint
+    trainer = Trainer(run_dir, run.method, spec, run.flow, run.episodes, run.seed, run.overrides, env=env)
+    trainer.write_config()
+    return trainer
 
 
 def _note_experiment(run: RunSpec, run_dir: Path, command: str) -> None:

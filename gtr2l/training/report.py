@@ -14,7 +14,8 @@ Writes EXPERIMENT_DIR/report/: report.md with
   model selection  per config and learned method, the seed with the best validation SR, reported on test seeds
   ablation    for grids with variants: SR and CR over the last 10% of training, and Fig. 10
 and the figures curves-<config>.png (SR, CR, VR, λ and the mean risk f against episode, mean ± std over seeds shaded: Fig. 6),
-ablation-<config>.png, plus table2.csv and table3.csv. Only finished runs (result.json) enter the tables; the
+ablation-<config>.png, safety-<config>.png for S5-S6 (SR, mean speed and mean |acc| on test seeds: Fig. 9),
+plus table2.csv and table3.csv. Only finished runs (result.json) enter the tables; the
 curves also draw runs still in progress.
 """
 from __future__ import annotations
@@ -51,11 +52,12 @@ class Config:
 
     @property
     def name(self) -> str:
-        return f"{self.scenario}-flow{self.flow}"
+        return next(iter(self.runs.values()))[0].config_name
 
     @property
     def title(self) -> str:
-        return f"S{get_spec(self.scenario).paper_index} {self.scenario} flow {self.flow}"
+        flow = "" if self.flow == "default" else f" flow {self.flow}"
+        return f"S{get_spec(self.scenario).paper_index} {self.scenario}{flow}"
 
     @property
     def has_lights(self) -> bool:
@@ -73,7 +75,7 @@ class Experiment:
         self.grid = load_grid(self.root / GRID_COPY)
         self.configs: dict[str, Config] = {}
         for run in self.grid.runs:
-            cfg = self.configs.setdefault(f"{run.scenario}-flow{run.flow}", Config(run.scenario, run.flow))
+            cfg = self.configs.setdefault(run.config_name, Config(run.scenario, run.flow))
             cfg.runs.setdefault(run.label, []).append(run)
         self._episodes: dict[tuple[Path, str], list[EpisodeRecord]] = {}
 
@@ -372,6 +374,30 @@ def plot_curves(exp: Experiment, groups: dict[str, list[RunSpec]], keys: list[tu
     return True
 
 
+def plot_safety(summaries: list[Summary], title: str, path: Path) -> None:
+    """The paper's Fig. 9 for one scenario: SR, mean speed and mean |acc| on test seeds, mean ± std over seeds."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    names = [s.method for s in summaries]
+    for ax, (k, label) in zip(axes, [("SR", "success rate"), ("speed", "mean speed (m/s)"),
+                                     ("abs_acc", "mean |acc| (m/s²)")]):
+        ax.bar(names, [s.mean[k] for s in summaries], yerr=[s.std[k] for s in summaries], capsize=4,
+               color=plt.rcParams["axes.prop_cycle"].by_key()["color"][: len(names)])
+        ax.set_title(label)
+        ax.tick_params(axis="x", rotation=30)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].set_ylim(0, 1.05)
+    fig.suptitle(f"{title} — held-out test seeds, mean ± std over seeds (over 10-episode windows / episodes "
+                 "with one seed)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 # -- the report -------------------------------------------------------------------------------------------------------
 def write_report(root: Path) -> Path:
     """Write root/report/ (report.md, CSVs, PNGs); returns the path of report.md."""
@@ -408,6 +434,9 @@ def write_report(root: Path) -> Path:
         if s:
             summaries += s
             lines += [f"**{cfg.title}**", "", markdown_table(s), ""]
+            if get_spec(cfg.scenario).paper_index >= 5:  # the safety-critical scenarios: Fig. 9's bars
+                plot_safety(s, cfg.title, out / f"safety-{cfg.name}.png")
+                lines += [f"![{cfg.title}](safety-{cfg.name}.png)", ""]
     write_csv(out / "table3.csv", summaries)
 
     lines += ["## Statistics (test seeds)", "",
