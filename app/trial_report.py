@@ -33,6 +33,7 @@ from gtr2l.errors import UserError
 from gtr2l.training.metrics import ETA, EpisodeRecord, markdown_table, summarize
 
 ALPHA = 0.05
+MAX_PEOPLE_BOXES = 6  # up to this many participants, the plots show each beside the pooled humans
 POOLED = "humans (pooled)"
 PAIRED = (("DS", "driving score", +1), ("speed", "mean speed", 0), ("abs_acc", "mean |acc|", -1),
           ("min_ttc", "min TTC", +1), ("reaction_time", "reaction time", -1))
@@ -309,7 +310,8 @@ def _bootstrap_rates(values: list[float], n: int = 1000, seed: int = 0) -> np.nd
 
 def plot(out: Path, humans: list[DriveValues], agents: list[DriveValues], v_max: dict[str, float]) -> list[Path]:
     """fig_8_9.png (rows SR, mean speed, mean |acc|; a column per scenario) and fig_safety.png (min TTC,
-    reaction time). Boxes: per-drive values; for SR the bootstrap distribution over the group's drives."""
+    reaction time). Boxes: per-drive values; for SR the bootstrap distribution over the group's drives. "humans"
+    pools every participant; with a few participants each also has a box."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -318,11 +320,14 @@ def plot(out: Path, humans: list[DriveValues], agents: list[DriveValues], v_max:
     from gtr2l.scenarios.registry import SCENARIOS
 
     scenarios = sorted({d.scenario for d in humans}, key=lambda s: SCENARIOS[s].paper_index)
-    labels = ["humans", *sorted({d.group for d in agents})]
+    people = sorted({d.group for d in humans})
+    people = people if 1 < len(people) <= MAX_PEOPLE_BOXES else []  # a box each, beside the pooled one
 
     def groups(scenario: str) -> dict[str, list[DriveValues]]:
         g = {"humans": [d for d in humans if d.scenario == scenario]}
-        for name in labels[1:]:
+        for name in people:
+            g[name] = [d for d in humans if d.scenario == scenario and d.group == name]
+        for name in sorted({d.group for d in agents}):
             g[name] = [d for d in agents if d.scenario == scenario and d.group == name]
         return g
 
@@ -344,6 +349,10 @@ def plot(out: Path, humans: list[DriveValues], agents: list[DriveValues], v_max:
                         names.append(label)
                 if data:
                     ax.boxplot(data, tick_labels=names, showmeans=True)
+                else:  # e.g. reaction times where the scenario has no emergencies
+                    ax.text(0.5, 0.5, "no values", ha="center", va="center", transform=ax.transAxes, color="grey")
+                    ax.set_xticks([])
+                    ax.set_yticks([])
                 ax.set_title(f"({next(letters)}) S{SCENARIOS[scenario].paper_index} {scenario}: {title}", fontsize=10)
                 ax.tick_params(axis="x", labelsize=8, rotation=20)
                 ax.grid(axis="y", alpha=0.3)
@@ -396,7 +405,7 @@ def write_report(out: Path, protocol: str, humans: list[DriveValues], agents: li
                  comparisons: list[Comparison], figures: list[Path], notes: list[str]) -> Path:
     from gtr2l.scenarios.registry import SCENARIOS
 
-    names = {m: t for m, t, _ in (*PAIRED, *RATES)}
+    names = {m: t.replace("|", "\\|") for m, t, _ in (*PAIRED, *RATES)}  # Markdown tables: \| is a literal bar
     people = sorted({d.group for d in humans})
     lines = [f"# Trial report: {protocol}", "",
              f"{len(people)} participant(s) ({', '.join(people)}), {len(humans)} measured drives; agents on the same "
