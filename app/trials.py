@@ -667,6 +667,12 @@ def run(args: argparse.Namespace) -> int:
     index = participant_index(participant, args.index)
     if args.headless and not args.synthetic:
         raise UserError("--headless drives without a person; add --synthetic careful|reckless, or drop --headless")
+    if not (args.headless or args.web):
+        from app.desktop import has_display
+
+        if not has_display():
+            raise UserError("no display for the trial window; run it on the lab's desktop session (or under "
+                            "xvfb-run), --web for the browser view, or --headless --synthetic for a scripted participant")
     runner = TrialRunner(protocol, participant, index, driver_factory(args, protocol, participant), args.recordings)
     try:
         runner.lock()
@@ -688,11 +694,8 @@ def run(args: argparse.Namespace) -> int:
                 view.close()
         else:
             from app.cli import parse_size
-            from app.desktop import DesktopView, has_display
+            from app.desktop import DesktopView
 
-            if not has_display():
-                raise UserError("no display for the trial window; run it on the lab's desktop session (or under "
-                                "xvfb-run), or --headless --synthetic for a scripted participant")
             view = DesktopView(parse_size(args.size), title=f"GTR2L trial - {protocol.title}")
             try:
                 run_window(runner, view, auto_advance=auto, screenshot_dir=args.screenshot_dir)
