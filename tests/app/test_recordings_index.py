@@ -206,3 +206,35 @@ def test_a_real_browser_shows_the_library_and_opens_a_recording_from_it(tmp_path
         stop.set()
         worker.join(timeout=30)
         view.close()
+
+
+def test_a_recorded_drive_scores_exactly_as_the_agents_evaluation_of_that_seed(tmp_path):
+    """The human baseline's metric code is the agents': a Session's recording scores to evaluate.run_episode's record."""
+    from app.drive_scoring import score_recording
+    from app.recorder import Recorder, recording_path
+    from app.replay import load_recording
+    from app.session import Session
+    from drivers import make_driver
+    from gtr2l.scenarios import make_env
+    from gtr2l.scenarios.registry import get_spec
+    from gtr2l.training.evaluate import make_policy, run_episode
+
+    spec, seed = get_spec("ped-left-turn"), 10000003
+
+    def factory(spec, flow, seed, driver, road_map):
+        return Recorder(recording_path(spec.name, driver, seed, tmp_path), road_map,
+                        {"scenario": spec.name, "seed": str(seed), "driver": driver}, background=False)
+
+    session = Session(spec, None, seed, make_driver("idm", spec), (), factory)
+    try:
+        while not session.done:
+            session.step()
+    finally:
+        session.close()
+    score = score_recording(load_recording(session.recording_paths[0]))
+    env = make_env(spec.name)
+    try:
+        expected = run_episode(env, make_policy("idm", env, None, shield=False), seed)
+    finally:
+        env.close()
+    assert score.record == expected and score.outcome == session.episode.outcome
