@@ -77,7 +77,7 @@ def human_drives(target: str, recordings: Path) -> tuple[str, Path, list[DriveVa
     path = Path(target)
     if path.is_dir():
         root = index_root(path / "probe.mcap")
-        under = path.resolve().relative_to(root).as_posix() if path.resolve() != root else ""
+        under = path.resolve().relative_to(root).as_posix() + "/" if path.resolve() != root else ""
         rows = [r for r in RecordingsIndex(root).rows(full=True) if r["path"].startswith(under) and r["protocol"]]
         names = sorted({r["protocol"] for r in rows})
         if len(names) != 1:
