@@ -78,6 +78,10 @@ def main() -> int:
     for r in rows:
         lines.append(f"| {r['workers']} | {r['wall']:.1f} | {r['runs_per_hour']:.0f} | {r['runs_per_hour'] / base:.2f}× | "
                      f"{r['mean_run_s']:.1f} | {r['load']:.2f} |")
+    if max(r["load"] for r in rows) >= os.cpu_count():
+        lines += ["", f"The load average was at or above the {os.cpu_count()} cores before a measurement: other jobs "
+                  "held the cores, so more workers mostly share the same CPU time (compare the mean run time in its "
+                  "worker); the speed-up on an idle machine is not measured here."]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines[-len(rows) - 2:]))
