@@ -21,7 +21,8 @@ from gtr2l.errors import UserError
 PRETRAINED = Path(__file__).resolve().parent.parent / "gtr2l" / "pretrained"
 BRIEF_TRAINING_STEPS = 100_000  # below this many environment steps the screen calls the agent "briefly trained"
 DEFAULT_HEADLESS_SECONDS = 60.0
-DRIVER_CYCLE = ("agent", "keyboard", "wheel", "idm")  # Tab order in the app
+DRIVER_CYCLE = ("agent", "keyboard", "wheel", "idm", "reference")  # Tab order in the app
+AUTOMATIC_DRIVERS = ("agent", "idm", "reference")  # those that drive without a person (--headless)
 
 
 def add_session_arguments(parser: argparse.ArgumentParser, switch_hint: str) -> None:
@@ -29,7 +30,7 @@ def add_session_arguments(parser: argparse.ArgumentParser, switch_hint: str) -> 
     parser.add_argument("-s", "--scenario", default="left-turn", help="scenario name or gymnasium id (default: left-turn)")
     parser.add_argument("--flow", default=None, help="traffic flow option of the scenario (default: its first)")
     parser.add_argument("--seed", type=int, default=0, help="episode seed; N / restart moves to the next (default: 0)")
-    parser.add_argument("--driver", default="agent", choices=("agent", "keyboard", "wheel", "can", "idm"),
+    parser.add_argument("--driver", default="agent", choices=("agent", "keyboard", "wheel", "can", "idm", "reference"),
                         help=f"who drives first (default: agent); {switch_hint}")
     parser.add_argument("--checkpoint", type=Path, default=None,
                         help="agent checkpoint for the first scenario (default: gtr2l/pretrained/<scenario>.pt)")
@@ -124,6 +125,12 @@ class AppSetup:
         path = self.checkpoint(spec)
         if path is None:
             return "no trained agent for this scenario: no live risk or shadow" if driver.human else ""
+        from gtr2l.agents import read_checkpoint
+
+        trained_on = read_checkpoint(path).get("scenario_version") or 1
+        if trained_on < spec.version:
+            return (f"agent trained on an earlier version of {spec.name} (v{trained_on}, now v{spec.version}): "
+                    "expect mistakes")
         steps = self.training_steps(path)
         if steps is not None and steps < BRIEF_TRAINING_STEPS:
             return f"agent only briefly trained ({steps:,} env steps): expect mistakes"
@@ -178,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
                   "run on a desktop session / under xvfb-run for the window, or --headless for no view at all.",
                   file=sys.stderr)
             return web.run_session(spec, flow, args, AppSetup(args, spec.name))
-    if headless and args.driver not in ("agent", "idm"):
+    if headless and args.driver not in AUTOMATIC_DRIVERS:
         raise UserError(f"--headless runs an agent session; --driver {args.driver} needs the window (drop --headless)")
     setup = AppSetup(args, spec.name)
     if headless:

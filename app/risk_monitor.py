@@ -43,7 +43,7 @@ import numpy as np
 
 from gtr2l.models.ttc import inverse_ttc
 from gtr2l.scenarios.frame import Frame
-from gtr2l.scenarios.observation import EMPTY_SECTOR, FEATURES_PER_USER, ObservationLayout, nearest_by_sector
+from gtr2l.scenarios.observation import EMPTY_SECTOR, FEATURES_PER_USER, ObservationLayout, sector_users
 from gtr2l.scenarios.spec import ScenarioSpec
 
 PATH_SUBSTEPS = 4  # points drawn per decision step of the predicted path
@@ -212,7 +212,7 @@ class RiskMonitor:
         obs = np.asarray(obs, dtype=np.float32).reshape(-1)
         action = np.clip(np.asarray(action, dtype=np.float32).reshape(-1), -1.0, 1.0)
         with torch.inference_mode():
-            sectors = nearest_by_sector(frame)
+            sectors = sector_users(frame, self.spec.sector_choice)
             occupied = [k for k, hit in enumerate(sectors) if hit is not None]
             rows_obs, rows_act = [obs], [action]
             suggestion = None

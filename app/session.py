@@ -143,6 +143,8 @@ class Session:
         self.frame = self.backend.reset(self.seed)
         self.prev_frame = self.frame
         self.road_map = self.backend.road_map()
+        if hasattr(self.driver, "road_map"):  # a driver that reads the map (the reference driver) gets it first
+            self.driver.road_map = self.road_map
         self.driver.reset(self.spec)
         self.episode = EpisodeStats(flags=new_episode_flags())
         self._interval_events: list[Event] = []

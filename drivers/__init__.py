@@ -1,4 +1,5 @@
-"""Action sources for the app: keyboard, USB wheel, CAN wheel rig, a trained agent, IDM (see drivers/base.py).
+"""Action sources for the app: keyboard, USB wheel, CAN wheel rig, a trained agent, IDM, the reference driver
+(see drivers/base.py).
 
 `make_driver(name, spec, **options)` builds one by name; an unknown name or a missing device is a UserError
 naming the valid choices or the fix. Device modules are imported only when chosen.
@@ -18,6 +19,7 @@ DRIVERS: dict[str, tuple[str, str, str]] = {
     "can": ("drivers.can_wheel", "CanWheelDriver", "CAN-bus wheel rig (python-can + DBC via cantools)"),
     "agent": ("drivers.agent", "AgentDriver", "a trained agent checkpoint, with the risk shield"),
     "idm": ("drivers.agent", "IDMDriverAdapter", "the rule-based IDM baseline"),
+    "reference": ("drivers.agent", "ReferenceDriverAdapter", "the ground-truth gap-acceptance driver (feasibility)"),
 }
 
 

@@ -132,3 +132,45 @@ class IDMDriverAdapter:
 
     def close(self) -> None:
         pass
+
+
+class ReferenceDriverAdapter:
+    """The reference driver (`gtr2l.agents.reference.ReferenceDriver`, the ground-truth gap-acceptance driver
+    that certifies a scenario passable) as an app driver, deciding once per decision interval like IDM. It reads
+    the RoadMap, which the session hands it (`road_map`) before each reset."""
+
+    name = "reference"
+    human = False
+
+    def __init__(self, spec: ScenarioSpec) -> None:
+        self.spec = spec
+        self.road_map = None
+        self.policy = None
+        self.hold = DecisionHold()
+
+    def reset(self, spec: ScenarioSpec) -> None:
+        self.spec = spec
+        self.policy = None  # built at the first frame, from the map of this episode's scenario
+        self.hold.reset()
+
+    def handle_event(self, event) -> None:
+        pass
+
+    def act(self, frame: Frame, obs: np.ndarray) -> DriverOutput:
+        from gtr2l.agents.reference import ReferenceDriver
+        from gtr2l.errors import UserError
+
+        if self.policy is None:
+            if self.road_map is None:
+                raise UserError("the reference driver needs the scenario's road map; run it in a Session")
+            self.policy = ReferenceDriver(self.spec, self.road_map)
+        decided = self.hold.due(frame.time)
+        if decided:
+            self.hold.hold(self.policy.act(frame, obs), frame.time, self.spec.decision_interval)
+        return DriverOutput(self.hold.action.copy(), {"decided": decided})
+
+    def status(self) -> DriverStatus:
+        return DriverStatus(True, "")
+
+    def close(self) -> None:
+        pass

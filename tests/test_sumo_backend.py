@@ -64,11 +64,15 @@ def test_advance_is_the_steps_it_replaces():
     """advance(control, n) ends where n step() calls end, with their events, and stops at a collision."""
     b = SumoBackend("left-turn", flow="2")
     try:
-        by_step = []
-        b.reset(6)
-        while not by_step or not by_step[-1][0].collided:
-            by_step.append(_interval_by_steps(b, Control(2.5)))
-        b.reset(6)
+        for seed in range(20):  # the first seed on which full throttle through the junction collides
+            by_step = []
+            b.reset(seed)
+            while not by_step or not (by_step[-1][0].collided or by_step[-1][0].reached_goal):
+                by_step.append(_interval_by_steps(b, Control(2.5)))
+            if by_step[-1][0].collided:
+                break
+        assert by_step[-1][0].collided
+        b.reset(seed)
         by_advance = [b.advance(Control(2.5), 5) for _ in by_step]
         assert by_advance == by_step
         assert by_step[-1][0].actors and by_step[-1][0].step % 5  # it stopped mid-interval, a complete Frame
@@ -76,17 +80,23 @@ def test_advance_is_the_steps_it_replaces():
         b.close()
 
 
-def test_an_ego_that_arrives_at_its_route_end_has_reached_its_goal():
-    """S1's goal is 5 m before its route's end: an ego faster than ~27 m/s can take its centre past the goal and
-    its front past the end in one step, and SUMO removes it before it is read. That step must report the goal
-    (it has driven past it), not a SumoCrashError. IDM drives each episode to 30 m before the goal, then the
-    ego floors it."""
+def test_an_ego_that_arrives_at_its_route_end_has_reached_its_goal(monkeypatch):
+    """With a goal 5 m before its route's end (as S1 had), an ego faster than ~27 m/s can take its centre past
+    the goal and its front past the end in one step, and SUMO removes it before it is read. That step must
+    report the goal (it has driven past it), not a SumoCrashError. IDM drives each episode to 30 m before the
+    goal, then the ego floors it."""
+    import dataclasses
+
     from gtr2l.agents.idm import IDMDriver
     from gtr2l.scenarios.env import action_to_control
     from gtr2l.scenarios.registry import get_spec
+    from gtr2l.scenarios.sumo import backend as backend_module
 
     spec = get_spec("left-turn")
     driver = IDMDriver(spec)
+    layouts = dict(backend_module.LAYOUTS)
+    layouts["left-turn"] = dataclasses.replace(layouts["left-turn"], goal_before_end=5.0)
+    monkeypatch.setattr(backend_module, "LAYOUTS", layouts)
     b = SumoBackend("left-turn", flow="1")
     arrivals = []
     past_the_end = b._past_the_end
@@ -116,8 +126,9 @@ def test_net_is_rebuilt_when_a_source_changes(tmp_path):
     built = first.stat().st_mtime_ns
     assert build_net("left-turn", nets_dir=nets, cache=cache) == first and first.stat().st_mtime_ns == built
     edges = nets / "left-turn" / "left-turn.edg.xml"
-    edges.write_text(edges.read_text().replace('id="S2C" from="S" to="C" priority="2" numLanes="2" speed="13.89"',
-                                               'id="S2C" from="S" to="C" priority="2" numLanes="2" speed="11.11"'))
+    old = 'id="S2C" from="S" to="C" priority="3" numLanes="1" speed="13.89"'
+    assert old in edges.read_text()
+    edges.write_text(edges.read_text().replace(old, old.replace("13.89", "11.11")))
     second = build_net("left-turn", nets_dir=nets, cache=cache)
     assert second != first and second.is_file()
     assert 'speed="11.11"' in second.read_text() and 'speed="11.11"' not in first.read_text()
@@ -132,7 +143,7 @@ def test_left_turn_road_map():
         assert {"driving", "internal"} <= kinds
         assert any(a.kind == "junction" and a.id == "C" for a in m.areas)
         assert m.stop_lines == ()  # unsignalised
-        assert m.route[0] == (1.6, -150.0) and m.goal == (-145.0, 1.6)  # left lane of the south arm -> west exit
+        assert m.route[0] == (1.6, -150.0) and m.goal == (-60.0, 1.6)  # the south arm's lane -> 60 m into the west exit
         assert m.bounds == (-150.0, -150.0, 150.0, 150.0)
         assert type(m).from_dict(m.to_dict()) == m
     finally:

@@ -17,8 +17,10 @@ heading) and the static RoadMap, never the observation, and drives the ego along
    its own lane, now or where it merges, with room to brake (they follow it).
 4. **Yielding** — if the plan conflicts, the ego stops short of the first conflict: at the entry of the
    junction in which it lies (it yields at the stop line, not inside the junction), or `stop_gap` before the
-   conflict elsewhere (a crossing pedestrian). If it can no longer stop there with `max_brake`, it commits: it
-   goes at full acceleration if that is clear, else it brakes as hard as it can.
+   conflict elsewhere (a crossing pedestrian), provided that waiting there is clear too, or conflicts no
+   sooner than going on. Otherwise (too late to stop with `max_brake`, or standing in someone's way inside a
+   junction) it commits: full acceleration if that is clear, else whichever of full acceleration and hardest
+   braking meets a conflict later.
 5. It never changes lanes.
 
 Every rule reads only the Frame and the RoadMap, so the same driver runs on every scenario and in the app.
@@ -54,6 +56,9 @@ class ReferenceParams:
     lane_match: float = 1.6  # m, how far from a lane's centre line a vehicle counts as on it
     heading_match: float = math.radians(35.0)  # how far its heading may differ from the lane's
     idm: IDMParams = IDMParams(max_accel=2.0, comfortable_decel=2.5, time_headway=1.2)
+
+
+GRID = 4.0  # m, cell size of the lane-point grid (larger than ReferenceParams.lane_match)
 
 
 class _Polyline:
@@ -129,6 +134,12 @@ class ReferenceDriver:
             self._pts_heading = np.concatenate([p.heading for p in self.lanes])
             self._pts_lane = np.concatenate([np.full(len(p.s), k) for k, p in enumerate(self.lanes)])
             self._pts_s = np.concatenate([p.s for p in self.lanes])
+            # a grid of lane points (cells of GRID metres), so a vehicle's lane is looked up among the points near it
+            cells = np.floor(self._pts / GRID).astype(int)
+            order = np.lexsort((cells[:, 1], cells[:, 0]))
+            keys, starts_at = np.unique(cells[order], axis=0, return_index=True)
+            bounds = np.append(starts_at, len(order))
+            self._grid = {(int(kx), int(ky)): order[bounds[k]:bounds[k + 1]] for k, (kx, ky) in enumerate(keys)}
         self._s: float | None = None  # the ego front's arc length along the route, tracked between calls
         self.times = np.arange(0.0, params.horizon + 1e-9, params.dt)
 
@@ -163,21 +174,26 @@ class ReferenceDriver:
         s = self._locate(frame)
         a_follow = self._follow(frame, float(self._cap_at(s)))
         others = self._predictions(frame)
-        conflict = self._first_conflict(s, ego, p.go_accel, others)
-        if conflict is None:
+        go = self._first_conflict(s, ego, p.go_accel, others)
+        if go is None:
             return self._control(a_follow)
-        target = self._stop_target(s, conflict)
+        target = max(self._stop_target(s, go[1]), s)
         room = target - s
         max_brake = min(p.max_brake, self.spec.a_max)
-        if room > 0.05:
-            need = ego.speed**2 / (2.0 * room)
-            if need <= max_brake:
+        need = ego.speed**2 / (2.0 * room) if room > 0.05 else (0.0 if ego.speed < 0.3 else math.inf)
+        if need <= max_brake:
+            stop = self._first_conflict(s, ego, 0.0, others, stop_at=target)
+            if stop is None or stop[0] >= go[0]:  # waiting there is no worse than going on
+                if room <= 0.05:
+                    return self._control(min(a_follow, -max_brake))  # standing at the stop point: stay
                 return self._control(min(a_follow, -need if need > 0.3 else min(0.0, a_follow)))
-        elif ego.speed < 0.3:
-            return self._control(min(a_follow, -max_brake))  # standing at the stop point: stay
-        if self._first_conflict(s, ego, self.spec.a_max, others) is None:
-            return self._control(self.spec.a_max)  # too late to stop: clear the conflict as fast as it can
-        return self._control(-self.spec.a_max)
+        rush = self._first_conflict(s, ego, self.spec.a_max, others)
+        if rush is None:
+            return self._control(self.spec.a_max)  # stopping is too late or no safer: clear it as fast as it can
+        brake = self._first_conflict(s, ego, -max_brake, others)
+        if brake is None or brake[0] > rush[0]:
+            return self._control(-max_brake)
+        return self._control(self.spec.a_max)
 
     # -- the parts -----------------------------------------------------------------------------------------
     def _control(self, accel: float) -> Control:
@@ -267,13 +283,18 @@ class ReferenceDriver:
 
     def _lane_of(self, a) -> tuple[int, float] | None:
         """(lane index, arc length on it) of the lane a vehicle is driving on, or None when it is on none."""
-        d = np.hypot(self._pts[:, 0] - a.x, self._pts[:, 1] - a.y)
-        dh = np.abs((self._pts_heading - a.heading + math.pi) % (2 * math.pi) - math.pi)
+        cx, cy = int(math.floor(a.x / GRID)), int(math.floor(a.y / GRID))
+        near = [self._grid[c] for c in ((cx + i, cy + j) for i in (-1, 0, 1) for j in (-1, 0, 1)) if c in self._grid]
+        if not near:
+            return None
+        idx = np.concatenate(near)
+        d = np.hypot(self._pts[idx, 0] - a.x, self._pts[idx, 1] - a.y)
+        dh = np.abs((self._pts_heading[idx] - a.heading + math.pi) % (2 * math.pi) - math.pi)
         d = np.where(dh <= self.params.heading_match, d, np.inf)
         i = int(np.argmin(d))
         if not np.isfinite(d[i]) or d[i] > self.params.lane_match:
             return None
-        return int(self._pts_lane[i]), float(self._pts_s[i])
+        return int(self._pts_lane[idx[i]]), float(self._pts_s[idx[i]])
 
     def _follow_lanes(self, k: int, s0: float, distance: float, chain: list[int], out: list[list[int]]) -> None:
         """Every chain of successor lanes from lane k that covers `distance` metres beyond arc length s0."""
@@ -286,18 +307,22 @@ class ReferenceDriver:
         for n in nexts:
             self._follow_lanes(n, 0.0, remaining, chain, out)
 
-    def _first_conflict(self, s: float, ego, accel: float, others) -> float | None:
-        """The ego front's arc length at the first instant its plan (accelerate at `accel` up to the desired
-        speed of each point of its route) comes within the margin of a predicted road user, or None when the
-        plan is clear."""
+    def _first_conflict(self, s: float, ego, accel: float, others, stop_at: float | None = None):
+        """(time index, ego front arc length) of the first instant the ego's plan comes within the margin of a
+        predicted road user, or None when the plan is clear. The plan: change speed at `accel` (within 0 and the
+        desired speed of each point of the route), or with `stop_at`, brake evenly to stand there."""
         if not others:
             return None
         p, t = self.params, self.times
         front_s, v, pos = np.empty(len(t)), ego.speed, s
+        if stop_at is not None:
+            accel = -v * v / (2.0 * (stop_at - s)) if stop_at - s > 0.05 else -math.inf
         for i in range(len(t)):
             front_s[i] = pos
-            v_next = min(v + accel * p.dt, max(float(self._cap_at(pos)), 0.0))
+            v_next = min(max(v + accel * p.dt, 0.0), max(float(self._cap_at(pos)), 0.0))
             pos += 0.5 * (v + v_next) * p.dt
+            if stop_at is not None:
+                pos = min(pos, max(stop_at, s))
             v = v_next
         xy, heading = self.route.at(front_s - ego.length / 2)
         mine, r_me = _circles(xy, heading, ego.length, ego.width)  # [T, 3, 2]
@@ -326,7 +351,7 @@ class ReferenceDriver:
             if close.any():
                 i = int(np.argmax(close))
                 first = i if first is None else min(first, i)
-        return None if first is None else float(front_s[first])
+        return None if first is None else (first, float(front_s[first]))
 
     def _stop_target(self, s: float, conflict_s: float) -> float:
         """Where the ego front stops for a conflict at arc length conflict_s: before the junction it lies in

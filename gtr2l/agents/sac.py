@@ -272,6 +272,7 @@ class SACAgent:
             "version": CHECKPOINT_VERSION,
             "method": self.method,
             "scenario": self.scenario,
+            "scenario_version": self.spec.version if self.spec is not None else None,
             "obs_dim": self.obs_dim,
             "act_dim": self.act_dim,
             "config": config_to_dict(self.config),

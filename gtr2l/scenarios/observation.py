@@ -9,9 +9,14 @@ Layout (indices are fixed, see ``ObservationLayout``):
 Sectors are ego-relative: a road user is transformed into the ego's frame (x forward, y left). Users whose
 lateral offset is within ``LANE_BAND`` of the ego's centre line are front/rear; the others are left or right,
 and each side splits into front (ahead of the ego's centre) and rear. A band, not an angle, so a car in the
-adjacent lane 40 m ahead is "front-left", as a driver would say, rather than "front". The nearest user
-within ``SENSOR_RANGE`` of each sector fills it; an empty sector reads "far and still" (d = 1, v = -1,
-phi = theta = 0). Pedestrians are road users like any other.
+adjacent lane 40 m ahead is "front-left", as a driver would say, rather than "front". One user within
+``SENSOR_RANGE`` of each sector fills it (`sector_users`): the nearest (the paper's rule, ``"nearest"``), or, in
+the SUMO scenarios (``ScenarioSpec.sector_choice = "soonest"``), the one that would reach the ego soonest,
+distance / (closing speed + CLOSING_FLOOR), a road user just passing by last. Measured on IDM's collisions
+(docs/results/scenarios.md), the nearest rule hid the car that then hit the ego behind the one just passing it
+(an oncoming platoon at a left turn) or behind a car standing at its stop line; with no one closing in, both
+rules pick the nearest. An empty sector reads "far and still" (d = 1,
+v = -1, phi = theta = 0). Pedestrians are road users like any other.
 
 Normalisation (all in about [-1, 1]):
   d     = 2 * min(dist, 200) / 200 - 1          phi   = bearing in ego frame / pi
@@ -35,6 +40,9 @@ SECTORS = ("front", "rear", "front_left", "rear_left", "front_right", "rear_righ
 FEATURES_PER_USER = 4
 EMPTY_SECTOR = (1.0, 0.0, -1.0, 0.0)
 LIGHT_PHASE = {"r": 1.0, "y": 0.0, "g": -1.0}
+CLOSING_FLOOR = 1.0  # m/s added to the closing speed in the "soonest" choice: with no one closing, nearest first
+PASSING_TIME, PASSING_MISS = 1.0, 2.5  # s, m: a road user passing the ego by (see _soonest_key)
+PASSING_RANK = 1e6  # added to a passing road user's rank: it fills a sector only when no one else is there
 
 
 @dataclass(frozen=True)
@@ -87,23 +95,45 @@ def _speed_feature(speed: float, v_max: float) -> float:
     return 2.0 * _clip(speed, top) / top - 1.0
 
 
-def nearest_by_sector(frame: Frame) -> list[tuple[int, float] | None]:
-    """For each sector, (actor index, distance) of the nearest road user within range, or None.
+def _soonest_key(rx: float, ry: float, dist: float, vx: float, vy: float) -> float:
+    """The "soonest" rank of a road user at (rx, ry) from the ego moving at (vx, vy) relative to it: distance /
+    (closing speed + CLOSING_FLOOR), after every other user when it is passing by (it reaches its closest point
+    within PASSING_TIME and stays more than PASSING_MISS away: the car alongside, not the one behind it)."""
+    v2 = vx * vx + vy * vy
+    closing = -(vx * rx + vy * ry) / dist
+    key = dist / ((closing if closing > 0.0 else 0.0) + CLOSING_FLOOR)
+    if v2 > 0.0:
+        t_cpa = -(rx * vx + ry * vy) / v2
+        if 0.0 <= t_cpa < PASSING_TIME and math.hypot(rx + vx * t_cpa, ry + vy * t_cpa) > PASSING_MISS:
+            key += PASSING_RANK
+    return key
+
+
+def sector_users(frame: Frame, choice: str = "nearest") -> list[tuple[int, float] | None]:
+    """For each sector, (actor index, distance) of the road user that fills it, or None.
 
     A road user (dx forward, dy left of the ego's centre) is front/rear within LANE_BAND of the ego's centre
-    line, else front-left/rear-left (dy > 0) or front-right/rear-right; front when dx >= 0.
+    line, else front-left/rear-left (dy > 0) or front-right/rear-right; front when dx >= 0. `choice` "nearest"
+    keeps the nearest of each sector; "soonest" the one with the least distance / (closing speed +
+    CLOSING_FLOOR), closing speed being how fast the distance between it and the ego shrinks.
     """
     ego = frame.ego
     ex, ey = ego.x, ego.y
     c, s = math.cos(ego.heading), math.sin(ego.heading)
     ns = -s
+    soonest = choice == "soonest"
+    evx, evy = ego.speed * c, ego.speed * s
     hypot, sensor_range, band = math.hypot, SENSOR_RANGE, LANE_BAND  # locals: this loop runs per road user
     best: list[tuple[int, float] | None] = [None] * len(SECTORS)
+    keys = [math.inf] * len(SECTORS)
     for i, a in enumerate(frame.actors):
         rx, ry = a.x - ex, a.y - ey
         dist = hypot(rx, ry)
         if dist > sensor_range:
             continue
+        key = dist
+        if soonest and dist > 0.0:
+            key = _soonest_key(rx, ry, dist, a.speed * math.cos(a.heading) - evx, a.speed * math.sin(a.heading) - evy)
         dx, dy = c * rx + s * ry, ns * rx + c * ry
         if -band <= dy <= band:
             k = 0 if dx >= 0.0 else 1
@@ -111,9 +141,8 @@ def nearest_by_sector(frame: Frame) -> list[tuple[int, float] | None]:
             k = 2 if dx >= 0.0 else 3
         else:
             k = 4 if dx >= 0.0 else 5
-        b = best[k]
-        if b is None or dist < b[1]:
-            best[k] = (i, dist)
+        if key < keys[k]:
+            best[k], keys[k] = (i, dist), key
     return best
 
 
@@ -124,7 +153,7 @@ def build_observation(frame: Frame, spec: ScenarioSpec) -> np.ndarray:
     c, s = math.cos(heading), math.sin(heading)
     v_max, pi, atan2, actors = spec.v_max, math.pi, math.atan2, frame.actors
     values: list[float] = []  # in layout order; one conversion to float32 costs less than a numpy write per value
-    for hit in nearest_by_sector(frame):
+    for hit in sector_users(frame, spec.sector_choice):
         if hit is None:
             values += EMPTY_SECTOR
             continue

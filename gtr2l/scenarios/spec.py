@@ -60,6 +60,10 @@ class ScenarioSpec:
     decision_interval: float = 0.5  # seconds the agent's action is held
     time_limit: float = 60.0  # simulated seconds per episode
     options: dict[str, Any] = field(default_factory=dict)  # extra backend kwargs
+    sector_choice: str = "nearest"  # which road user fills an observation sector (observation.sector_users)
+    # Bumped whenever the scenario's net, traffic or observation changes; checkpoints record the version they were
+    # trained on (absent: 1), and the app says so when an agent was trained on an earlier one.
+    version: int = 1
 
     @property
     def obs_dim(self) -> int:

@@ -12,6 +12,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 FLOW_RATES = {"1": 0.5, "2": 0.8}  # vehicles per second per approach
+# S1 and S2 at the paper's rates cannot be passed by a careful driver under physical collisions (reference-driver
+# SR 0.33 / 0.23 at 0.5, 30 tuning episodes; docs/scenarios/reference_rates.png): they run at the highest rates the
+# reference driver passes (SR >= 0.95 up to 0.3, 0.70 / 0.73 at 0.4), keeping flow 2 the denser one.
+PASSABLE_JUNCTION_RATES = (("1", 0.2), ("2", 0.3))
 
 # Background vehicle types. "car": SUMO's Krauss driver with a spread of desired speeds (S3-S5). "fni-rl": the
 # four foe types of the paper's SUMO setup (FNI-RL): max speed 10-15 m/s, accel 1-3, decel 1.6-4, sigma 0.1-0.3,
@@ -96,8 +100,8 @@ def _add(layout: SumoLayout) -> None:
 # Scenario 1: the ego (south approach, on the major road) turns left to the west across the oncoming
 # southbound flow and the two lateral flows, as the paper's setup (FNI-RL): single-lane straight flows only, so
 # no foe waits inside the junction; the lateral (minor) flows yield at their stop lines. Arms are 150 m; the ego
-# starts 80 m before the junction, its goal is 60 m past it (the manoeuvre is the task, not the straight after). Rates: the paper's 0.5 / 0.8 veh/s per approach where the reference driver
-# passes them (see flow_rates and docs/scenarios/README.md).
+# starts 80 m before the junction, its goal is 60 m past it (the manoeuvre is the task, not the straight after).
+# Rates: PASSABLE_JUNCTION_RATES, not the paper's 0.5 / 0.8 (see there).
 _add(SumoLayout(
     name="left-turn",
     ego_route=("S2C", "C2W"), ego_lane=0, ego_depart_pos=70.0, ego_depart_speed=8.0, goal_edge="C2W",
@@ -107,7 +111,7 @@ _add(SumoLayout(
         Approach("east", (("E2C C2W", 1.0),)),
         Approach("west", (("W2C C2E", 1.0),)),
     ),
-    vehicle_types="fni-rl",
+    vehicle_types="fni-rl", flow_rates=PASSABLE_JUNCTION_RATES,
 ))
 
 # Scenario 2: the ego (south approach, major road) drives straight through to the north across the path of
@@ -122,7 +126,7 @@ _add(SumoLayout(
         Approach("east", (("E2C C2W", 1.0),)),
         Approach("west", (("W2C C2E", 1.0),)),
     ),
-    vehicle_types="fni-rl",
+    vehicle_types="fni-rl", flow_rates=PASSABLE_JUNCTION_RATES,
 ))
 
 # Scenario 3: the ego drives east along the arterial through two signalised intersections 470 m apart, with
