@@ -99,7 +99,8 @@ class RecordingsIndex:
     # -- the database file ------------------------------------------------------------------------------
     def _connect(self) -> sqlite3.Connection:
         self.root.mkdir(parents=True, exist_ok=True)
-        for attempt in (0, 1):
+        for attempt in range(3):
+            db = None
             try:
                 db = sqlite3.connect(self.path, timeout=30.0)
                 if db.execute("PRAGMA user_version").fetchone()[0] != SCHEMA_VERSION:
@@ -110,13 +111,13 @@ class RecordingsIndex:
                 db.execute("SELECT count(*) FROM recordings").fetchone()
                 return db
             except sqlite3.DatabaseError:  # not a database / damaged: it is only a cache, rebuild it
-                if attempt:
-                    raise UserError(f"cannot open or rebuild the recordings index {self.path}; delete it and retry")
-                try:
+                if db is not None:
                     db.close()
-                except Exception:
-                    pass
-                self.path.unlink(missing_ok=True)
+                if attempt == 2:
+                    raise UserError(f"cannot open or rebuild the recordings index {self.path}; delete it and retry")
+                sides = [self.path.with_name(self.path.name + suffix) for suffix in ("-journal", "-wal", "-shm")]
+                for stale in (self.path, *sides):
+                    stale.unlink(missing_ok=True)  # with its journal: a leftover one would not match a new file
         raise AssertionError("unreachable")
 
     def files(self) -> dict[str, tuple[int, int]]:

@@ -17,9 +17,15 @@ from recording_helpers import write_session
 
 
 def _folder(tmp_path, n=3):
+    """n recordings; returns once the recorder's background indexing of them has finished (tests change the files)."""
+    import threading
+
     root = tmp_path / "recordings"
     for i in range(n):
         write_session(root / f"drive-{i}.mcap", metadata={"seed": str(i), "participant": f"P0{i}"}, background=False)
+    for thread in threading.enumerate():
+        if thread.name == "recordings-index":
+            thread.join()
     return root
 
 
