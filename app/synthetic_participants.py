@@ -36,7 +36,7 @@ class SyntheticParticipant:
     """A scripted participant (see the module docstring); `kind` is "careful" or "reckless"."""
 
     human = True
-    road_map = None  # the runner sets it once the drive's session has read the map (the policy is built lazily)
+    road_map = None  # the session hands it over before each reset (the careful policy is built at the first frame)
 
     def __init__(self, spec: ScenarioSpec, kind: str = "careful", seed: int = 0, reaction_delay: float = 0.8,
                  noise: float = 0.05, dt: float = 0.1) -> None:

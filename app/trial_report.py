@@ -140,44 +140,6 @@ def _agent_rows(index, protocol: str, scenario: str, method: str, checkpoint: Pa
     return have
 
 
-class _ReferenceAgent:
-    """gtr2l.agents.reference.ReferenceDriver as an app driver, deciding once per decision interval like the IDM
-    driver (used until drivers/ has one; it needs the road map, which the session reads first)."""
-
-    name, human, road_map = "reference", False, None
-
-    def __init__(self, spec) -> None:
-        from drivers.base import DecisionHold
-
-        self.spec, self.hold, self.policy = spec, DecisionHold(), None
-
-    def reset(self, spec) -> None:
-        self.spec, self.policy = spec, None
-        self.hold.reset()
-
-    def handle_event(self, event) -> None:
-        pass
-
-    def act(self, frame, obs):
-        from drivers.base import DriverOutput
-        from gtr2l.agents.reference import ReferenceDriver
-
-        if self.policy is None:
-            self.policy = ReferenceDriver(self.spec, self.road_map)
-        decided = self.hold.due(frame.time)
-        if decided:
-            self.hold.hold(self.policy.act(frame), frame.time, self.spec.decision_interval)
-        return DriverOutput(self.hold.action.copy(), {"decided": decided})
-
-    def status(self):
-        from drivers.base import DriverStatus
-
-        return DriverStatus(True, "")
-
-    def close(self) -> None:
-        pass
-
-
 def _drive_agent(protocol: str, root: Path, scenario: str, seed: int, method: str, checkpoint: Path | None) -> None:
     """One headless agent drive through the app's Session, recorded with the trial's metadata."""
     import gtr2l
@@ -186,15 +148,8 @@ def _drive_agent(protocol: str, root: Path, scenario: str, seed: int, method: st
     from drivers import make_driver
     from gtr2l.scenarios.registry import get_spec
 
-    from drivers import DRIVERS
-
     spec = get_spec(scenario)
-    if checkpoint:
-        driver = make_driver("agent", spec, checkpoint=checkpoint)
-    elif method == "reference" and "reference" not in DRIVERS:
-        driver = _ReferenceAgent(spec)
-    else:
-        driver = make_driver(method, spec)
+    driver = make_driver("agent", spec, checkpoint=checkpoint) if checkpoint else make_driver(method, spec)
     folder = root / "trials" / protocol / "agents" / method
 
     def factory(spec, flow, seed, driver_name, road_map):
@@ -204,8 +159,6 @@ def _drive_agent(protocol: str, root: Path, scenario: str, seed: int, method: st
         return Recorder(recording_path(spec.name, method, seed, folder).resolve(), road_map, md)
 
     session = Session(spec, None, seed, driver, (), factory)
-    if hasattr(driver, "road_map"):
-        driver.road_map = session.road_map
     try:
         while not session.done:
             session.step()

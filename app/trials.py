@@ -339,11 +339,8 @@ class TrialRunner:
         spec = get_spec(drive.block.scenario)
         driver = self.make_driver(spec, drive)
         monitor = self.monitor(spec, drive.block)
-        session = Session(spec, drive.block.flow, drive.seed, driver, views, self._recorder(drive, monitor),
-                          monitor, notice="")
-        if hasattr(driver, "road_map"):
-            driver.road_map = session.road_map
-        return session
+        return Session(spec, drive.block.flow, drive.seed, driver, views, self._recorder(drive, monitor), monitor,
+                       notice="")
 
     def _recorder(self, drive: Drive, monitor):
         import gtr2l
