@@ -73,6 +73,7 @@ def human_drives(target: str, recordings: Path) -> tuple[str, Path, list[DriveVa
     """(protocol name, recordings root, measured drives) from a protocol file or a folder of trial recordings."""
     from app.recordings_index import RecordingsIndex, index_root
     from app.trials import FINISHED, MEASURED, load_protocol
+    from gtr2l.scenarios.registry import get_spec
 
     path = Path(target)
     if path.is_dir():
@@ -88,6 +89,12 @@ def human_drives(target: str, recordings: Path) -> tuple[str, Path, list[DriveVa
         name, root = load_protocol(target).name, recordings.resolve()
         rows = RecordingsIndex(root).rows(full=True, protocol=name)
     measured = [r for r in rows if r["phase"] == MEASURED and r["outcome"] in FINISHED and r["record"]]
+    stale = sorted({f"{r['scenario']} v{_version(json.loads(r['metadata']))}" for r in measured
+                    if _version(json.loads(r["metadata"])) != str(get_spec(r["scenario"]).version)})
+    if stale:
+        raise UserError(f"drives of protocol {name} were recorded on older scenario versions ({', '.join(stale)}) "
+                        "than the agents would drive now; report them with the software they were recorded with, "
+                        "or run the protocol again under a new name")
     latest: dict[tuple, dict] = {}
     for r in sorted(measured, key=lambda r: r["path"]):  # a drive redone after an interruption: its finished one
         latest.setdefault((r["participant"], r["drive"]), r)
@@ -132,12 +139,21 @@ def agent_drives(protocol: str, root: Path, seeds: dict[str, list[int]], sac: di
 
 
 def _agent_rows(index, protocol: str, scenario: str, method: str, checkpoint: Path | None) -> dict[int, dict]:
-    """The finished recorded drives of this agent (and checkpoint) on this scenario, by seed."""
+    """The finished recorded drives of this agent (and checkpoint) on this scenario as it is now, by seed."""
+    from gtr2l.scenarios.registry import get_spec
+
+    version = str(get_spec(scenario).version)
     have: dict[int, dict] = {}
     for r in index.rows(protocol=protocol, phase="agent", driver=method, scenario=scenario, refresh=False, full=True):
-        if r["record"] and json.loads(r["metadata"]).get("checkpoint", "") == str(checkpoint or ""):
+        md = json.loads(r["metadata"])
+        if r["record"] and md.get("checkpoint", "") == str(checkpoint or "") and _version(md) == version:
             have.setdefault(int(r["seed"]), r)
     return have
+
+
+def _version(metadata: dict) -> str:
+    """The scenario version a drive was recorded on (recordings from before versions existed: 1)."""
+    return metadata.get("scenario_version") or "1"
 
 
 def _drive_agent(protocol: str, root: Path, scenario: str, seed: int, method: str, checkpoint: Path | None) -> None:
@@ -153,7 +169,8 @@ def _drive_agent(protocol: str, root: Path, scenario: str, seed: int, method: st
     folder = root / "trials" / protocol / "agents" / method
 
     def factory(spec, flow, seed, driver_name, road_map):
-        md = {"scenario": spec.name, "flow": str(flow), "seed": str(seed), "driver": method, "participant": "",
+        md = {"scenario": spec.name, "scenario_version": str(spec.version), "flow": str(flow), "seed": str(seed),
+              "driver": method, "participant": "",
               "software_version": gtr2l.__version__, "checkpoint": str(checkpoint or ""),
               "checkpoint_sha256": checkpoint_sha256(checkpoint), "trial_protocol": protocol, "trial_phase": "agent"}
         return Recorder(recording_path(spec.name, method, seed, folder).resolve(), road_map, md)

@@ -350,7 +350,8 @@ class TrialRunner:
 
         def factory(spec, flow, seed, driver_name, road_map):
             metadata = {
-                "scenario": spec.name, "flow": str(flow), "seed": str(seed), "driver": driver_name,
+                "scenario": spec.name, "scenario_version": str(spec.version), "flow": str(flow), "seed": str(seed),
+                "driver": driver_name,
                 "participant": self.participant, "software_version": gtr2l.__version__,
                 "checkpoint": checkpoint, "checkpoint_sha256": checkpoint_sha256(checkpoint or None),
                 "trial_protocol": self.protocol.name, "trial_protocol_file": self.protocol.path.name,
