@@ -67,6 +67,12 @@ class WorldModelConfig:
     """Shortest horizon."""
     m_max: int = 5
     """Longest horizon (pads the imagination tensors)."""
+    warning_steps: int | None = None
+    """Steps of the held-action path that the app's overlay, the test-time shield and the risk benchmark score
+    (WorldModel.lookahead). None: m* of Eq. 11, as the paper's lookahead. An int: that many steps always.
+    Measured (benchmarks/results/risk_quality.md): Eq. 11 shortens the path where σ̂ is high, which is right
+    before a collision (S5: m* = 1 at the last decision step before 9 of 16 collisions), so the warning fades
+    exactly when it is needed. Imagination in training always uses m*."""
     imagine_sample: bool = True
     """Imagined next states are drawn from the ensemble mixture (Eq. 13); False uses its mean."""
     stop_on_cost: float | None = 0.5
@@ -98,6 +104,8 @@ class WorldModelConfig:
             problems.append(f"need 1 <= m_min <= m_max, got m_min={self.m_min}, m_max={self.m_max}")
         if not 0.0 <= self.holdout_fraction < 1.0:
             problems.append(f"holdout_fraction must be in [0, 1), got {self.holdout_fraction}")
+        if self.warning_steps is not None and self.warning_steps < 1:
+            problems.append(f"warning_steps must be None or at least 1, got {self.warning_steps}")
         if self.risk_levels not in ("all", "top"):
             problems.append(f"risk_levels must be 'all' or 'top', got {self.risk_levels!r}")
         if not 0.0 <= self.kappa_floor <= max(self.u1, 0.0):

@@ -378,6 +378,8 @@ class WorldModel(nn.Module):
                 _, s_hat, f = self._risk_parts(obs, agg)
                 if m_star is None:
                     m_star = self.horizon(s_hat)
+                    if self.config.warning_steps is not None:
+                        m_star = torch.full_like(m_star, int(self.config.warning_steps))
                     steps = int(m_star.max()) if len(obs) else 0
                 obs = obs + self.target_norm.inverse(agg.mean)
                 values = (obs, (agg.aleatoric_dims + agg.epistemic_dims) * scale2, agg.cost, s_hat, agg.aleatoric,

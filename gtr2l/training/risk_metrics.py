@@ -49,15 +49,10 @@ def auroc(score: np.ndarray, label: np.ndarray) -> float:
     n_pos, n_neg = int(label.sum()), int((~label).sum())
     if n_pos == 0 or n_neg == 0:
         return float("nan")
-    order = np.argsort(score, kind="mergesort")
-    s = score[order]
-    ranks = np.empty(len(s))
-    _, start, counts = np.unique(s, return_index=True, return_counts=True)
-    for a, c in zip(start, counts):
-        ranks[a : a + c] = a + (c + 1) / 2.0  # mid-rank, 1-based
-    pos_ranks = np.empty(len(score))
-    pos_ranks[order] = ranks
-    u = pos_ranks[label].sum() - n_pos * (n_pos + 1) / 2.0
+    from scipy.stats import rankdata
+
+    ranks = rankdata(score, method="average")  # mid-ranks for ties, 1-based
+    u = ranks[label].sum() - n_pos * (n_pos + 1) / 2.0
     return float(u / (n_pos * n_neg))
 
 

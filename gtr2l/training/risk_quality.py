@@ -11,6 +11,8 @@ Scores logged at each decision step, all for the action the driver is about to a
   calibrated  the same through the checkpoint's (or this run's) isotonic calibration
   f_m         f(s^m, a^m) at the end of that path (Eq. 12)
   f_one_step  f(s, a) as the app showed it before issue 14 (one step, top level only)
+  path_fixed  the path probability over m_max steps whatever σ̂ (warning_steps = m_max; "path" follows the
+              checkpoint's warning_steps, None = m* of Eq. 11)
   path_top    the path probability with the top level's members only (risk_levels="top")
   path_l0     the path probability from level 0 alone (is level 1 adding anything?)
   inv_ttc     the baseline: 1 / time-to-collision from the Frame (constant velocities, boxes in the ego frame)
@@ -41,7 +43,7 @@ VALIDATION_SEED_BASE = 20_000_000
 TEST_SEED_BASE = 30_000_000
 HORIZONS = (1.0, 2.0, 3.0)
 CALIBRATION_HORIZON = 2.0  # the calibrated probability is of a collision within this many seconds
-SCORES = ("path", "calibrated", "f_m", "f_one_step", "path_top", "path_l0", "inv_ttc")
+SCORES = ("path", "calibrated", "path_fixed", "f_m", "f_one_step", "path_top", "path_l0", "inv_ttc")
 DRIVERS = ("idm", "agent", "reference", "reckless")
 
 
@@ -106,8 +108,11 @@ class Scorer:
         la = wm.lookahead(o, a)
         out = {"path": float(la.path_probability()[0]), "f_m": float(la.final_risk()[0])}
         out["calibrated"] = float(self.agent.calibrated(np.array([out["path"]]))[0])
-        saved = cfg.risk_levels
+        saved, saved_steps = cfg.risk_levels, cfg.warning_steps
         try:
+            cfg.warning_steps = cfg.m_max
+            out["path_fixed"] = float(wm.lookahead(o, a).path_probability()[0])
+            cfg.warning_steps = saved_steps
             cfg.risk_levels = "top"
             out["path_top"] = float(wm.lookahead(o, a).path_probability()[0])
             with torch.inference_mode():
@@ -116,7 +121,7 @@ class Scorer:
                 out["kappa"], out["sigma_hat"] = float(p0.kappa[0]), float(p0.sigma_hat[0])
                 out["aleatoric"], out["epistemic"] = float(p0.aleatoric_var[0]), float(p0.epistemic_var[0])
         finally:
-            cfg.risk_levels = saved
+            cfg.risk_levels, cfg.warning_steps = saved, saved_steps
         out["path_l0"] = float(wm.lookahead(o, a, level=0).path_probability()[0])
         out["lead_steps"] = float(la.m_star[0])
         out["inv_ttc"] = inverse_ttc(frame)
@@ -293,6 +298,7 @@ def run(args: argparse.Namespace) -> int:
         if not hasattr(agent.world_model.config, k):
             raise UserError(f"--set {k}: not a world-model config field")
         setattr(agent.world_model.config, k, v)
+        agent.config.world_model = {**agent.config.world_model, k: v}  # and into a written checkpoint
     out = args.out or Path("runs") / "risk-quality" / f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     out.mkdir(parents=True, exist_ok=True)
     if not args.drivers and args.from_logs is None:
@@ -316,6 +322,8 @@ def run(args: argparse.Namespace) -> int:
                                 [VALIDATION_SEED_BASE + i for i in range(args.val_episodes)], f"{name} validation")
             test[name] = run_episodes(env, name, driver, scorer,
                                       [TEST_SEED_BASE + i for i in range(args.episodes)], f"{name} test")
+        if args.from_logs is None:  # first, so nothing driven is lost if the report fails
+            save_logs(out / "steps.npz", val, [x for L in test.values() for x in L])
         # calibration and thresholds: validation episodes only
         raw, label = M.pooled(val, "path", CALIBRATION_HORIZON)
         calib = RiskCalibration.fit(raw, label, horizon_s=CALIBRATION_HORIZON, target_false_alarms_per_min=args.target_fa,
@@ -323,13 +331,14 @@ def run(args: argparse.Namespace) -> int:
                                               f"({', '.join(test)}), seeds {VALIDATION_SEED_BASE}+i")
         for lg in [*val, *(x for L in test.values() for x in L)]:
             lg.scores["calibrated"] = calib(lg.scores["path"])
-        thresholds = {name: M.threshold_for_false_alarms(val, name, args.target_fa) for name in SCORES}
+        scores = tuple(n for n in SCORES if n in val[0].scores)  # logs of an older run may lack a score
+        thresholds = {name: M.threshold_for_false_alarms(val, name, args.target_fa) for name in scores}
         calib.threshold, calib.ttc_threshold = thresholds["calibrated"], thresholds["inv_ttc"]
         rows = []
         for name, logs in test.items():
-            rows += evaluate_scores(logs, thresholds, SCORES, args.bootstrap)
+            rows += evaluate_scores(logs, thresholds, scores, args.bootstrap)
         all_test = [x for L in test.values() for x in L]
-        for r in evaluate_scores(all_test, thresholds, SCORES, args.bootstrap):
+        for r in evaluate_scores(all_test, thresholds, scores, args.bootstrap):
             r.driver = "all"
             rows.append(r)
         reliability_png(all_test, ("path", "calibrated"), out / "reliability.png",
@@ -343,8 +352,6 @@ def run(args: argparse.Namespace) -> int:
             agent.risk_calibration = None
     finally:
         env.close()
-    if args.from_logs is None:
-        save_logs(out / "steps.npz", val, [x for L in test.values() for x in L])
     table = markdown(rows)
     print(table)
     print("\n" + json.dumps(diag, indent=1))

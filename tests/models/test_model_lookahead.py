@@ -87,3 +87,14 @@ def test_calibration_is_monotone_and_round_trips(tmp_path):
     assert np.array_equal(back(grid), cal(grid)) and back.threshold == 0.4 and back.fitted_on == "test"
     with pytest.raises(ValueError, match="non-decreasing"):
         RiskCalibration.from_state({**cal.to_state(), "ys": torch.tensor(cal.ys[::-1].copy())})
+
+
+def test_warning_steps_fix_the_path_length_whatever_sigma():
+    wm = toy(adaptive_horizon=True, m_base=3.0, m_max=5, u2=100.0)  # any σ̂ > 0.02 gives m* = m_min = 1
+    obs = torch.tensor([[-0.85, speed_feature(5.0), speed_feature(10.0), 0.0]])
+    assert wm.lookahead(obs, torch.tensor([[-0.05]])).m_star.tolist() == [1]
+    wm.config.warning_steps = 3
+    la = wm.lookahead(obs, torch.tensor([[-0.05]]))
+    assert la.m_star.tolist() == [3] and la.path_probability().item() == pytest.approx(1 - 0.9 * 0.9 * 0.1)
+    with pytest.raises(ValueError, match="warning_steps"):
+        WorldModelConfig(warning_steps=0)
