@@ -60,10 +60,10 @@ def risk_lines(risk) -> list[tuple[str, str]]:
     if risk is None or risk.p_collision is None:
         return []
     if risk.calibrated and risk.horizon_s:
-        what = f"P(collision within {risk.horizon_s:g} s)"
+        what = f"P(crash ≤ {risk.horizon_s:g} s)"
     else:
         what = "path risk (uncalibrated)"
-    lines = [(f"model: {what} {risk.p_collision:.2f} (alarm > {risk.alarm_threshold:.2f})",
+    lines = [(f"model: {what} {risk.p_collision:.2f} (alarm {risk.alarm_threshold:.2f})",
               "danger" if risk.alarm else "dim")]
     if risk.lead_s is not None:
         lines.append((f"model: risk in ~{risk.lead_s:.1f} s", "danger" if risk.alarm else "warn"))

@@ -137,7 +137,7 @@ def test_overlay_lines_show_the_lead_and_label_the_ttc_gap():
              p_path=0.7, p_collision=0.42, calibrated=True, horizon_s=2.0, alarm=True, alarm_threshold=0.2,
              lead_s=1.5, ttc_s=3.2, ttc_alarm=False)
     texts = [t for t, _ in risk_lines(r)]
-    assert texts == ["model: P(collision within 2 s) 0.42 (alarm > 0.20)", "model: risk in ~1.5 s",
+    assert texts == ["model: P(crash ≤ 2 s) 0.42 (alarm 0.20)", "model: risk in ~1.5 s",
                      "kinematic TTC 3.2 s"]
     assert shown_risk(r) == (0.42, "P(collision)")
     gap = dataclasses.replace(r, alarm=False, lead_s=None, ttc_s=0.9, ttc_alarm=True)
