@@ -3,7 +3,7 @@
 It is not a paper baseline. It reads the ground-truth Frame (every road user's true position, speed and
 heading) and the static RoadMap, never the observation, and drives the ego along its route by these rules:
 
-1. **Car following, curves and lights** — IDM (`gtr2l.agents.idm`) behind the leader in its lane band, with a
+1. **Car following, curves and lights** — IDM (`gtr2l.agents.idm`) behind the leader on its route, with a
    red or yellow light it can still stop for as a standing leader at the stop line (it obeys lights), and a
    desired speed that slows it down (at `approach_decel`) to what each curve of its route allows
    (`lateral_accel`), so it turns at junctions at a turning speed.
@@ -19,8 +19,8 @@ heading) and the static RoadMap, never the observation, and drives the ego along
    junction in which it lies (it yields at the stop line, not inside the junction), or `stop_gap` before the
    conflict elsewhere (a crossing pedestrian), provided that waiting there is clear too, or conflicts no
    sooner than going on. Otherwise (too late to stop with `max_brake`, or standing in someone's way inside a
-   junction) it commits: full acceleration if that is clear, else whichever of full acceleration and hardest
-   braking meets a conflict later.
+   junction) it commits: full acceleration (never more than car following allows) if that is clear, else
+   whichever of full acceleration and hardest braking meets a conflict later.
 5. It never changes lanes.
 
 Every rule reads only the Frame and the RoadMap, so the same driver runs on every scenario and in the app.
@@ -32,10 +32,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gtr2l.agents.idm import IDMParams, idm_acceleration, leader
+from gtr2l.agents.idm import IDMParams, idm_acceleration
 from gtr2l.scenarios.env import control_to_action
 from gtr2l.scenarios.frame import PEDESTRIAN, Control, Frame, RoadMap
-from gtr2l.scenarios.observation import LANE_BAND
 from gtr2l.scenarios.spec import ScenarioSpec
 
 
@@ -58,6 +57,8 @@ class ReferenceParams:
     idm: IDMParams = IDMParams(max_accel=2.0, comfortable_decel=2.5, time_headway=1.2)
 
 
+CURVE_WINDOW = 8.0  # m either side over which the route's curvature is measured (ReferenceDriver._curve_speeds)
+ROUTE_BAND = 1.6  # m, how far from the ego's route line a road user counts as driving along it
 GRID = 4.0  # m, cell size of the lane-point grid (larger than ReferenceParams.lane_match)
 
 
@@ -147,7 +148,8 @@ class ReferenceDriver:
         """The desired speed at each route point: what the route's curvature allows there and, slowing down at
         approach_decel, what the curves ahead allow."""
         h = self.route._unwrapped
-        k = max(int(3.0 / max(self.route.s[1], 1e-6)), 1)  # curvature over +-3 m
+        # curvature over +-CURVE_WINDOW metres: a junction's turn, not the sideways shift of a lane that merges
+        k = max(int(CURVE_WINDOW / max(self.route.s[1], 1e-6)), 1)
         turn = np.abs(h[np.minimum(np.arange(len(h)) + k, len(h) - 1)] - h[np.maximum(np.arange(len(h)) - k, 0)])
         span = self.route.s[np.minimum(np.arange(len(h)) + k, len(h) - 1)] - self.route.s[np.maximum(np.arange(len(h)) - k, 0)]
         curvature = turn / np.maximum(span, 1e-6)
@@ -188,12 +190,12 @@ class ReferenceDriver:
                     return self._control(min(a_follow, -max_brake))  # standing at the stop point: stay
                 return self._control(min(a_follow, -need if need > 0.3 else min(0.0, a_follow)))
         rush = self._first_conflict(s, ego, self.spec.a_max, others)
-        if rush is None:
-            return self._control(self.spec.a_max)  # stopping is too late or no safer: clear it as fast as it can
+        if rush is None:  # stopping is too late or no safer: clear it as fast as its leader lets it
+            return self._control(min(self.spec.a_max, a_follow))
         brake = self._first_conflict(s, ego, -max_brake, others)
         if brake is None or brake[0] > rush[0]:
             return self._control(-max_brake)
-        return self._control(self.spec.a_max)
+        return self._control(min(self.spec.a_max, a_follow))
 
     # -- the parts -----------------------------------------------------------------------------------------
     def _control(self, accel: float) -> Control:
@@ -213,7 +215,7 @@ class ReferenceDriver:
         """IDM behind the leader in its lane band and before a red or yellow light it can stop for."""
         p, ego = self.params.idm, frame.ego
         candidates = []
-        lead = leader(frame, p.look_ahead)
+        lead = self._route_leader(frame)
         if lead is not None:
             candidates.append((lead[0], ego.speed - lead[1]))
         light = frame.next_light()
@@ -225,6 +227,35 @@ class ReferenceDriver:
             return idm_acceleration(ego.speed, v0, None, 0.0, p)
         gap, dv = min(candidates)
         return idm_acceleration(ego.speed, v0, gap, dv, p)
+
+    def _on_route(self, a, window: tuple[float, float]) -> float | None:
+        """The route arc length of road user `a` if it drives along the ego's route within `window` (its centre
+        within half a lane of the route line, heading within 45 degrees of it), else None."""
+        sel = (self.route.s >= window[0]) & (self.route.s <= window[1])
+        if not sel.any():
+            return None
+        d = np.hypot(self.route.xy[sel, 0] - a.x, self.route.xy[sel, 1] - a.y)
+        i = int(np.argmin(d))
+        dh = abs((self.route.heading[sel][i] - a.heading + math.pi) % (2 * math.pi) - math.pi)
+        if d[i] > ROUTE_BAND or dh > math.radians(45.0):
+            return None
+        return float(self.route.s[sel][i])
+
+    def _route_leader(self, frame: Frame) -> tuple[float, float] | None:
+        """(bumper-to-bumper gap along the route, speed) of the nearest road user ahead on the ego's route, so
+        a leader in a curve (a roundabout) is followed too; IDM's straight lane band loses it there."""
+        ego, s = frame.ego, self._s
+        best = None
+        for a in frame.actors:
+            if math.hypot(a.x - ego.x, a.y - ego.y) > self.params.idm.look_ahead + 10.0:
+                continue
+            sa = self._on_route(a, (s - 1.0, s + self.params.idm.look_ahead))
+            if sa is None:
+                continue
+            gap = sa - s - 0.5 * a.length
+            if best is None or gap < best[0]:
+                best = (gap, a.speed)
+        return best
 
     def _predictions(self, frame: Frame) -> list[tuple[np.ndarray, float, float]]:
         """Per road user that may conflict: (its predicted footprint circles [branches, T, 3, 2], their radius,
@@ -241,10 +272,8 @@ class ReferenceDriver:
             reach = a.speed * horizon + a.length + 5.0
             if a.x < lo[0] - reach or a.x > hi[0] + reach or a.y < lo[1] - reach or a.y > hi[1] + reach:
                 continue  # cannot come near the ego's plan within the horizon
-            ahead, lateral = c * rx + s * ry, -s * rx + c * ry
-            aligned = math.cos(a.heading - ego.heading) > math.cos(math.radians(30.0))
-            if aligned and abs(lateral) < LANE_BAND:
-                continue  # its leader (car following) or a follower (it keeps its own distance)
+            if self._on_route(a, (s_ego - 60.0, s_ego + self.params.idm.look_ahead)) is not None:
+                continue  # its leader (car following) or a follower on its route (it keeps its own distance)
             tracks = self._tracks(a)
             length, width = (max(a.length, 0.5), max(a.width, 0.5))
             centres, radius = _circles(tracks[..., :2], tracks[..., 2], length, width)
