@@ -226,7 +226,7 @@ class RiskMonitor:
                 o[FEATURES_PER_USER * k : FEATURES_PER_USER * (k + 1)] = EMPTY_SECTOR
                 rows_obs.append(o)
                 rows_act.append(action)
-            la = self.model.lookahead(np.stack(rows_obs), np.stack(rows_act))
+            la = self.model.lookahead(np.stack(rows_obs), np.stack(rows_act), shared_horizon=True)
             m_star = int(_floats(la.m_star)[0])
             cumulative = _array(la.cumulative())  # [M, rows] raw, non-decreasing along each path
             shown = self._calibrated(cumulative)

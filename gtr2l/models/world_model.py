@@ -363,9 +363,11 @@ class WorldModel(nn.Module):
         return RiskEstimate(f=p.risk, cost=p.cost, sigma_hat=p.sigma_hat, aleatoric=p.aleatoric_var,
                             epistemic=p.epistemic_var, m_star=self.horizon(p.sigma_hat.detach()))
 
-    def lookahead(self, obs, act, level: int | None = None) -> Lookahead:
+    def lookahead(self, obs, act, level: int | None = None, shared_horizon: bool = False) -> Lookahead:
         """Hold each row's action for its m* steps from obs [B, D] (see Lookahead); no gradient. `level`
-        scores one reasoning level's members alone (default: config.risk_levels)."""
+        scores one reasoning level's members alone (default: config.risk_levels). `shared_horizon`: every row
+        runs row 0's m* (variants of one situation compared over the same path, and no row rolls on
+        further than the one that matters: the app's occlusion rows)."""
         with torch.inference_mode():
             obs = torch.as_tensor(obs, dtype=torch.float32).reshape(-1, self.obs_dim)
             act = torch.as_tensor(act, dtype=torch.float32).reshape(obs.shape[0], self.act_dim)
@@ -380,6 +382,8 @@ class WorldModel(nn.Module):
                     m_star = self.horizon(s_hat)
                     if self.config.warning_steps is not None:
                         m_star = torch.full_like(m_star, int(self.config.warning_steps))
+                    elif shared_horizon and len(m_star):
+                        m_star = torch.full_like(m_star, int(m_star[0]))
                     steps = int(m_star.max()) if len(obs) else 0
                 obs = obs + self.target_norm.inverse(agg.mean)
                 values = (obs, (agg.aleatoric_dims + agg.epistemic_dims) * scale2, agg.cost, s_hat, agg.aleatoric,

@@ -114,7 +114,7 @@ class FakeWorldModel:
         var[:, self.lay.speed_index + 1] = 0.005**2
         return Prediction(nxt, var / 2, var / 2, f, 0.8 * f, np.full(n, 0.3), np.full(n, 0.2), np.full(n, 0.1))
 
-    def lookahead(self, obs, act):
+    def lookahead(self, obs, act, shared_horizon=False):
         """Each row's action held for m* = 4 steps through `predict` (WorldModel.lookahead's contract)."""
         steps, o = [], np.atleast_2d(obs)
         for _ in range(4):

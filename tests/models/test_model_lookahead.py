@@ -98,3 +98,13 @@ def test_warning_steps_fix_the_path_length_whatever_sigma():
     assert la.m_star.tolist() == [3] and la.path_probability().item() == pytest.approx(1 - 0.9 * 0.9 * 0.1)
     with pytest.raises(ValueError, match="warning_steps"):
         WorldModelConfig(warning_steps=0)
+
+
+def test_shared_horizon_runs_every_row_for_row_0s_m_star():
+    wm = toy(adaptive_horizon=True, m_base=3.0, m_max=5, u2=100.0)
+    near = [-0.85, speed_feature(5.0), speed_feature(10.0), 0.0]  # κ > 0: σ̂ > 0.02, m* = 1
+    alone = [1.0, speed_feature(10.0), speed_feature(10.0), 0.0]  # nobody in range: κ = 0, m* = 3
+    obs, act = torch.tensor([near, alone]), torch.tensor([[-0.05], [-0.05]])
+    assert wm.lookahead(obs, act).m_star.tolist() == [1, 3]
+    assert wm.lookahead(obs, act, shared_horizon=True).m_star.tolist() == [1, 1]
+    assert wm.lookahead(obs[[1, 0]], act, shared_horizon=True).m_star.tolist() == [3, 3]
