@@ -11,26 +11,17 @@ from gtr2l.scenarios.sumo.binaries import load_libsumo
 from gtr2l.scenarios.sumo.demand import EGO_ROUTE_ID
 from gtr2l.training.evaluate import make_policy, run_episode
 
-# Scenario -> fixed seeds the reference driver must pass (at least all but one). Seeds 0..9 are tuning seeds,
-# never the evaluation seeds of docs/results/scenarios.md. S3 and S4 episodes are long (150 s / 300 s of traffic).
-FEASIBILITY = {
-    "left-turn": range(10),
-    "crossing": range(10),
-    "ped-left-turn": range(10),
-    "two-signals": pytest.param(range(10), marks=pytest.mark.slow),
-    "composite": pytest.param(range(10), marks=pytest.mark.slow),
-}
-
-
+# Seeds 0..9 are tuning seeds, never the evaluation seeds of docs/results/scenarios.md. S4's episodes are 300 s
+# of traffic each (minutes of CPU for ten): `make test PYTEST_ARGS="-m slow"` runs it.
 @pytest.mark.parametrize("flow", ["1", "2"])
 @pytest.mark.parametrize("name", ["left-turn", "crossing"])
 def test_reference_driver_passes_s1_s2(name, flow):
     _assert_passes(name, flow, range(10))
 
 
-@pytest.mark.parametrize("name,seeds", [(k, v) for k, v in FEASIBILITY.items() if k not in ("left-turn", "crossing")])
-def test_reference_driver_passes_s3_s5(name, seeds):
-    _assert_passes(name, None, seeds)
+@pytest.mark.parametrize("name", ["ped-left-turn", "two-signals", pytest.param("composite", marks=pytest.mark.slow)])
+def test_reference_driver_passes_s3_s5(name):
+    _assert_passes(name, None, range(10))
 
 
 def _assert_passes(name, flow, seeds):

@@ -15,7 +15,9 @@ heading) and the static RoadMap, never the observation, and drives the ego along
    `margin` clear of every predicted road user as predicted up to `time_buffer` seconds earlier or later (it may
    be faster or slower than predicted), except its leader (car following handles it) and those behind it in
    its own lane, now or where it merges, with room to brake (they follow it).
-4. **Yielding** — if the plan conflicts, the ego stops short of the first conflict: at the entry of the
+4. **Yielding** — if the plan conflicts, the ego first tries gentler plans (`gentler_accels`: slower on, so the
+   other passes first; at a merge, into the gap behind it), none of which may leave it standing inside a
+   junction. If none is clear, it stops short of the first conflict: at the entry of the
    junction in which it lies (it yields at the stop line, not inside the junction), or `stop_gap` before the
    conflict elsewhere (a crossing pedestrian), provided that waiting there is clear too, or conflicts no
    sooner than going on. Otherwise (too late to stop with `max_brake`, or standing in someone's way inside a
@@ -50,6 +52,7 @@ class ReferenceParams:
     standing_margin: float = 0.15  # m, ... or from one standing still (nothing uncertain about where it will be)
     time_buffer: float = 0.5  # s, ... wherever it is predicted to be up to this much earlier or later
     stop_gap: float = 2.0  # m, where it stops short of a conflict outside junctions
+    gentler_accels: tuple[float, ...] = (1.0, 0.0, -1.0, -2.0)  # m/s², plans tried when going on conflicts
     lateral_accel: float = 3.0  # m/s², the most it takes in a curve: its speed there is sqrt(that * radius)
     approach_decel: float = 1.5  # m/s², how it slows down before a curve
     lane_match: float = 1.6  # m, how far from a lane's centre line a vehicle counts as on it
@@ -179,6 +182,10 @@ class ReferenceDriver:
         go = self._first_conflict(s, ego, p.go_accel, others)
         if go is None:
             return self._control(a_follow)
+        for accel in p.gentler_accels:  # slower on, to let someone pass first (at a merge, into the gap behind)
+            if accel < a_follow and self._first_conflict(s, ego, accel, others) is None \
+                    and not self._stands_in_a_junction(s, ego.speed, accel):
+                return self._control(accel)
         target = max(self._stop_target(s, go[1]), s)
         room = target - s
         max_brake = min(p.max_brake, self.spec.a_max)
@@ -381,6 +388,13 @@ class ReferenceDriver:
                 i = int(np.argmax(close))
                 first = i if first is None else min(first, i)
         return None if first is None else (first, float(front_s[first]))
+
+    def _stands_in_a_junction(self, s: float, v: float, accel: float) -> bool:
+        """Whether holding `accel` (< 0) from speed v brings the ego to a stop inside a junction."""
+        if accel >= 0.0:
+            return False
+        stop = s + v * v / (-2.0 * accel)
+        return any(start - 0.5 <= stop <= end + self.params.idm.min_gap for start, end in self.junctions)
 
     def _stop_target(self, s: float, conflict_s: float) -> float:
         """Where the ego front stops for a conflict at arc length conflict_s: before the junction it lies in
