@@ -33,9 +33,14 @@ Choices where the paper is silent (each documented where it lives):
 - cost head: a Bernoulli logit trained with BCE on min(c, 1), so ĉ is the probability of a collision or
   violation (ensemble.py); the state change Δs is a diagonal Gaussian with PETS soft log-variance bounds.
 - level k member n reads member n of level k-1 (its mean Δs and 2ĉ-1), detached while training (world_model.py).
-- σ²_a, σ²_e: top level, standardised Δs units, averaged over dims; Eq. 13 read as the uniform mixture, whose
-  variance is exactly σ²_a + σ²_e (risk.py). κ uses users present in range only; Δv in units of
+- σ²_a, σ²_e: over the members of every level (Eq. 8, risk_levels="all"; "top" = the top level's only),
+  standardised Δs units, averaged over dims; Eq. 13 read as the uniform mixture, whose variance is exactly
+  σ²_a + σ²_e (risk.py). κ uses users present in range only (kappa_floor optional); Δv in units of
   kappa_speed_ref m/s. σ̂ = tanh(κ·σ_tot / sigma_ref) maps to [0, 1).
+- la = wm.lookahead(obs, act): the action held for m* steps (or warning_steps), mixture mean, no barrier:
+  la.path_probability() = 1 − Π(1 − ĉ_t) (what the app shows and the shield scores), la.final_risk() =
+  f(s^m, a^m) (Eq. 12), la.cumulative() per step. RiskCalibration (calibration.py) maps the path probability
+  to P(collision within 2 s), fitted on validation episodes by `main.py risk-quality`.
 - m* is computed once per start state from σ̂(s⁰, π(s⁰)); an imagined step with ĉ > stop_on_cost ends it.
 - barrier objective f·(1-b)² + w·(1-f)·b² with optimum b* = f / (f + w(1-f)) (barrier.py).
 - `levels` counts levels: the paper's K = 2 is levels 0 and 1.
