@@ -62,3 +62,30 @@ def test_goal_and_light_features():
     assert obs[lay.goal_index] == pytest.approx(2 * 400 / 800 - 1)
     assert obs[lay.light_distance_index] == pytest.approx(2 * 50 / 200 - 1)
     assert obs[lay.light_phase_index] == 1.0  # red; the passed green light is ignored
+
+
+def test_soonest_sector_choice_by_hand():
+    """S1-S5 fill a sector with the road user that reaches the ego soonest: distance / (closing speed + 1 m/s),
+    one just passing by last; with no one closing in, that is the nearest (the paper's rule, kept on S6)."""
+    from gtr2l.scenarios.observation import sector_users
+
+    # ego at the origin heading east at 10 m/s. Front-left sector (dx > 0, dy > 2):
+    #   A: 12 m ahead, 3.2 m left, oncoming at 10 m/s -> relative velocity (-20, 0); it reaches its closest point
+    #      (3.2 m away, > 2.5 m) in 0.6 s (< 1 s): passing by, ranked last.
+    #   B: 40 m ahead, 3.2 m left, oncoming at 10 m/s: closing at 20 * 40 / hypot(40, 3.2) = 19.94 m/s,
+    #      rank 40.13 / 20.94 = 1.92 s.
+    #   C: 20 m ahead, 10 m left, standing: closing at 10 * 20 / hypot(20, 10) = 8.94 m/s, rank 22.36 / 9.94 = 2.25 s.
+    a = _car("A", 12.0, 3.2, speed=10.0, heading=math.pi)
+    b = _car("B", 40.0, 3.2, speed=10.0, heading=math.pi)
+    c = _car("C", 20.0, 10.0, speed=0.0)
+    frame = _frame([a, b, c])
+    assert frame.actors[sector_users(frame, "nearest")[2][0]].id == "A"
+    assert frame.actors[sector_users(frame, "soonest")[2][0]].id == "B"
+    frame = _frame([a, c])  # without B: C (2.25 s) before the passing A
+    assert frame.actors[sector_users(frame, "soonest")[2][0]].id == "C"
+    frame = _frame([a])  # alone, the passing car still fills its sector
+    assert frame.actors[sector_users(frame, "soonest")[2][0]].id == "A"
+    # nobody closing (all drive away as fast as the ego): soonest is the nearest
+    still = _frame([_car(1, 30.0, 5.0, speed=10.0), _car(2, 60.0, 5.0, speed=10.0)])
+    assert sector_users(still, "soonest") == sector_users(still, "nearest")
+    assert get_spec("left-turn").sector_choice == "soonest" and get_spec("highway").sector_choice == "nearest"
