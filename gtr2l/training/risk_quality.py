@@ -272,6 +272,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="write the checkpoint with this run's calibration and alarm threshold to this file")
     p.add_argument("--shield-episodes", type=int, default=0, help="also compare CR with the shield off / on on this many test seeds")
     p.add_argument("--shield-threshold", type=float, default=None, help="shield threshold (default: the calibrated alarm threshold)")
+    p.add_argument("--shield-first-seed", type=int, default=0, help="the shield comparison plays test seeds "
+                   "TEST_SEED_BASE + this + i (a fresh block to confirm a setting chosen on other seeds)")
     p.add_argument("--shield-noise", type=float, default=None, help="std of the shield's candidate perturbation "
                    "(default: the checkpoint's shield_noise)")
     p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
@@ -392,12 +394,13 @@ def run_shield_only(args, agent, spec, out: Path) -> int:
         agent.config.shield_noise = args.shield_noise
     env = make_env(spec.name, flow=args.flow)
     try:
-        result = shield_comparison(env, agent, [TEST_SEED_BASE + i for i in range(args.shield_episodes)])
+        first = TEST_SEED_BASE + args.shield_first_seed
+        result = shield_comparison(env, agent, [first + i for i in range(args.shield_episodes)])
     finally:
         env.close()
     result.update(checkpoint=str(args.checkpoint), scenario=spec.name, shield_threshold=agent.config.shield_threshold,
                   shield_noise=agent.config.shield_noise,
-                  shield_risk=agent.config.shield_risk, test_seeds=f"{TEST_SEED_BASE}+i")
+                  shield_risk=agent.config.shield_risk, test_seeds=f"{first}+i")
     print(json.dumps(result, indent=1))
     (out / "shield.json").write_text(json.dumps(result, indent=1))
     print(f"wrote {out}/shield.json")
