@@ -23,9 +23,9 @@ What is shown (issue 14):
   (aleatoric + epistemic) of v_ego and θ_ego: the longitudinal spread Δt·σ_v accumulates step by step and the
   lateral spread is s·σ_θ (s = distance travelled), added in quadrature, treating the steps as independent.
 - actor_risk (occlusion): each road user that fills an observation sector is removed from the state (its sector
-  set to the "far and still" value) and its path re-scored; its contribution is max(0, p − p_without) on the
-  shown probability. The action, the shadow action and the six occlusions roll out together, one batched model
-  call per step.
+  set to the "far and still" value) and f re-scored one step ahead; its contribution is max(0, f − f_without).
+  All rows share the first batched model call; only the action and the shadow action roll on for the rest
+  of the path.
 - Shadow suggestion: the agent's deterministic action with the same path probability; when that exceeds the
   agent's shield threshold, the shielded action (and its risk) as the agent would drive it.
 """
@@ -226,7 +226,10 @@ class RiskMonitor:
                 o[FEATURES_PER_USER * k : FEATURES_PER_USER * (k + 1)] = EMPTY_SECTOR
                 rows_obs.append(o)
                 rows_act.append(action)
-            la = self.model.lookahead(np.stack(rows_obs), np.stack(rows_act), shared_horizon=True)
+            # the driver's (and the shadow's) path rolls out; the occlusions are scored one step ahead only (each
+            # row rolled out would multiply the per-decision cost, measured: benchmarks/results/app_frame.md)
+            la = self.model.lookahead(np.stack(rows_obs), np.stack(rows_act), shared_horizon=True, roll_rows=first_occ)
+            first_f = _floats(la.first_risk)  # f(s, a) of every row, the occlusions' from the same first call
             m_star = int(_floats(la.m_star)[0])
             cumulative = _array(la.cumulative())  # [M, rows] raw, non-decreasing along each path
             shown = self._calibrated(cumulative)
@@ -245,7 +248,7 @@ class RiskMonitor:
         actor_risk = {}
         for j, k in enumerate(occupied):
             actor_id = frame.actors[sectors[k][0]].id
-            actor_risk[actor_id] = float(np.clip(p[0] - p[first_occ + j], 0.0, 1.0))
+            actor_risk[actor_id] = float(np.clip(first_f[0] - first_f[first_occ + j], 0.0, 1.0))
         return Risk(
             time=frame.time,
             f=float(_floats(la.final_risk())[0]),

@@ -112,6 +112,7 @@ class Lookahead:
     risk: torch.Tensor  # [M, B] f(sᵗ, aᵗ) of each step (Eq. 12 at t = m)
     valid: torch.Tensor  # [M, B] bool, step t < m*_j
     m_star: torch.Tensor  # [B] int64
+    first_risk: torch.Tensor | None = None  # [B + extra] f(s, a) of every row given, the one-step-only rows too
 
     def final_risk(self) -> torch.Tensor:
         """[B] f(s^m, a^m): f of each start's last step (Eq. 12)."""
@@ -363,21 +364,27 @@ class WorldModel(nn.Module):
         return RiskEstimate(f=p.risk, cost=p.cost, sigma_hat=p.sigma_hat, aleatoric=p.aleatoric_var,
                             epistemic=p.epistemic_var, m_star=self.horizon(p.sigma_hat.detach()))
 
-    def lookahead(self, obs, act, level: int | None = None, shared_horizon: bool = False) -> Lookahead:
+    def lookahead(self, obs, act, level: int | None = None, shared_horizon: bool = False,
+                  roll_rows: int | None = None) -> Lookahead:
         """Hold each row's action for its m* steps from obs [B, D] (see Lookahead); no gradient. `level`
         scores one reasoning level's members alone (default: config.risk_levels). `shared_horizon`: every row
-        runs row 0's m* (variants of one situation compared over the same path, and no row rolls on
-        further than the one that matters: the app's occlusion rows)."""
+        runs row 0's m* (variants of one situation compared over the same path). `roll_rows`: only the first
+        this many rows roll on after the first step; the others get f(s, a) alone, in `first_risk`, from the same
+        first batched call (the app's occlusion rows: one model call per step either way)."""
         with torch.inference_mode():
             obs = torch.as_tensor(obs, dtype=torch.float32).reshape(-1, self.obs_dim)
             act = torch.as_tensor(act, dtype=torch.float32).reshape(obs.shape[0], self.act_dim)
             scale2 = self.target_norm.std ** 2
             names = ("next_obs", "var_obs", "cost", "sigma_hat", "aleatoric", "epistemic", "risk")
             rows: dict[str, list[torch.Tensor]] = {k: [] for k in names}
-            m_star, steps, t = None, 1, 0
+            m_star, steps, t, first_risk = None, 1, 0, None
             while t < steps:
                 agg = R.aggregate(*self._members(obs, act, level), sample=False)
                 _, s_hat, f = self._risk_parts(obs, agg)
+                if t == 0 and roll_rows is not None:
+                    first_risk = f.clone()
+                    obs, act, f, s_hat = obs[:roll_rows], act[:roll_rows], f[:roll_rows], s_hat[:roll_rows]
+                    agg = R.Aggregate(*(getattr(agg, n.name)[:roll_rows] for n in fields(R.Aggregate)))
                 if m_star is None:
                     m_star = self.horizon(s_hat)
                     if self.config.warning_steps is not None:
@@ -394,7 +401,9 @@ class WorldModel(nn.Module):
             stacked = {k: torch.stack(v).clone() for k, v in rows.items()}
             m_star = m_star.clone()
             valid = torch.arange(max(steps, 1)).unsqueeze(1) < m_star
-        return Lookahead(valid=valid, m_star=m_star, **stacked)
+        if first_risk is None:
+            first_risk = stacked["risk"][0]
+        return Lookahead(valid=valid, m_star=m_star, first_risk=first_risk, **stacked)
 
     # --- imagination --------------------------------------------------------------------------------------
     def imagine(self, start_obs, policy: Policy, barrier=None, grad: bool = False) -> Imagination:

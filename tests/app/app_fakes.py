@@ -71,6 +71,7 @@ class Lookahead:
     epistemic: np.ndarray
     risk: np.ndarray
     m_star: np.ndarray
+    first_risk: np.ndarray
 
     def cumulative(self):
         return 1.0 - np.cumprod(1.0 - np.clip(self.cost, 0.0, 1.0), axis=0)
@@ -114,16 +115,21 @@ class FakeWorldModel:
         var[:, self.lay.speed_index + 1] = 0.005**2
         return Prediction(nxt, var / 2, var / 2, f, 0.8 * f, np.full(n, 0.3), np.full(n, 0.2), np.full(n, 0.1))
 
-    def lookahead(self, obs, act, shared_horizon=False):
-        """Each row's action held for m* = 4 steps through `predict` (WorldModel.lookahead's contract)."""
-        steps, o = [], np.atleast_2d(obs)
-        for _ in range(4):
+    def lookahead(self, obs, act, shared_horizon=False, roll_rows=None):
+        """Each row's action held for m* = 4 steps through `predict` (WorldModel.lookahead's contract): one
+        call per step, rows past `roll_rows` in the first call only."""
+        steps, o, act = [], np.atleast_2d(obs), np.atleast_2d(act)
+        first = self.predict(o, act)
+        first_risk, k = first.risk, len(o) if roll_rows is None else roll_rows
+        steps.append(Prediction(*(getattr(first, n)[:k] for n in Prediction.__dataclass_fields__)))
+        o, act = steps[-1].next_obs, act[:k]
+        for _ in range(3):
             steps.append(self.predict(o, act))
             o = steps[-1].next_obs
         col = lambda name: np.stack([getattr(p, name) for p in steps])  # noqa: E731
         return Lookahead(col("next_obs"), col("aleatoric_var_obs") + col("epistemic_var_obs"), col("cost"),
                          col("sigma_hat"), col("aleatoric_var"), col("epistemic_var"), col("risk"),
-                         np.full(len(o), 4))
+                         np.full(len(o), 4), first_risk)
 
 
 class FakeAgent:

@@ -48,7 +48,7 @@ def test_fields_path_and_actor_risk_hand_computed():
     assert r.path_sigma[-1] >= 2 * dt * 0.02 * spec.v_max
     # the car in front fills the front sector: removing it drops f from its distance term to the empty value
     front = min((a for a in frame.actors if abs(a.y) < 2), key=lambda a: a.x)
-    assert r.actor_risk[front.id] == pytest.approx(path_p(f_expected) - path_p(0.1 * 0.3), abs=1e-6)
+    assert r.actor_risk[front.id] == pytest.approx(0.5 * (1 - obs[0]) / 2, abs=1e-6)
     back = Risk.from_dict(json.loads(json.dumps(r.to_dict())))
     assert back == r
 
@@ -69,8 +69,8 @@ def test_submit_never_blocks_and_latest_wins():
     gate.set()
     assert mon.wait_idle(5.0)
     assert mon.latest().time == frames[-1].time  # the newest submission was scored, the middle ones dropped
-    # the first job and the last were scored, each in m* = 4 batched steps; the middle ones were dropped
-    assert sum(n > 1 for n in agent.world_model.batch_sizes) == 2 * 4
+    # the first job and the last were scored (one batched occlusion call each); the middle ones were dropped
+    assert sum(n > 1 for n in agent.world_model.batch_sizes) == 2
     mon.clear()
     assert mon.latest() is None
     mon.close()

@@ -108,3 +108,14 @@ def test_shared_horizon_runs_every_row_for_row_0s_m_star():
     assert wm.lookahead(obs, act).m_star.tolist() == [1, 3]
     assert wm.lookahead(obs, act, shared_horizon=True).m_star.tolist() == [1, 1]
     assert wm.lookahead(obs[[1, 0]], act, shared_horizon=True).m_star.tolist() == [3, 3]
+
+
+def test_roll_rows_scores_the_extra_rows_one_step_only():
+    wm = toy()
+    obs = torch.tensor([[-0.85, speed_feature(5.0), speed_feature(10.0), 0.0],
+                        [-0.95, speed_feature(5.0), speed_feature(10.0), 0.0]])
+    act = torch.tensor([[-0.05], [0.0]])
+    la = wm.lookahead(obs, act, roll_rows=1)
+    assert la.cost.shape == (3, 1) and la.path_probability().item() == pytest.approx(1 - 0.9 * 0.9 * 0.1)
+    full = wm.lookahead(obs, act)
+    assert torch.allclose(la.first_risk, full.risk[0])  # f(s, a) of both rows from the first call
