@@ -70,6 +70,7 @@ def run_job(job: tuple[str, str, str, str, int]) -> dict:
     return {"scenario": scenario, "flow": env.flow, "collision_model": collision, "driver": driver, "episodes": n,
             "DS": m["DS"], "SR": m["SR"], "CR": m["CR"], "VR": m["VR"], "timeouts": timeouts,
             "mean_speed": m["speed"], "mean_abs_acc": m["abs_acc"],
+            "rate": getattr(env.backend, "layout").rate(env.flow) if env.flow in ("1", "2") else "",
             "collisions_with_a_road_user": len(seen), "hit_user_observed_1_2s_before": sum(seen),
             "episodes_with_overlap": overlap_episodes, "overlaps_not_counted": missed}
 
@@ -98,18 +99,20 @@ def write(rows: list[dict], command: str) -> None:
     order = {d: i for i, d in enumerate(DRIVERS)}
     rows.sort(key=lambda r: (r["scenario"], r["flow"], r["collision_model"] != "physical", order.get(r["driver"], 9)))
     with open(CSV, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)), restval="")
         w.writeheader()
         w.writerows(rows)
     f2 = lambda r, k: f"{float(r[k]):.2f}"  # noqa: E731
     lines = ["# The SUMO scenarios: reference driver, IDM and a random policy", "",
-             f"Written by `{command}` (evaluation seeds 10,000,000 + i; the reference driver and the flow rates were",
-             "chosen on seeds 0-99). Physical collisions are the default; `paper` is the FNI-RL rule (unregulated",
-             "junctions, front-bumper distances checked once per second).", "",
-             "| scenario | flow | collision model | driver | episodes | DS | SR | CR | VR | timeouts | mean speed (m/s) | "
-             "mean abs acc (m/s²) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "Written by `benchmarks/scenarios_table.py` (the commands are listed at the end) on the evaluation seeds",
+             "10,000,000 + i; the reference driver and the flow rates were chosen on tuning seeds 0-99. Physical",
+             "collisions are the default; `paper` is the FNI-RL rule (unregulated junctions, front-bumper distances",
+             "checked once per second). Rate: vehicles per second per approach of the flow option.", "",
+             "| scenario | flow | rate | collision model | driver | episodes | DS | SR | CR | VR | timeouts | "
+             "mean speed (m/s) | mean abs acc (m/s²) |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['scenario']} | {r['flow']} | {r['collision_model']} | {r['driver']} | {r['episodes']} | "
+        lines.append(f"| {r['scenario']} | {r['flow']} | {r.get('rate', '')} | {r['collision_model']} | {r['driver']} | "
+                     f"{r['episodes']} | "
                      f"{f2(r, 'DS')} | {f2(r, 'SR')} | {f2(r, 'CR')} | {f2(r, 'VR')} | {f2(r, 'timeouts')} | "
                      f"{float(r['mean_speed']):.1f} | {f2(r, 'mean_abs_acc')} |")
     lines += ["", "## Does the observation see what kills?", "",
@@ -128,6 +131,7 @@ def write(rows: list[dict], command: str) -> None:
         if r["collision_model"] == "paper":
             lines.append(f"| {r['scenario']} | {r['flow']} | {r['driver']} | {r['episodes_with_overlap']} | "
                          f"{r['overlaps_not_counted']} |")
+    lines += ["", "Commands:", ""] + [f"- `{c}`" for c in dict.fromkeys(r.get("command", "") for r in rows) if c]
     MD.write_text("\n".join(lines) + "\n")
 
 
@@ -138,21 +142,23 @@ def main() -> None:
     p.add_argument("--scenarios", nargs="+", default=list(LAYOUTS))
     p.add_argument("--drivers", nargs="+", default=list(DRIVERS), choices=DRIVERS)
     p.add_argument("--collision", nargs="+", default=["physical", "paper"], choices=("physical", "paper"))
+    p.add_argument("--flows", nargs="+", default=None, help="only these flow options (default: every flow)")
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--workers", type=int, default=2)
     args = p.parse_args()
     from tqdm import tqdm
 
     jobs = [(s, f, c, d, args.episodes) for s in args.scenarios for f in LAYOUTS[s].flows
-            for c in args.collision for d in args.drivers]
-    rows = {tuple(r[k] for k in KEY): r for r in load_rows()}
-    command = "benchmarks/scenarios_table.py " + " ".join(f"--{k} {' '.join(map(str, v)) if isinstance(v, list) else v}"
-                                                          for k, v in vars(args).items() if k != "workers")
+            if args.flows is None or f in args.flows for c in args.collision for d in args.drivers]
+    command = "python benchmarks/scenarios_table.py " + " ".join(
+        f"--{k} {' '.join(map(str, v)) if isinstance(v, list) else v}" for k, v in vars(args).items()
+        if k != "workers" and v is not None)
     with ProcessPoolExecutor(args.workers, max_tasks_per_child=1) as pool:
         futures = [pool.submit(run_job, j) for j in jobs]
         for fut in tqdm(as_completed(futures), total=len(futures), desc="scenario x flow x model x driver", unit="run"):
             r = fut.result()
-            rows[tuple(str(r[k]) for k in KEY)] = {k: str(v) for k, v in r.items()}
+            rows = {tuple(row[k] for k in KEY): row for row in load_rows()}  # as other runs left them
+            rows[tuple(str(r[k]) for k in KEY)] = {**{k: str(v) for k, v in r.items()}, "command": command}
             write(list(rows.values()), command)  # partial tables as they fill
     print(MD.read_text())
 

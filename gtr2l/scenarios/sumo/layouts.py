@@ -13,9 +13,11 @@ from dataclasses import dataclass
 
 FLOW_RATES = {"1": 0.5, "2": 0.8}  # vehicles per second per approach
 # S1 and S2 at the paper's rates cannot be passed by a careful driver under physical collisions (reference-driver
-# SR 0.33 / 0.23 at 0.5, 30 tuning episodes; docs/scenarios/reference_rates.png): they run at the highest rates the
-# reference driver passes (SR >= 0.95 up to 0.3, 0.70 / 0.73 at 0.4), keeping flow 2 the denser one.
-PASSABLE_JUNCTION_RATES = (("1", 0.2), ("2", 0.3))
+# SR 0.33 / 0.23 at 0.5, 30 tuning episodes; docs/scenarios/reference_rates.png): they run at the highest rates at
+# which the reference driver passes on the tuning seeds, flow 2 the denser one. S1 at 0.3: SR 0.93 on 60 tuning
+# seeds with the final reference driver (docs/scenarios/reference_rates_check.csv), so its flow 2 is 0.25.
+LEFT_TURN_RATES = (("1", 0.2), ("2", 0.25))
+CROSSING_RATES = (("1", 0.2), ("2", 0.3))
 
 # Background vehicle types. "car": SUMO's Krauss driver with a spread of desired speeds (S3-S5). "fni-rl": the
 # four foe types of the paper's SUMO setup (FNI-RL): max speed 10-15 m/s, accel 1-3, decel 1.6-4, sigma 0.1-0.3,
@@ -101,7 +103,7 @@ def _add(layout: SumoLayout) -> None:
 # southbound flow and the two lateral flows, as the paper's setup (FNI-RL): single-lane straight flows only, so
 # no foe waits inside the junction; the lateral (minor) flows yield at their stop lines. Arms are 150 m; the ego
 # starts 80 m before the junction, its goal is 60 m past it (the manoeuvre is the task, not the straight after).
-# Rates: PASSABLE_JUNCTION_RATES, not the paper's 0.5 / 0.8 (see there).
+# Rates: LEFT_TURN_RATES, not the paper's 0.5 / 0.8 (see there).
 _add(SumoLayout(
     name="left-turn",
     ego_route=("S2C", "C2W"), ego_lane=0, ego_depart_pos=70.0, ego_depart_speed=8.0, goal_edge="C2W",
@@ -111,7 +113,7 @@ _add(SumoLayout(
         Approach("east", (("E2C C2W", 1.0),)),
         Approach("west", (("W2C C2E", 1.0),)),
     ),
-    vehicle_types="fni-rl", flow_rates=PASSABLE_JUNCTION_RATES,
+    vehicle_types="fni-rl", flow_rates=LEFT_TURN_RATES,
 ))
 
 # Scenario 2: the ego (south approach, major road) drives straight through to the north across the path of
@@ -126,7 +128,7 @@ _add(SumoLayout(
         Approach("east", (("E2C C2W", 1.0),)),
         Approach("west", (("W2C C2E", 1.0),)),
     ),
-    vehicle_types="fni-rl", flow_rates=PASSABLE_JUNCTION_RATES,
+    vehicle_types="fni-rl", flow_rates=CROSSING_RATES,
 ))
 
 # Scenario 3: the ego drives east along the arterial through two signalised intersections 470 m apart, with
