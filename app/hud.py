@@ -23,7 +23,7 @@ HELP = [
     ("Space", "pause / resume"),
     ("R / N", "restart this seed / next seed"),
     ("1 - 6", "scenario 1-6"),
-    ("Tab", "next driver (agent, keyboard, wheel, IDM)"),
+    ("Tab", "next driver (agent, keyboard, wheel, IDM, reference)"),
     ("K / G", "keyboard takes over / GTR2L agent drives"),
     ("W / Up", "accelerate (keyboard driver)"),
     ("S / Down", "brake"),
