@@ -12,12 +12,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 FLOW_RATES = {"1": 0.5, "2": 0.8}  # vehicles per second per approach
-# S1 and S2 at the paper's rates cannot be passed by a careful driver under physical collisions (reference-driver
-# SR 0.33 / 0.23 at 0.5, 30 tuning episodes; docs/scenarios/reference_rates.png): they run at the highest rates at
-# which the reference driver passes on the tuning seeds, flow 2 the denser one. S1 at 0.3: SR 0.93 on 60 tuning
-# seeds with the final reference driver (docs/scenarios/reference_rates_check.csv), so its flow 2 is 0.25.
+# S1 at the paper's rates cannot be passed by a careful driver under physical collisions (reference-driver SR 0.43
+# at 0.5, 0.73 at 0.4, 0.97 at 0.3, 1.00 at 0.25; 30 tuning episodes each, docs/scenarios/reference_rates.png): it
+# runs at the highest rates at which the reference driver passes on the tuning seeds, flow 2 the denser one (at 0.3,
+# 0.93 on 60 tuning seeds: docs/scenarios/reference_rates_check.csv). S2 passes at the paper's rates (1.00 up to 0.8).
 LEFT_TURN_RATES = (("1", 0.2), ("2", 0.25))
-CROSSING_RATES = (("1", 0.2), ("2", 0.3))
+CROSSING_RATES = tuple(FLOW_RATES.items())
 
 # Background vehicle types. "car": SUMO's Krauss driver with a spread of desired speeds (S3-S5). "fni-rl": the
 # four foe types of the paper's SUMO setup (FNI-RL): max speed 10-15 m/s, accel 1-3, decel 1.6-4, sigma 0.1-0.3,
@@ -118,7 +118,7 @@ _add(SumoLayout(
 
 # Scenario 2: the ego (south approach, major road) drives straight through to the north across the path of
 # left-turners from the north (who pass without waiting in the junction, crossing.con.xml) and the two lateral
-# straight flows (minor, yielding at their stop lines).
+# straight flows (minor, yielding at their stop lines). The paper's rates, 0.5 / 0.8.
 _add(SumoLayout(
     name="crossing",
     ego_route=("S2C", "C2N"), ego_lane=0, ego_depart_pos=70.0, ego_depart_speed=8.0, goal_edge="C2N",
