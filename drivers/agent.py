@@ -90,11 +90,32 @@ class AgentDriver:
         pass
 
 
-class IDMDriverAdapter:
+class _RuleDriver:
+    """What the rule-based app drivers share: `self.policy` (anything with `act(frame, obs)`) decides once per
+    decision interval and the action is held in between, as DrivingEnv holds it."""
+
+    human = False
+
+    def handle_event(self, event) -> None:
+        pass
+
+    def _held_action(self, frame: Frame, obs: np.ndarray) -> DriverOutput:
+        decided = self.hold.due(frame.time)
+        if decided:
+            self.hold.hold(self.policy.act(frame, obs), frame.time, self.spec.decision_interval)
+        return DriverOutput(self.hold.action.copy(), {"decided": decided})
+
+    def status(self) -> DriverStatus:
+        return DriverStatus(True, "")
+
+    def close(self) -> None:
+        pass
+
+
+class IDMDriverAdapter(_RuleDriver):
     """The rule-based IDM baseline (`gtr2l.agents.idm.IDMDriver`) as an app driver."""
 
     name = "idm"
-    human = False
 
     def __init__(self, spec: ScenarioSpec, **params) -> None:
         import dataclasses
@@ -118,29 +139,16 @@ class IDMDriverAdapter:
         self.policy = IDMDriver(spec, self.params)
         self.hold.reset()
 
-    def handle_event(self, event) -> None:
-        pass
-
     def act(self, frame: Frame, obs: np.ndarray) -> DriverOutput:
-        decided = self.hold.due(frame.time)
-        if decided:
-            self.hold.hold(self.policy.act(frame, obs), frame.time, self.spec.decision_interval)
-        return DriverOutput(self.hold.action.copy(), {"decided": decided})
-
-    def status(self) -> DriverStatus:
-        return DriverStatus(True, "")
-
-    def close(self) -> None:
-        pass
+        return self._held_action(frame, obs)
 
 
-class ReferenceDriverAdapter:
+class ReferenceDriverAdapter(_RuleDriver):
     """The reference driver (`gtr2l.agents.reference.ReferenceDriver`, the ground-truth gap-acceptance driver
     that certifies a scenario passable) as an app driver, deciding once per decision interval like IDM. It reads
     the RoadMap, which the session hands it (`road_map`) before each reset."""
 
     name = "reference"
-    human = False
 
     def __init__(self, spec: ScenarioSpec) -> None:
         self.spec = spec
@@ -153,9 +161,6 @@ class ReferenceDriverAdapter:
         self.policy = None  # built at the first frame, from the map of this episode's scenario
         self.hold.reset()
 
-    def handle_event(self, event) -> None:
-        pass
-
     def act(self, frame: Frame, obs: np.ndarray) -> DriverOutput:
         from gtr2l.agents.reference import ReferenceDriver
         from gtr2l.errors import UserError
@@ -164,13 +169,4 @@ class ReferenceDriverAdapter:
             if self.road_map is None:
                 raise UserError("the reference driver needs the scenario's road map; run it in a Session")
             self.policy = ReferenceDriver(self.spec, self.road_map)
-        decided = self.hold.due(frame.time)
-        if decided:
-            self.hold.hold(self.policy.act(frame, obs), frame.time, self.spec.decision_interval)
-        return DriverOutput(self.hold.action.copy(), {"decided": decided})
-
-    def status(self) -> DriverStatus:
-        return DriverStatus(True, "")
-
-    def close(self) -> None:
-        pass
+        return self._held_action(frame, obs)

@@ -268,14 +268,13 @@ class ReferenceDriver:
         """Per road user that may conflict: (its predicted footprint circles [branches, T, 3, 2], their radius,
         the clearance to keep from it)."""
         ego = frame.ego
-        c, s = math.cos(ego.heading), math.sin(ego.heading)
         horizon = self.params.horizon
         s_ego = self._s if self._s is not None else 0.0
-        ahead = (self.route.s >= s_ego - ego.length - 2.0) & (self.route.s <= s_ego + max(ego.speed, self.spec.v_max) * horizon + 5.0)
+        plan_end = s_ego + max(ego.speed, self.spec.v_max) * horizon + 5.0
+        ahead = (self.route.s >= s_ego - ego.length - 2.0) & (self.route.s <= plan_end)
         lo, hi = self.route.xy[ahead].min(axis=0), self.route.xy[ahead].max(axis=0)  # the box the ego's plan stays in
         out = []
         for a in frame.actors:
-            rx, ry = a.x - ego.x, a.y - ego.y
             reach = a.speed * horizon + a.length + 5.0
             if a.x < lo[0] - reach or a.x > hi[0] + reach or a.y < lo[1] - reach or a.y > hi[1] + reach:
                 continue  # cannot come near the ego's plan within the horizon
