@@ -64,12 +64,12 @@ def test_advance_is_the_steps_it_replaces():
     """advance(control, n) ends where n step() calls end, with their events, and stops at a collision."""
     b = SumoBackend("left-turn", flow="2")
     try:
-        for seed in range(20):  # the first seed on which full throttle through the junction collides
+        for seed in range(40):  # the first seed on which full throttle collides between two decision steps
             by_step = []
             b.reset(seed)
             while not by_step or not (by_step[-1][0].collided or by_step[-1][0].reached_goal):
                 by_step.append(_interval_by_steps(b, Control(2.5)))
-            if by_step[-1][0].collided:
+            if by_step[-1][0].collided and by_step[-1][0].step % 5:
                 break
         assert by_step[-1][0].collided
         b.reset(seed)
@@ -204,12 +204,13 @@ def test_a_second_backend_takes_over_the_process_simulation():
 def test_geometric_detection_catches_what_sumo_misses(monkeypatch):
     b = SumoBackend("left-turn", flow="2")
     try:
-        b.reset(5)
         monkeypatch.setattr(b, "_collisions", lambda: [])  # SUMO's own detector silenced
         events = []
-        for _ in range(100):
-            frame = b.step(Control(3.0))
-            events += [e for e in frame.events if e.kind == COLLISION]
+        for seed in range(40):  # full throttle through the junction until some episode hits a foe
+            frame = b.reset(seed)
+            while not (events or frame.reached_goal):
+                frame = b.step(Control(3.0))
+                events += [e for e in frame.events if e.kind == COLLISION]
             if events:
                 break
         assert events and events[0].detail.startswith("geometry:")
