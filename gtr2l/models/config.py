@@ -34,6 +34,10 @@ class WorldModelConfig:
     """Most passes over the (bootstrapped) training split per `fit` call."""
     patience: int = 5
     """Stop after this many epochs without a 1% relative improvement of the held-out NLL."""
+    hand_gradients: bool = False
+    """True: training takes the gradient of ensemble.training_loss from the hand-derived fast path
+    (ensemble.hand_gradients, tested equal to autograd's; timed in benchmarks/results/world_model.md) instead of
+    autograd. A change to the loss must then be derived again by hand, so research code leaves it off."""
 
     # --- risk (Eq. 7-10, 12-13) ---------------------------------------------------------------------------
     beta: float = 0.9

@@ -9,17 +9,17 @@ The log-variance is kept inside learned soft bounds (PETS, Chua et al. 2018):
 with (max_lv - min_lv) penalised in the loss so the bounds stay tight around the data.
 Taking exp of both lines (softplus(z) = log(1 + e^z)) gives the same variance in closed form,
   exp(logvar) = e^min_lv + 1 / (e^-max_lv + e^-raw) = e^min_lv + e^max_lv · σ(raw - max_lv),
-which is what we compute, in the sigmoid form: cheap element-wise ops instead of two softplus (~30 µs each on
-[5, 128, 29] here), with finite values and gradients for any raw output (the reciprocal form's gradient is
-inf/inf = NaN once e^-raw overflows, which an adversary's far-off inputs reach).
+which is what we compute, in the sigmoid form: element-wise ops in place of two softplus, with finite values
+and gradients for any raw output (the reciprocal form's gradient is inf/inf = NaN once e^-raw overflows,
+which an adversary's far-off inputs reach). Tests: the closed form equals exp of the softplus lines, and its
+gradient stays finite for extreme raw outputs (tests/models/test_model_ensemble.py).
 
-Training does not go through autograd: `forward_train`, `training_loss_and_grad` and `backward_layers` are
-the forward pass, the loss with its hand-derived gradient, and the backward pass (a handful of batched
-matmuls and element-wise ops). Each gradient is a new tensor set as `.grad`, replacing the last one (no
-zero_grad needed; new tensors reuse memory just freed, still in cache). The autograd graph of the same loss
-has ~40 nodes per level whose dispatch costs more than their arithmetic at these sizes, and the loss part
-runs once for all K levels of the world model. Tests check the gradients against autograd on `forward` +
-`gaussian_nll` + `cost_nll`.
+Training: `training_loss` is the one definition of the loss, and autograd differentiates it (the default).
+`forward_train`, `hand_gradients` and `backward_layers` are an opt-in fast path
+(WorldModelConfig.hand_gradients): the same forward pass, the loss's gradient derived by hand, and the
+backward pass, with no autograd graph. A change to the loss must be derived again there or the fast path left
+off; tests compare the fast path's gradients and Adam steps with autograd on `training_loss`. Its speed is
+measured in benchmarks/results/world_model.md.
 """
 from __future__ import annotations
 
@@ -101,7 +101,10 @@ class GaussianEnsemble(nn.Module):
     def predict(self, x: torch.Tensor, variance: bool = True):
         """Like `forward` with the variance exp(logvar) instead of logvar, or None when not asked for
         (a lower K level feeds only its mean and cost to the next one)."""
-        out = self._head_output(x)
+        return self.split_head(self._head_output(x), variance)
+
+    def split_head(self, out: torch.Tensor, variance: bool = True):
+        """Raw head output [..., 2·out + 1] -> (mean, variance or None, cost logit)."""
         d = self.out_dim
         mean, logit = out[..., :d], out[..., 2 * d]
         var = soft_bounded_variance(out[..., d : 2 * d], self.max_logvar, self.min_logvar) if variance else None
@@ -136,24 +139,33 @@ class GaussianEnsemble(nn.Module):
             if i:
                 delta = torch.bmm(delta, layer.weight.transpose(1, 2)).mul_(slopes[i - 1])
 
-    def loss_and_grad(self, x: torch.Tensor, y: torch.Tensor, c: torch.Tensor, cost_weight: float,
-                      bound_weight: float) -> torch.Tensor:
-        """This ensemble's training loss (see `training_loss_and_grad`); its gradients replace `.grad`."""
-        out, inputs, slopes = self.forward_train(x)
-        loss, delta = training_loss_and_grad([self], out.unsqueeze(0), y, c, cost_weight, bound_weight)
-        self.backward_layers(delta[0], inputs, slopes)
-        return loss
+
+def member_nll(mean: torch.Tensor, logvar: torch.Tensor, logit: torch.Tensor, y: torch.Tensor, c: torch.Tensor,
+               cost_weight: float) -> torch.Tensor:
+    """Each member's NLL of (Δs, c): Gaussian NLL + cost_weight·Bernoulli NLL, batch means -> [N]."""
+    return gaussian_nll(mean, logvar, y) + cost_weight * cost_nll(logit, c)
+
+
+def training_loss(ensembles, outputs, y: torch.Tensor, c: torch.Tensor, cost_weight: float,
+                  bound_weight: float) -> torch.Tensor:
+    """The training loss of K ensembles: Σ_k Σ_n member_nll + bound_weight·Σ_k bound_penalty.
+
+    outputs: each ensemble's (mean, logvar, logit) for its rows; y [N, B, D] standardised targets, c [N, B]
+    (or [B]) in [0, 1]. This is the one definition; autograd differentiates it unless the hand-derived fast
+    path (`hand_gradients`) is switched on.
+    """
+    return sum(member_nll(mean, logvar, logit, y, c, cost_weight).sum() + bound_weight * ens.bound_penalty()
+               for ens, (mean, logvar, logit) in zip(ensembles, outputs))
 
 
 @torch.no_grad()
-def training_loss_and_grad(ensembles: list[GaussianEnsemble], out: torch.Tensor, y: torch.Tensor, c: torch.Tensor,
-                           cost_weight: float, bound_weight: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """The training loss of K ensembles with the same output size, and its gradient, by hand.
+def hand_gradients(ensembles: list[GaussianEnsemble], out: torch.Tensor, y: torch.Tensor, c: torch.Tensor,
+                   cost_weight: float, bound_weight: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """`training_loss` of K ensembles with the same output size, and its gradient derived by hand (fast path).
 
-    out [K, N, B, 2D+1]: the head outputs of the K ensembles (one tensor program for all of them); y [N, B, D]
-    standardised targets, c [N, B] (or [B]) in [0, 1]. Loss = Σ_k Σ_n (gaussian_nll + cost_weight·cost_nll)
-    + bound_weight·Σ_k bound_penalty, exactly as those functions define it. Sets the log-variance bounds'
-    gradients as `.grad` and returns (loss, ∂L/∂out [K, N, B, 2D+1]) for `backward_layers`.
+    out [K, N, B, 2D+1]: the head outputs of the K ensembles (one tensor program for all of them); y, c as
+    for `training_loss`. Sets the log-variance bounds' gradients as `.grad` and returns (loss,
+    ∂L/∂out [K, N, B, 2D+1]) for `backward_layers`; the loss value itself comes from `training_loss`.
 
     With v = e^min + u, u = 1 / (e^-max + e^-raw), logvar = log v, q = (mean - y) / v,
     w = (mean - y)·q, g = ∂L/∂logvar = (1 - w) / 2M (M = B·D), r = u / v, s = e^-max·u = σ(raw - max)
@@ -163,6 +175,9 @@ def training_loss_and_grad(ensembles: list[GaussianEnsemble], out: torch.Tensor,
     """
     d, b = ensembles[0].out_dim, out.shape[-2]
     m = b * d
+    loss = training_loss(ensembles, [(mean, var.log(), logit) for mean, var, logit in
+                                     (ens.split_head(o) for ens, o in zip(ensembles, out))],
+                         y, c, cost_weight, bound_weight)
     max_lv = torch.stack([e.max_logvar for e in ensembles])  # [K, 1, 1, D]
     min_lv = torch.stack([e.min_logvar for e in ensembles])
     mean, raw, logit = out[..., :d], out[..., d : 2 * d], out[..., 2 * d]
@@ -173,9 +188,6 @@ def training_loss_and_grad(ensembles: list[GaussianEnsemble], out: torch.Tensor,
     q = err / v
     w = err.mul_(q)
     c = c.expand_as(logit)
-    loss = (0.5 / m) * (w.sum() + v.log().sum()) \
-        + (cost_weight / b) * F.binary_cross_entropy_with_logits(logit, c, reduction="sum") \
-        + bound_weight * (max_lv - min_lv).sum()
 
     g = w.sub_(1.0).mul_(-0.5 / m)  # ∂L/∂logvar
     r = u.div_(v)

@@ -21,7 +21,7 @@ from gtr2l.checkpoints import read_marked_checkpoint
 from gtr2l.errors import UserError
 from gtr2l.models import risk as R
 from gtr2l.models.config import WorldModelConfig
-from gtr2l.models.ensemble import GaussianEnsemble, Normaliser, cost_nll, gaussian_nll, training_loss_and_grad
+from gtr2l.models.ensemble import GaussianEnsemble, Normaliser, hand_gradients, member_nll, training_loss
 from gtr2l.models.semantics import StateSemantics
 
 CHECKPOINT_FORMAT = "gtr2l-world-model"
@@ -192,12 +192,25 @@ class WorldModel(nn.Module):
     def update_step(self, x: torch.Tensor, y: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
         """One Adam step on all levels and members. x [N, B, in], y [N, B, D] standardised; c [N, B] in [0, 1].
 
-        Each member gets its own rows (bootstrapped by the caller). Loss = Σ_levels Σ_members
-        (Gaussian NLL + cost_weight·BCE) + logvar_bound_weight·Σ_levels (max_lv - min_lv); a level's inputs
-        from the level below carry no gradient. Gradients by hand (ensemble.py; equal to autograd's on
-        this loss), the loss part once for all levels. Returns the loss.
+        Each member gets its own rows (bootstrapped by the caller). The loss is `ensemble.training_loss` over
+        every level, a level's inputs from the level below detached; autograd differentiates it, or, with
+        config.hand_gradients, the hand-derived fast path does (tested equal). Returns the loss.
         """
-        cfg, d = self.config, self.obs_dim
+        cfg = self.config
+        if cfg.hand_gradients:
+            loss = self._set_hand_gradients(x, y, c)
+        else:
+            self.optimizer.zero_grad(set_to_none=True)
+            loss = training_loss(self.levels, self.level_outputs(x, detach=True), y, c, cfg.cost_weight,
+                                 cfg.logvar_bound_weight)
+            loss.backward()
+        self.optimizer.step()
+        return loss.detach()
+
+    def _set_hand_gradients(self, x: torch.Tensor, y: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        """The fast path of `update_step` (ensemble.hand_gradients): every gradient set as `.grad`, no graph;
+        the loss part once for all levels. Returns the loss."""
+        d = self.obs_dim
         outs, saved, inp = [], [], x
         for k, ens in enumerate(self.levels):
             out, inputs, slopes = ens.forward_train(inp)
@@ -205,11 +218,10 @@ class WorldModel(nn.Module):
             saved.append((inputs, slopes))
             if k + 1 < self.n_levels:
                 inp = self._level_input(x, out[..., :d], torch.sigmoid(out[..., 2 * d]))
-        loss, delta = training_loss_and_grad(list(self.levels), torch.stack(outs), y, c, cfg.cost_weight,
-                                             cfg.logvar_bound_weight)
+        loss, delta = hand_gradients(list(self.levels), torch.stack(outs), y, c, self.config.cost_weight,
+                                     self.config.logvar_bound_weight)
         for k in reversed(range(self.n_levels)):  # the last level's activations are the most recent in cache
             self.levels[k].backward_layers(delta[k], *saved.pop())
-        self.optimizer.step()
         return loss
 
     # --- training -----------------------------------------------------------------------------------------
@@ -290,8 +302,7 @@ class WorldModel(nn.Module):
 
     def _nll(self, x: torch.Tensor, y: torch.Tensor, c: torch.Tensor) -> list[float]:
         """Mean member NLL (Gaussian + cost BCE) per level on standardised data."""
-        outs = self.level_outputs(x)
-        return [float((gaussian_nll(m, lv, y) + self.config.cost_weight * cost_nll(lg, c)).mean()) for m, lv, lg in outs]
+        return [float(member_nll(*out, y, c, self.config.cost_weight).mean()) for out in self.level_outputs(x)]
 
     def _mse(self, inputs: torch.Tensor, targets: torch.Tensor) -> list[float]:
         """Mean squared error of the ensemble-mean state change per level, observation units."""

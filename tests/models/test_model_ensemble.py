@@ -1,10 +1,12 @@
-"""The batched ensemble: one program computes N independent members; soft log-variance bounds; training step
-(hand-written gradients against autograd)."""
+"""The batched ensemble: one program computes N independent members; soft log-variance bounds; the training
+loss (autograd on `training_loss` against the documented formulas, and the hand-derived fast path against
+autograd)."""
 import pytest
 import torch
 import torch.nn.functional as F
 
-from gtr2l.models.ensemble import GaussianEnsemble, Normaliser, cost_nll, gaussian_nll, soft_bounded_variance
+from gtr2l.models.ensemble import (GaussianEnsemble, Normaliser, cost_nll, gaussian_nll, hand_gradients,
+                                   soft_bounded_variance, training_loss)
 
 torch.set_num_threads(1)
 
@@ -111,20 +113,48 @@ def reference_loss(ens, x, y, c, cost_weight, bound_weight):
             + bound_weight * ens.bound_penalty())
 
 
+def hand_step(ens, x, y, c, cost_weight, bound_weight):
+    """The fast path on one ensemble: forward, hand-derived loss gradient, backward; gradients set as .grad."""
+    out, inputs, slopes = ens.forward_train(x)
+    loss, delta = hand_gradients([ens], out.unsqueeze(0), y, c, cost_weight, bound_weight)
+    ens.backward_layers(delta[0], inputs, slopes)
+    return loss
+
+
+def small_double_ensemble(hidden):
+    ens = GaussianEnsemble(3, 6, 4, hidden).double()
+    with torch.no_grad():  # bounds the raw outputs really reach
+        ens.max_logvar.copy_(torch.tensor([0.5, -0.5, 1.0, 0.0]).reshape(1, 1, 4))
+        ens.min_logvar.copy_(torch.tensor([-1.0, -2.0, -0.5, -3.0]).reshape(1, 1, 4))
+    x, y = torch.randn(3, 10, 6, dtype=torch.float64) * 2, torch.randn(3, 10, 4, dtype=torch.float64)
+    c = (torch.rand(3, 10) < 0.3).double()
+    return ens, x, y, c
+
+
+def test_training_loss_through_autograd_is_the_documented_loss():
+    """The default path: autograd on training_loss(forward) gives the documented loss and its gradients."""
+    torch.manual_seed(0)
+    ens, x, y, c = small_double_ensemble((16, 8))
+    ref = reference_loss(ens, x, y, c, 0.7, 0.01)
+    ref.backward()
+    expected = {name: p.grad.clone() for name, p in ens.named_parameters()}
+    ens.zero_grad()
+    loss = training_loss([ens], [ens(x)], y, c, 0.7, 0.01)
+    loss.backward()
+    assert loss.item() == pytest.approx(ref.item(), rel=1e-12)
+    for name, p in ens.named_parameters():
+        assert torch.allclose(p.grad, expected[name], rtol=1e-9, atol=1e-14), name
+
+
 def test_hand_written_gradients_equal_autograd():
     torch.manual_seed(0)
     for hidden in ((16, 8), (8,), ()):
-        ens = GaussianEnsemble(3, 6, 4, hidden).double()
-        with torch.no_grad():  # bounds the raw outputs really reach
-            ens.max_logvar.copy_(torch.tensor([0.5, -0.5, 1.0, 0.0]).reshape(1, 1, 4))
-            ens.min_logvar.copy_(torch.tensor([-1.0, -2.0, -0.5, -3.0]).reshape(1, 1, 4))
-        x, y = torch.randn(3, 10, 6, dtype=torch.float64) * 2, torch.randn(3, 10, 4, dtype=torch.float64)
-        c = (torch.rand(3, 10) < 0.3).double()
+        ens, x, y, c = small_double_ensemble(hidden)
         ref = reference_loss(ens, x, y, c, 0.7, 0.01)
         ref.backward()
         expected = {name: p.grad.clone() for name, p in ens.named_parameters()}
         for _ in range(2):  # the second call overwrites .grad, it does not add to it
-            loss = ens.loss_and_grad(x, y, c, 0.7, 0.01)
+            loss = hand_step(ens, x, y, c, 0.7, 0.01)
             assert loss.item() == pytest.approx(ref.item(), rel=1e-12)
             for name, p in ens.named_parameters():
                 assert torch.allclose(p.grad, expected[name], rtol=1e-9, atol=1e-14), (hidden, name)

@@ -246,11 +246,12 @@ def test_load_rejects_a_damaged_state(tmp_path):
         WorldModel.load(path)
 
 
-def test_update_step_is_one_adam_step_on_the_documented_loss():
-    """update_step's hand gradients against autograd on Σ (Gaussian NLL + BCE) + bound penalty, level inputs
-    from the level below detached, the same Adam."""
+@pytest.mark.parametrize("hand", [False, True], ids=["autograd", "hand_gradients"])
+def test_update_step_is_one_adam_step_on_the_documented_loss(hand):
+    """update_step (autograd by default, or the hand-derived fast path) against autograd on Σ (Gaussian NLL +
+    BCE) + bound penalty written out here, level inputs from the level below detached, the same Adam."""
     torch.manual_seed(0)
-    wm = WorldModel(4, 1, ONE_USER, WorldModelConfig(**SMALL, levels=3)).double()
+    wm = WorldModel(4, 1, ONE_USER, WorldModelConfig(**SMALL, levels=3, hand_gradients=hand)).double()
     ref = copy.deepcopy(wm)
     cfg = wm.config
     for step in range(3):
@@ -264,8 +265,27 @@ def test_update_step_is_one_adam_step_on_the_documented_loss():
         expected.backward()
         ref.optimizer.step()
         assert loss.item() == pytest.approx(expected.item(), rel=1e-12)
+        assert not loss.requires_grad
         for (name, p), q in zip(wm.named_parameters(), ref.parameters()):
             assert torch.allclose(p, q, rtol=0, atol=1e-12), (step, name)
+
+
+def test_training_goes_through_autograd_unless_the_fast_path_is_asked_for(monkeypatch):
+    """The default trains without the hand-derived gradient, so a change to the loss needs no derivation."""
+    import gtr2l.models.world_model as world_model
+
+    assert WorldModelConfig().hand_gradients is False
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the hand-derived gradient ran by default")
+
+    monkeypatch.setattr(world_model, "hand_gradients", refuse)
+    obs, act, nxt, cost = traffic_data(64)
+    WorldModel(obs.shape[1], act.shape[1], ONE_USER, WorldModelConfig(**SMALL)).fit(obs, act, nxt, cost,
+                                                                                   max_updates=2)
+    fast = WorldModel(obs.shape[1], act.shape[1], ONE_USER, WorldModelConfig(**SMALL, hand_gradients=True))
+    with pytest.raises(AssertionError, match="hand-derived"):
+        fast.fit(obs, act, nxt, cost, max_updates=1)
 
 
 def test_members_compute_no_lower_level_variance_yet_match_the_level_outputs():
