@@ -4,9 +4,10 @@ The batched arm is the real `WorldModel`. The loop arm is the same `WorldModel` 
 wiring, risk, imagination, barrier, the same fused Adam settings) with each level's batched [N, in, out]
 ensemble replaced by N separate member MLPs (nn.Linear layers, the same formulas) called one after another
 in a Python loop, and trained the plain way, through autograd: per member its own loss, backward and Adam
-step (or, `loop_shared`, one summed loss and one Adam). The batched arm trains with its hand-written
-gradients (ensemble.py, tested equal to autograd's). Same sizes, same data, same mini-batch indices, same
-start states and policy. The arms are timed in a rotating order, call by call (and, for training, also in
+step (or, `loop_shared`, one summed loss and one Adam). The batched arm trains as WorldModel does by default,
+through autograd on ensemble.training_loss; `batched_hand` is the same model with the opt-in hand-derived
+gradient (WorldModelConfig.hand_gradients, tested equal to autograd's), so the fast path's worth is measured
+beside the default. Same sizes, same data, same mini-batch indices, same start states and policy. The arms are timed in a rotating order, call by call (and, for training, also in
 turns of consecutive steps as fit() runs them), so load from other jobs on this shared machine falls on
 every arm alike.
 
@@ -23,6 +24,7 @@ compute-bound (see --sweep); --breakdown shows what bounds it at the default siz
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 import time
@@ -38,7 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gtr2l.models import Barrier, StateSemantics, WorldModel, WorldModelConfig  # noqa: E402
 from gtr2l.models import risk as R  # noqa: E402
-from gtr2l.models.ensemble import cost_nll, gaussian_nll, soft_bounded_variance  # noqa: E402
+from gtr2l.models.ensemble import member_nll, soft_bounded_variance, training_loss  # noqa: E402
 
 clock = time.perf_counter  # wall clock; --cpu-time switches to this thread's CPU clock
 TARGETS = {"training": 3.0, "training_consecutive": 3.0, "rollout": 4.0}
@@ -119,10 +121,8 @@ class LoopWorldModel(WorldModel):
     def update_step(self, x, y, c):
         cfg = self.config
         if not self.separate:
-            loss = x.new_zeros(())
-            for level, (mean, logvar, logit) in zip(self.levels, self.level_outputs(x, detach=True)):
-                loss = loss + (gaussian_nll(mean, logvar, y) + cfg.cost_weight * cost_nll(logit, c)).sum()
-                loss = loss + cfg.logvar_bound_weight * level.bound_penalty()
+            loss = training_loss(self.levels, self.level_outputs(x, detach=True), y, c, cfg.cost_weight,
+                                 cfg.logvar_bound_weight)
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             self.optimizer.step()
@@ -133,8 +133,7 @@ class LoopWorldModel(WorldModel):
             for n, (member, opt) in enumerate(zip(level.members, optims)):
                 inp = x[n] if prev is None else torch.cat([x[n], prev[n]], dim=-1)
                 mean, logvar, logit = member(inp)
-                loss = (gaussian_nll(mean[None], logvar[None], y[n][None]).sum()
-                        + cfg.cost_weight * cost_nll(logit[None], c[n][None]).sum()
+                loss = (member_nll(mean[None], logvar[None], logit[None], y[n][None], c[n][None], cfg.cost_weight).sum()
                         + cfg.logvar_bound_weight * member.bound_penalty())
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
@@ -180,7 +179,7 @@ def interleaved(calls: dict[str, Callable[[int], int]], n: int, warmup: int = 3,
 
 @dataclass
 class Bench:
-    """The three arms with fitted normalisers, and the shared data, indices, policy, barrier and start states."""
+    """The four arms with fitted normalisers, and the shared data, indices, policy, barrier and start states."""
 
     arms: dict[str, WorldModel]
     x: torch.Tensor
@@ -214,6 +213,7 @@ def build(members: int, levels: int, batch: int, hidden: tuple[int, ...], obs_di
                          ego_speed_index=24, v_max=13.89, sensor_range=200.0)
     obs, act, nxt, cost = synthetic_data(4096, obs_dim, act_dim)
     arms = {"batched": WorldModel(obs_dim, act_dim, sem, cfg),
+            "batched_hand": WorldModel(obs_dim, act_dim, sem, dataclasses.replace(cfg, hand_gradients=True)),
             "loop": LoopWorldModel(obs_dim, act_dim, sem, cfg, separate=True),
             "loop_shared": LoopWorldModel(obs_dim, act_dim, sem, cfg, separate=False)}
     for model in arms.values():  # fits the normalisers (same data, same statistics)
@@ -230,8 +230,8 @@ def measure(train_steps: int, rollouts: int, **sizes) -> dict[str, dict[str, flo
     """Training steps/s and imagination transitions/s of each arm on the same data, indices and states."""
     bench = build(train_steps=train_steps, **sizes)
     training = interleaved({arm: bench.train_call(arm) for arm in bench.arms}, train_steps)
-    consecutive = interleaved({arm: bench.train_call(arm) for arm in ("batched", "loop")}, train_steps,
-                              warmup=1, block=CONSECUTIVE)
+    consecutive = interleaved({arm: bench.train_call(arm) for arm in ("batched", "batched_hand", "loop")},
+                              train_steps, warmup=1, block=CONSECUTIVE)
     rollout = interleaved({arm: bench.rollout_call(arm) for arm in ("batched", "loop")}, rollouts)
     return {arm: {"training": training[arm], "training_consecutive": consecutive.get(arm, math.nan),
                   "rollout": rollout.get(arm, math.nan)} for arm in bench.arms}
@@ -434,6 +434,13 @@ def main(argv: list[str] | None = None) -> int:
     for key, arm, label in rows:
         b, loop = r["batched"][key], r[arm][key]
         print(f"| {label} | {b:,.1f} | {loop:,.1f} | {b / loop:.2f}x | >= {TARGETS[key]:.0f}x |")
+    print("\nThe opt-in hand-derived gradient (WorldModelConfig.hand_gradients) against the default, autograd:\n")
+    print("| measure | batched, autograd (default) | batched, hand_gradients | hand / autograd |")
+    print("|---|---:|---:|---:|")
+    for key, label in (("training", "training steps/s, interleaved call by call"),
+                       ("training_consecutive", f"training steps/s, {CONSECUTIVE} consecutive steps per turn")):
+        a, h = r["batched"][key], r["batched_hand"][key]
+        print(f"| {label} | {a:,.1f} | {h:,.1f} | {h / a:.2f}x |")
     if args.sweep:
         print("\nRatios batched / loop (own backward + Adam; rollout) by batch and hidden size:\n")
         print("| batch | hidden | training ratio | rollout ratio | batched train steps/s | batched rollout tr/s |")
