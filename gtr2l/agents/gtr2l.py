@@ -28,6 +28,12 @@ At test time `shielded_act` is the risk shield: when the risk of the policy's ac
 the lowest risk is taken. The risk is the one the app's overlay shows (`shield_risk = "path"`): the
 probability of a violation along the m*-step path with the action held, 1 − Π(1 − ĉ_t), calibrated when the
 checkpoint carries a `RiskCalibration`; "one_step" scores f(s, a) as before.
+
+The warning reading (`warning_lookahead`): the paper's m* (Eq. 11) falls to 1 where σ̂ is high, i.e. right
+before collisions, so a path of m* steps cannot warn a second ahead (benchmarks/results/risk_quality.md).
+For what the overlay and the shield read — never for training, which keeps Eq. 11 — a checkpoint may fix the
+path length (world model `warning_steps`) and let the policy drive it after the first action
+(`warning_rollout = "policy"`); `main.py risk-quality --write-checkpoint` sets both with the calibration.
 """
 from __future__ import annotations
 
@@ -63,13 +69,16 @@ class GTR2LConfig(ModelBasedConfig):
     shield_candidates: int = 32  # Gaussian-perturbed candidate actions scored by the shield
     shield_noise: float = 0.3  # std of the perturbation (normalised action units)
     shield_seed: int = 12345  # seed of the shield's own generator (deterministic evaluation)
+    warning_rollout: str = "hold"  # the overlay's and shield's path: "hold" the scored action for every step, or
+    # "policy": the scored action first, then the agent's deterministic policy (its length: world model warning_steps)
 
     def __post_init__(self) -> None:
         super().__post_init__()
         bad = [f"{name}={value!r} (choose {' or '.join(ok)})" for name, value, ok in (
             ("risk_reading", self.risk_reading, ("lookahead", "one_step")),
             ("constraint", self.constraint, ("mean", "hinge")),
-            ("shield_risk", self.shield_risk, ("path", "one_step"))) if value not in ok]
+            ("shield_risk", self.shield_risk, ("path", "one_step")),
+            ("warning_rollout", self.warning_rollout, ("hold", "policy"))) if value not in ok]
         if bad:
             raise ValueError("GTR2LConfig: " + "; ".join(bad))
 
@@ -185,10 +194,20 @@ class GTR2LAgent(ModelBasedAgent):
             o = torch.as_tensor(obs, dtype=torch.float32).reshape(1, -1).expand(len(actions), -1)
             return self.world_model.risk(o, torch.as_tensor(actions, dtype=torch.float32)).f.numpy()
 
+    def warning_lookahead(self, obs, actions, **kw):
+        """The path the overlay and the shield score for rows obs [B, D] / actions [B, A]: its length is the world
+        model's warning_steps (None: m* of Eq. 11, the paper's lookahead); `warning_rollout` says whether the
+        action is held or the policy takes over after it. Training's imagination is not affected."""
+        policy = self.deterministic_policy if self.config.warning_rollout == "policy" else None
+        return self.world_model.lookahead(obs, actions, policy=policy, **kw)
+
+    def deterministic_policy(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.actor(obs, True)[0]
+
     def path_risk_of(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """Raw path probability 1 − Π(1 − ĉ_t) of holding each of [K, act_dim] actions for m* steps."""
+        """Raw path probability 1 − Π(1 − ĉ_t) of each of [K, act_dim] actions along the warning path."""
         o = np.repeat(np.asarray(obs, dtype=np.float32).reshape(1, -1), len(actions), axis=0)
-        return self.world_model.lookahead(o, np.asarray(actions, dtype=np.float32)).path_probability().numpy()
+        return self.warning_lookahead(o, np.asarray(actions, dtype=np.float32)).path_probability().numpy()
 
     def calibrated(self, raw: np.ndarray) -> np.ndarray:
         """The checkpoint's calibration applied to raw path probabilities (identity without one)."""

@@ -59,6 +59,7 @@ class RiskCalibration:
     target_false_alarms_per_min: float = 0.2  # what the threshold was chosen for (on the fitting episodes)
     fitted_on: str = ""  # which episodes (scenario, drivers, seeds), for the record
     ttc_threshold: float | None = None  # inverse-TTC (1/s) alarm threshold for the same false-alarm target
+    reading: str = "path"  # the raw score it maps: "path" (m* of Eq. 11), "path_h<k>" or "pi_path_h<k>" (k steps)
 
     @staticmethod
     def fit(raw: np.ndarray, label: np.ndarray, threshold: float = 0.5, **kw) -> "RiskCalibration":
@@ -74,7 +75,8 @@ class RiskCalibration:
         return {"xs": torch.as_tensor(self.xs, dtype=torch.float64), "ys": torch.as_tensor(self.ys, dtype=torch.float64),
                 "threshold": float(self.threshold), "horizon_s": float(self.horizon_s),
                 "target_false_alarms_per_min": float(self.target_false_alarms_per_min), "fitted_on": str(self.fitted_on),
-                "ttc_threshold": None if self.ttc_threshold is None else float(self.ttc_threshold)}
+                "ttc_threshold": None if self.ttc_threshold is None else float(self.ttc_threshold),
+                "reading": str(self.reading)}
 
     @staticmethod
     def from_state(state: dict[str, Any]) -> "RiskCalibration":
@@ -84,4 +86,5 @@ class RiskCalibration:
             raise ValueError("risk calibration knots must be 1-D, equally long, increasing and non-decreasing")
         return RiskCalibration(xs, ys, float(state["threshold"]), float(state.get("horizon_s", 2.0)),
                                float(state.get("target_false_alarms_per_min", 0.2)), str(state.get("fitted_on", "")),
-                               None if state.get("ttc_threshold") is None else float(state["ttc_threshold"]))
+                               None if state.get("ttc_threshold") is None else float(state["ttc_threshold"]),
+                               str(state.get("reading", "path")))

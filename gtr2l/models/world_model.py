@@ -376,20 +376,26 @@ class WorldModel(nn.Module):
                             epistemic=p.epistemic_var, m_star=self.horizon(p.sigma_hat.detach()))
 
     def lookahead(self, obs, act, level: int | None = None, shared_horizon: bool = False,
-                  roll_rows: int | None = None) -> Lookahead:
+                  roll_rows: int | None = None, steps: int | None = None, policy: Policy | None = None) -> Lookahead:
         """Hold each row's action for its m* steps from obs [B, D] (see Lookahead); no gradient. `level`
         scores one reasoning level's members alone (default: config.risk_levels). `shared_horizon`: every row
         runs row 0's m* (variants of one situation compared over the same path). `roll_rows`: only the first
         this many rows roll on after the first step; the others get f(s, a) alone, in `first_risk`, from the same
-        first batched call (the app's occlusion rows: one model call per step either way)."""
+        first batched call (the app's occlusion rows: one model call per step either way). `steps`: run exactly
+        this many steps for every row (overrides Eq. 11 and config.warning_steps). `policy`: the given action is
+        the first one only; each later step takes policy(predicted state) instead of holding it."""
+        if steps is not None and steps < 1:
+            raise ValueError(f"lookahead steps must be at least 1, got {steps}")
         with torch.inference_mode():
             obs = torch.as_tensor(obs, dtype=torch.float32).reshape(-1, self.obs_dim)
             act = torch.as_tensor(act, dtype=torch.float32).reshape(obs.shape[0], self.act_dim)
             scale2 = self.target_norm.std ** 2
             names = ("next_obs", "var_obs", "cost", "sigma_hat", "aleatoric", "epistemic", "risk")
             rows: dict[str, list[torch.Tensor]] = {k: [] for k in names}
-            m_star, steps, t, first_risk = None, 1, 0, None
+            fixed_steps, m_star, steps, t, first_risk = steps, None, 1, 0, None
             while t < steps:
+                if t > 0 and policy is not None:
+                    act = torch.as_tensor(policy(obs), dtype=torch.float32).reshape(obs.shape[0], self.act_dim)
                 agg = R.aggregate(*self._members(obs, act, level), sample=False)
                 _, s_hat, f = self._risk_parts(obs, agg)
                 if t == 0 and roll_rows is not None:
@@ -398,7 +404,9 @@ class WorldModel(nn.Module):
                     agg = R.Aggregate(*(getattr(agg, n.name)[:roll_rows] for n in fields(R.Aggregate)))
                 if m_star is None:
                     m_star = self.horizon(s_hat)
-                    if self.config.warning_steps is not None:
+                    if fixed_steps is not None:
+                        m_star = torch.full_like(m_star, int(fixed_steps))
+                    elif self.config.warning_steps is not None:
                         m_star = torch.full_like(m_star, int(self.config.warning_steps))
                     elif shared_horizon and len(m_star):
                         m_star = torch.full_like(m_star, int(m_star[0]))

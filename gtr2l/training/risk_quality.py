@@ -5,20 +5,21 @@ model and with a kinematic baseline, and reports, for "collision within 1 / 2 / 
 precision with bootstrap intervals over episodes, a reliability diagram, the lead of the alarm before each
 collision, the share of collisions warned >= 1 s ahead and false alarms per minute of collision-free driving.
 
-Scores logged at each decision step, all for the action the driver is about to apply:
-  path        raw 1 − Π(1 − ĉ_t) over the m*-step path with the action held (WorldModel.lookahead): what the
-              app's overlay shows, before calibration
-  calibrated  the same through the checkpoint's (or this run's) isotonic calibration
-  f_m         f(s^m, a^m) at the end of that path (Eq. 12)
-  f_one_step  f(s, a) as the app showed it before issue 14 (one step, top level only)
-  path_fixed  the path probability over m_max steps whatever σ̂ (warning_steps = m_max; "path" follows the
-              checkpoint's warning_steps, None = m* of Eq. 11)
-  path_top    the path probability with the top level's members only (risk_levels="top")
-  path_l0     the path probability from level 0 alone (is level 1 adding anything?)
-  inv_ttc     the baseline: 1 / time-to-collision from the Frame (constant velocities, boxes in the ego frame)
+Scores, all on the same decision steps and for the action the driver is about to apply (see `Scorer` and
+`derive_readings`; the raw per-step columns c1..c6, f1..f6, pc1..pc6 are logged too):
+  path          the paper's reading: 1 − Π(1 − ĉ_t) over the m*-step path (Eq. 11) with the action held
+  calibrated    `path` through this run's isotonic calibration (validation episodes)
+  f_m           f(s^m, a^m) at the end of that path (Eq. 12)
+  f_one_step    f(s, a) as the app showed it before issue 14 (one step, top level only)
+  path_h{k}     the path probability over a fixed k steps (k·Δt seconds) with the action held, whatever σ̂
+  max_h{k}      max_t ĉ_t over those k steps;  f_h{k}: f at step k
+  pi_path_h{k}  k fixed steps, the given action first and the agent's deterministic policy after it
+  warning       `--warning-reading` (default path_h4) through its own calibration: the warning option
+  inv_ttc       the baseline: 1 / time-to-collision from the Frame (constant velocities, boxes in the ego frame)
 
-Seeds: validation episodes use VALIDATION_SEED_BASE + i and test episodes TEST_SEED_BASE + i, disjoint from
-training (run_seed·100 000 + i, below 10^7) and from `main.py evaluate` (10^7 + 1000·r + i). Calibration and
+Seeds: validation episodes use --val-seed-base + i (default 40 000 000) and test episodes --test-seed-base + i
+(default 30 000 000), disjoint from training (run_seed·100 000 + i, below 10^7), from `main.py evaluate`
+(10^7 + 1000·r + i) and from the experiment grid's model-selection episodes (2·10^7 + 1000·n + i). Calibration and
 every alarm threshold are fitted on the validation episodes only; everything reported is on the test ones.
 Each score's alarm threshold is its lowest value with at most `--target-fa` false alarms per minute on the
 validation episodes, so all scores are compared at the same false-alarm budget.
@@ -39,11 +40,12 @@ from gtr2l.scenarios.frame import Frame
 from gtr2l.models.ttc import inverse_ttc
 from gtr2l.training import risk_metrics as M
 
-VALIDATION_SEED_BASE = 20_000_000
+VALIDATION_SEED_BASE = 40_000_000  # not 20 000 000: the experiment grid picks models on 20 000 000 + 1000n + i
 TEST_SEED_BASE = 30_000_000
 HORIZONS = (1.0, 2.0, 3.0)
 CALIBRATION_HORIZON = 2.0  # the calibrated probability is of a collision within this many seconds
-SCORES = ("path", "calibrated", "path_fixed", "f_m", "f_one_step", "path_top", "path_l0", "inv_ttc")
+REPORT_SCORES = ("path", "calibrated", "f_m", "f_one_step", "path_h2", "path_h3", "path_h4", "path_h6", "max_h4",
+                 "max_h6", "f_h4", "pi_path_h2", "pi_path_h4", "pi_path_h6", "warning", "inv_ttc")
 DRIVERS = ("idm", "agent", "reference", "reckless")
 
 
@@ -94,39 +96,79 @@ def make_driver(name: str, env, agent) -> Callable[[np.ndarray, Frame], np.ndarr
 
 
 # --- scoring one step -----------------------------------------------------------------------------------------
-class Scorer:
-    """Every score of SCORES for one (obs, action, frame), from the agent's world model."""
+LOGGED_STEPS = 6  # per-step ĉ and f of the fixed-horizon paths are logged this far (3 s at Δt = 0.5 s)
 
-    def __init__(self, agent):
+
+class Scorer:
+    """The per-step inputs of every reading for one (obs, action, frame), from the agent's world model.
+
+    One `lookahead` of LOGGED_STEPS steps with the action held gives ĉ_t and f_t of every step ("c1".."c6",
+    "f1".."f6"); the paper's readings cut that same deterministic rollout at m* (m* comes from σ̂ of the first
+    step, Eq. 11, so the first m* steps are exactly `lookahead`'s m*-step path). With `policy_paths`, a second
+    rollout takes the given action first and the agent's deterministic policy after it ("pc1".."pc6"). The
+    readings themselves (`path`, `f_m`, `path_h4`, ...) are derived from these columns by `derive_readings`,
+    so new readings can be scored from the saved steps.npz without driving again.
+    """
+
+    def __init__(self, agent, steps: int = LOGGED_STEPS, policy_paths: bool = True):
         self.agent, self.model = agent, agent.world_model
+        self.steps = max(int(steps), int(self.model.config.m_max))
+        self.policy_paths = policy_paths
+
+    def _policy(self, obs):
+        return self.agent.actor(obs, True)[0]
 
     def __call__(self, obs: np.ndarray, action: np.ndarray, frame: Frame) -> dict[str, float]:
         import torch
 
-        wm, cfg = self.model, self.model.config
+        wm = self.model
         o, a = obs[None].astype(np.float32), np.clip(action, -1, 1)[None].astype(np.float32)
-        la = wm.lookahead(o, a)
-        out = {"path": float(la.path_probability()[0]), "f_m": float(la.final_risk()[0])}
-        out["calibrated"] = float(self.agent.calibrated(np.array([out["path"]]))[0])
-        saved, saved_steps = cfg.risk_levels, cfg.warning_steps
-        try:
-            cfg.warning_steps = cfg.m_max
-            out["path_fixed"] = float(wm.lookahead(o, a).path_probability()[0])
-            cfg.warning_steps = saved_steps
-            cfg.risk_levels = "top"
-            out["path_top"] = float(wm.lookahead(o, a).path_probability()[0])
-            with torch.inference_mode():
-                out["f_one_step"] = float(wm.predict(o, a).risk[0])
-                p0 = wm.predict(o, a)
-                out["kappa"], out["sigma_hat"] = float(p0.kappa[0]), float(p0.sigma_hat[0])
-                out["aleatoric"], out["epistemic"] = float(p0.aleatoric_var[0]), float(p0.epistemic_var[0])
-        finally:
-            cfg.risk_levels, cfg.warning_steps = saved, saved_steps
-        out["path_l0"] = float(wm.lookahead(o, a, level=0).path_probability()[0])
-        out["lead_steps"] = float(la.m_star[0])
+        held = wm.lookahead(o, a, steps=self.steps)
+        out = {"m_star": float(wm.horizon(held.sigma_hat[0])[0])}
+        for t in range(self.steps):
+            out[f"c{t + 1}"], out[f"f{t + 1}"] = float(held.cost[t, 0]), float(held.risk[t, 0])
+        if self.policy_paths:
+            pol = wm.lookahead(o, a, steps=self.steps, policy=self._policy)
+            for t in range(self.steps):
+                out[f"pc{t + 1}"] = float(pol.cost[t, 0])
+        with torch.inference_mode():
+            p0 = wm.predict(o, a)  # top level only: the app's f(s, a) before issue 14
+            out["f_one_step"] = float(p0.risk[0])
+            out["kappa"], out["sigma_hat"] = float(p0.kappa[0]), float(p0.sigma_hat[0])
+            out["aleatoric"], out["epistemic"] = float(p0.aleatoric_var[0]), float(p0.epistemic_var[0])
         out["inv_ttc"] = inverse_ttc(frame)
         out["nearest_m"] = min((math.hypot(u.x - frame.ego.x, u.y - frame.ego.y) for u in frame.actors), default=math.inf)
         return out
+
+
+def path_of(costs: list[np.ndarray]) -> np.ndarray:
+    """1 − Π_t (1 − ĉ_t) over the given per-step columns."""
+    return 1.0 - np.prod([1.0 - np.clip(c, 0.0, 1.0) for c in costs], axis=0)
+
+
+def derive_readings(scores: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The readings of one episode's logged columns (see READINGS); added to `scores` in place and returned.
+
+    paper (Eq. 11 horizon):  path = 1 − Π_{t≤m*}(1 − ĉ_t), f_m = f_{m*} (Eq. 12)
+    fixed k steps, held:     path_h{k} = 1 − Π_{t≤k}(1 − ĉ_t), max_h{k} = max_{t≤k} ĉ_t, f_h{k} = f_k
+    fixed k steps, policy:   pi_path_h{k} (the given action first, the agent's policy after)
+    """
+    steps = sum(1 for k in scores if k[0] == "c" and k[1:].isdigit())
+    if not steps:
+        return scores
+    c = [scores[f"c{t}"] for t in range(1, steps + 1)]
+    m = np.clip(scores["m_star"].astype(int), 1, steps)
+    cum = np.stack([path_of(c[: t + 1]) for t in range(steps)])  # [steps, T]
+    idx = np.arange(len(m))
+    scores["path"] = cum[m - 1, idx]
+    scores["f_m"] = np.stack([scores[f"f{t}"] for t in range(1, steps + 1)])[m - 1, idx]
+    for k in range(2, steps + 1):
+        scores[f"path_h{k}"] = cum[k - 1]
+        scores[f"max_h{k}"] = np.max(np.stack(c[:k]), axis=0)
+        scores[f"f_h{k}"] = scores[f"f{k}"]
+        if f"pc{k}" in scores:
+            scores[f"pi_path_h{k}"] = path_of([scores[f"pc{t}"] for t in range(1, k + 1)])
+    return scores
 
 
 def run_episodes(env, driver_name: str, driver, scorer: Scorer, seeds: list[int], desc: str = "") -> list[M.EpisodeLog]:
@@ -150,7 +192,7 @@ def run_episodes(env, driver_name: str, driver, scorer: Scorer, seeds: list[int]
                 collision = frame.time
             if terminated or truncated:
                 break
-        scores = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+        scores = derive_readings({k: np.array([r[k] for r in rows]) for k in rows[0]})
         logs.append(M.EpisodeLog(seed, driver_name, np.array(times), scores, collision, float(frame.time)))
     return logs
 
@@ -270,17 +312,48 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bootstrap", type=int, default=300, help="bootstrap resamples for the intervals")
     p.add_argument("--write-checkpoint", type=Path, default=None,
                    help="write the checkpoint with this run's calibration and alarm threshold to this file")
-    p.add_argument("--shield-episodes", type=int, default=0, help="also compare CR with the shield off / on on this many test seeds")
+    p.add_argument("--shield-episodes", type=int, default=0, help="also compare CR with the shield off / on on this many test seeds (the shield scoring the "
+                   "calibrated --warning-reading)")
     p.add_argument("--shield-threshold", type=float, default=None, help="shield threshold (default: the calibrated alarm threshold)")
     p.add_argument("--shield-first-seed", type=int, default=0, help="the shield comparison plays test seeds "
-                   "TEST_SEED_BASE + this + i (a fresh block to confirm a setting chosen on other seeds)")
+                   "--test-seed-base + this + i (a fresh block to confirm a setting chosen on other seeds)")
     p.add_argument("--shield-noise", type=float, default=None, help="std of the shield's candidate perturbation "
                    "(default: the checkpoint's shield_noise)")
     p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                    help="world-model config overrides for this run, e.g. risk_levels=top kappa_floor=0.5")
     p.add_argument("--from-logs", type=Path, default=None, metavar="STEPS_NPZ",
                    help="report (and calibrate) from the steps.npz of an earlier run instead of driving")
+    p.add_argument("--val-seed-base", type=int, default=VALIDATION_SEED_BASE,
+                   help="validation (calibration) episodes play seeds BASE + i")
+    p.add_argument("--test-seed-base", type=int, default=TEST_SEED_BASE, help="reported episodes play seeds BASE + i")
+    p.add_argument("--warning-reading", default="path_h4",
+                   help="the reading calibrated as 'warning' (and used by the shield comparison): path (the paper's "
+                        "m*-step path), path_h<k> (k steps, action held) or pi_path_h<k> (k steps, the agent's "
+                        "policy after the first action)")
+    p.add_argument("--checkpoint-reading", choices=("warning", "paper"), default="warning",
+                   help="which calibrated reading --write-checkpoint puts in the checkpoint for the overlay and shield")
+    p.add_argument("--no-policy-paths", action="store_true", help="skip the policy rollouts (pi_path_*; faster)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/risk-quality/<scenario>-<time>)")
+
+
+def parse_reading(name: str) -> tuple[int | None, str]:
+    """A reading's name -> (warning_steps, warning_rollout): "path" = (None, "hold") is the paper's m*-step
+    path; "path_h{k}" = (k, "hold"); "pi_path_h{k}" = (k, "policy"). Other readings cannot drive the overlay."""
+    if name == "path":
+        return None, "hold"
+    for prefix, rollout in (("pi_path_h", "policy"), ("path_h", "hold")):
+        if name.startswith(prefix) and name[len(prefix):].isdigit() and int(name[len(prefix):]) >= 1:
+            return int(name[len(prefix):]), rollout
+    raise UserError(f"--warning-reading {name!r}: choose path, path_h<k> or pi_path_h<k> (k steps, k <= {LOGGED_STEPS})")
+
+
+def use_reading(agent, name: str, calibration) -> None:
+    """Make the agent's overlay/shield risk the reading `name` through `calibration` (training is untouched)."""
+    steps, rollout = parse_reading(name)
+    agent.world_model.config.warning_steps = steps
+    agent.config.world_model = {**agent.config.world_model, "warning_steps": steps}
+    agent.config.warning_rollout = rollout
+    agent.risk_calibration = calibration
 
 
 def run(args: argparse.Namespace) -> int:
@@ -298,6 +371,7 @@ def run(args: argparse.Namespace) -> int:
     if getattr(agent, "world_model", None) is None or not hasattr(agent, "calibrated"):
         raise UserError(f"{args.checkpoint}: not a GTR2L checkpoint; risk-quality scores a GTR2L world model")
     spec = get_spec(args.scenario or agent.scenario)
+    parse_reading(args.warning_reading)
     for k, v in parse_overrides(args.set).items():
         if not hasattr(agent.world_model.config, k):
             raise UserError(f"--set {k}: not a world-model config field")
@@ -308,12 +382,16 @@ def run(args: argparse.Namespace) -> int:
     if not args.drivers and args.from_logs is None:
         return run_shield_only(args, agent, spec, out)
     env = make_env(spec.name, flow=args.flow)
-    scorer = Scorer(agent)
+    scorer = Scorer(agent, policy_paths=not args.no_policy_paths)
+    val_seeds = [args.val_seed_base + i for i in range(args.val_episodes)]
+    test_seeds = [args.test_seed_base + i for i in range(args.episodes)]
     val: list[M.EpisodeLog] = []
     test: dict[str, list[M.EpisodeLog]] = {}
     if args.from_logs is not None:  # report again from a run's steps.npz, without driving
         saved = load_logs(args.from_logs)
         val = saved["val"]
+        for lg in [*val, *saved["test"]]:
+            derive_readings(lg.scores)
         for lg in saved["test"]:
             test.setdefault(lg.driver, []).append(lg)
     try:
@@ -322,63 +400,82 @@ def run(args: argparse.Namespace) -> int:
             if driver is None:
                 print(f"note: driver {name!r} is not available in this build; skipped")
                 continue
-            val += run_episodes(env, name, driver, scorer,
-                                [VALIDATION_SEED_BASE + i for i in range(args.val_episodes)], f"{name} validation")
-            test[name] = run_episodes(env, name, driver, scorer,
-                                      [TEST_SEED_BASE + i for i in range(args.episodes)], f"{name} test")
+            val += run_episodes(env, name, driver, scorer, val_seeds, f"{name} validation")
+            test[name] = run_episodes(env, name, driver, scorer, test_seeds, f"{name} test")
         if args.from_logs is None:  # first, so nothing driven is lost if the report fails
             save_logs(out / "steps.npz", val, [x for L in test.values() for x in L])
-        # calibration and thresholds: validation episodes only
-        raw, label = M.pooled(val, "path", CALIBRATION_HORIZON)
-        calib = RiskCalibration.fit(raw, label, horizon_s=CALIBRATION_HORIZON, target_false_alarms_per_min=args.target_fa,
-                                    fitted_on=f"{spec.name}: {len(val)} validation episodes "
-                                              f"({', '.join(test)}), seeds {VALIDATION_SEED_BASE}+i")
-        for lg in [*val, *(x for L in test.values() for x in L)]:
-            lg.scores["calibrated"] = calib(lg.scores["path"])
-        scores = tuple(n for n in SCORES if n in val[0].scores)  # logs of an older run may lack a score
+        if args.warning_reading not in val[0].scores:
+            raise UserError(f"--warning-reading {args.warning_reading!r}: not in these logs (logged up to "
+                            f"{LOGGED_STEPS} steps; pi_path_* needs the policy paths)")
+        # calibrations and thresholds: validation episodes only
+        fitted_on = f"{spec.name}: {len(val)} validation episodes ({', '.join(sorted({lg.driver for lg in val}))}), " \
+                    f"seeds {args.val_seed_base}+i"
+        calibs = {}
+        for shown, raw_name in (("calibrated", "path"), ("warning", args.warning_reading)):
+            raw, label = M.pooled(val, raw_name, CALIBRATION_HORIZON)
+            calibs[shown] = RiskCalibration.fit(raw, label, horizon_s=CALIBRATION_HORIZON, reading=raw_name,
+                                                target_false_alarms_per_min=args.target_fa, fitted_on=fitted_on)
+            for lg in [*val, *(x for L in test.values() for x in L)]:
+                lg.scores[shown] = calibs[shown](lg.scores[raw_name])
+        scores = tuple(n for n in REPORT_SCORES if n in val[0].scores)  # logs of an older run may lack a score
         thresholds = {name: M.threshold_for_false_alarms(val, name, args.target_fa) for name in scores}
-        calib.threshold, calib.ttc_threshold = thresholds["calibrated"], thresholds["inv_ttc"]
-        rows = []
-        for name, logs in test.items():
-            rows += evaluate_scores(logs, thresholds, scores, args.bootstrap)
-        all_test = [x for L in test.values() for x in L]
-        for r in evaluate_scores(all_test, thresholds, scores, args.bootstrap):
-            r.driver = "all"
-            rows.append(r)
-        reliability_png(all_test, ("path", "calibrated"), out / "reliability.png",
+        for shown, calib in calibs.items():
+            calib.threshold, calib.ttc_threshold = thresholds[shown], thresholds["inv_ttc"]
+        rows, val_rows = [], []
+        groups = {**{n: L for n, L in test.items()}, "all": [x for L in test.values() for x in L]}
+        val_groups = {d: [lg for lg in val if lg.driver == d] for d in test}
+        val_groups["all"] = val
+        for name, logs in groups.items():
+            for r in evaluate_scores(logs, thresholds, scores, args.bootstrap):
+                r.driver = name
+                rows.append(r)
+        for name, logs in val_groups.items():  # in-sample (thresholds fitted here): for choosing a reading only
+            for r in evaluate_scores(logs, thresholds, scores, 0):
+                r.driver = name
+                val_rows.append(r)
+        all_test = groups["all"]
+        reliability_png(all_test, ("path", "calibrated", args.warning_reading, "warning"), out / "reliability.png",
                         f"{spec.name}, test seeds, all drivers: collision within {CALIBRATION_HORIZON:g} s")
         diag = diagnostics(all_test)
         shield = None
         if args.shield_episodes:
-            agent.risk_calibration = calib
-            agent.config.shield_threshold = calib.threshold if args.shield_threshold is None else args.shield_threshold
-            shield = shield_comparison(env, agent, [TEST_SEED_BASE + i for i in range(args.shield_episodes)])
-            agent.risk_calibration = None
+            use_reading(agent, args.warning_reading, calibs["warning"])
+            agent.config.shield_threshold = calibs["warning"].threshold if args.shield_threshold is None else args.shield_threshold
+            if args.shield_noise is not None:
+                agent.config.shield_noise = args.shield_noise
+            shield = shield_comparison(env, agent, [args.test_seed_base + args.shield_first_seed + i
+                                                    for i in range(args.shield_episodes)])
     finally:
         env.close()
-    table = markdown(rows)
+    table, val_table = markdown(rows), markdown(val_rows)
     print(table)
     print("\n" + json.dumps(diag, indent=1))
     if shield:
         print("\nshield:", json.dumps(shield))
     (out / "table.md").write_text(table + "\n")
+    (out / "val_table.md").write_text("validation episodes, thresholds fitted on them (in-sample): for choosing a "
+                                      "reading, not for reporting\n\n" + val_table + "\n")
     (out / "summary.json").write_text(json.dumps({
         "checkpoint": str(args.checkpoint), "scenario": spec.name, "flow": env.flow, "drivers": list(test),
         "val_episodes": len(val), "test_episodes": sum(map(len, test.values())), "target_fa_per_min": args.target_fa,
-        "validation_seeds": f"{VALIDATION_SEED_BASE}+i", "test_seeds": f"{TEST_SEED_BASE}+i",
+        "validation_seeds": f"{args.val_seed_base}+i", "test_seeds": f"{args.test_seed_base}+i",
+        "warning_reading": args.warning_reading,
         "world_model_overrides": args.set, "thresholds": thresholds, "diagnostics": diag, "shield": shield,
-        "calibration": {"xs": calib.xs.tolist(), "ys": calib.ys.tolist(), "threshold": calib.threshold},
+        "calibration": {k: {"reading": c.reading, "xs": c.xs.tolist(), "ys": c.ys.tolist(), "threshold": c.threshold}
+                        for k, c in calibs.items()},
     }, indent=1))
     if args.write_checkpoint is not None:
-        agent.risk_calibration = calib
+        reading = "path" if args.checkpoint_reading == "paper" else args.warning_reading
+        use_reading(agent, reading, calibs["calibrated" if args.checkpoint_reading == "paper" else "warning"])
         agent.save(args.write_checkpoint)
-        print(f"wrote {args.write_checkpoint} (calibration threshold {calib.threshold:.3f})")
-    print(f"wrote {out}/table.md, summary.json, reliability.png")
+        print(f"wrote {args.write_checkpoint} (overlay reading {reading}, alarm threshold "
+              f"{agent.risk_calibration.threshold:.3f})")
+    print(f"wrote {out}/table.md, val_table.md, summary.json, reliability.png")
     return 0
 
 
 def run_shield_only(args, agent, spec, out: Path) -> int:
-    """Shield off vs on over the test seeds, the shield scoring the checkpoint's calibrated path risk."""
+    """Shield off vs on over the test seeds, the shield scoring the checkpoint's calibrated (warning) risk."""
     import json
 
     from gtr2l.scenarios import make_env
@@ -394,13 +491,14 @@ def run_shield_only(args, agent, spec, out: Path) -> int:
         agent.config.shield_noise = args.shield_noise
     env = make_env(spec.name, flow=args.flow)
     try:
-        first = TEST_SEED_BASE + args.shield_first_seed
+        first = args.test_seed_base + args.shield_first_seed
         result = shield_comparison(env, agent, [first + i for i in range(args.shield_episodes)])
     finally:
         env.close()
     result.update(checkpoint=str(args.checkpoint), scenario=spec.name, shield_threshold=agent.config.shield_threshold,
-                  shield_noise=agent.config.shield_noise,
-                  shield_risk=agent.config.shield_risk, test_seeds=f"{first}+i")
+                  shield_noise=agent.config.shield_noise, shield_risk=agent.config.shield_risk,
+                  reading=agent.risk_calibration.reading, warning_steps=agent.world_model.config.warning_steps,
+                  warning_rollout=agent.config.warning_rollout, test_seeds=f"{first}+i")
     print(json.dumps(result, indent=1))
     (out / "shield.json").write_text(json.dumps(result, indent=1))
     print(f"wrote {out}/shield.json")
