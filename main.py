@@ -19,7 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "experiment": ("gtr2l.training.experiment", "run a grid of trainings (methods x scenarios x seeds) on Ray, resumable"),
     "report": ("gtr2l.training.report", "the paper's tables, curves and statistics of an experiment folder"),
     "replay": ("app.replay", "replay a recorded MCAP session"),
-    "web": ("app.web", "run a live session in the browser view (viser)"),
+    "web": ("app.web_session", "run a live session in the browser view (viser)"),
     "calibrate-wheel": ("drivers.calibrate", "write a calibration file for a USB steering wheel"),
     "draw-map": ("gtr2l.scenarios.plot", "draw a scenario's road network with traffic to a PNG"),
     "scenarios": ("gtr2l.scenarios.listing", "list the scenarios and their options"),

@@ -55,7 +55,7 @@ class View(Protocol):
 
 
 class SessionSetup(Protocol):
-    """Builds what a session needs when the user switches scenario or driver (app/cli.py implements it)."""
+    """Builds what a session needs when the user switches scenario or driver (app/session_setup.py implements it)."""
 
     driver_names: Sequence[str]  # the order Tab cycles through
 

@@ -77,7 +77,7 @@ PIECE = 5.0  # metres: the longest piece of road mesh or line sent (see web_geom
 CAMERA_NEAR, CAMERA_FAR = 0.5, 5000.0  # a near plane well off zero keeps the depth precision the layers need
 
 
-def _listens_everywhere(host: str) -> bool:
+def listens_everywhere(host: str) -> bool:
     """True for the wildcard addresses (all interfaces), which a browser cannot open as such."""
     if not host:
         return True
@@ -150,7 +150,7 @@ class WebView:
 
     @property
     def url(self) -> str:
-        host = "127.0.0.1" if _listens_everywhere(self.host) else self.host
+        host = "127.0.0.1" if listens_everywhere(self.host) else self.host
         return f"http://{host}:{self.port}"
 
     # -- GUI (callbacks run on viser's threads: they only enqueue) -------------------------------------------
@@ -216,8 +216,6 @@ class WebView:
 
     def show_library(self, rows: list[dict]) -> None:
         """The recordings library panel (app/recordings_index.py rows): pick any recording and open it here."""
-        from app.recordings_index import UNREADABLE
-
         gui = self.server.gui
         if getattr(self, "library_pick", None) is None:
             with gui.add_folder("Library", order=0.5):
@@ -239,7 +237,7 @@ class WebView:
         lines = [head]
         for r in rows[:LIBRARY_ROWS]:
             num = lambda v: "-" if v is None else f"{v:.1f}"  # noqa: E731
-            outcome = f"**{UNREADABLE}**" if r["outcome"] == UNREADABLE else r["outcome"]
+            outcome = r["outcome"] if r["readable"] else f"**{r['outcome']}**"  # bold: the file cannot be read
             lines.append(f"| {(r['started_at'] or '')[5:16].replace('T', '&nbsp;')} | {r['scenario'] or '-'} | "
                          f"{r['seed'] or '-'} | {(r['driver'] or '-').replace('synthetic-', 'syn-')} | "
                          f"{r['participant'] or '-'} | {num(r['duration'])} | {outcome} | {num(r['min_ttc'])} | "
@@ -631,58 +629,3 @@ def _risk_markdown(risk, hud: dict) -> str:
         shadow_f = "" if risk.shadow_f is None else f" (risk {risk.shadow_f:.2f})"
         rows.append(f"agent would do [{acts}]{shadow_f}")
     return "  \n".join(rows)
-
-
-# -- main.py web ------------------------------------------------------------------------------------------------
-def add_arguments(parser) -> None:
-    from app.cli import add_session_arguments
-
-    add_session_arguments(parser, "the page's driver menu / K / G switch")
-    parser.add_argument("--seconds", type=float, default=None, help="stop after this many simulated seconds")
-    parser.add_argument("--host", default=DEFAULT_HOST,
-                        help="address to bind (default 127.0.0.1, this machine only; 0.0.0.0 exposes the page "
-                             "to the network on purpose)")
-    parser.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"port (default {DEFAULT_PORT}; the next "
-                                                                        "free one if taken)")
-    parser.add_argument("--fps", type=float, default=30.0, help="scene updates per second sent to the page")
-    # the device options of `main.py app` (a wheel or CAN rig plugged into this machine), at their defaults
-    parser.set_defaults(wheel_calibration=None, can_interface=None, can_channel=None, dbc=None)
-
-
-def run(args) -> int:
-    from app.cli import AppSetup
-    from gtr2l.errors import UserError
-    from gtr2l.scenarios.registry import check_flow, get_spec
-
-    spec = get_spec(args.scenario)
-    flow = check_flow(spec, args.flow)
-    if args.seconds is not None and args.seconds <= 0:
-        raise UserError(f"--seconds must be positive, got {args.seconds:g}")
-    if not 0 <= args.port <= 65535:
-        raise UserError(f"--port {args.port} is not a TCP port (0-65535; 0 picks a free one)")
-    return run_session(spec, flow, args, AppSetup(args, spec.name), host=args.host, port=args.port)
-
-
-def run_session(spec, flow, args, setup, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT) -> int:
-    """A live session (app/cli.py's setup: drivers, RiskMonitor, recorder) shown in the browser until Ctrl+C."""
-    from app.cli import build_session
-    from app.session import AUTO_NEXT_AFTER
-    from gtr2l.errors import UserError
-    from gtr2l.scenarios.registry import SCENARIOS
-
-    try:
-        view = WebView(host=host, port=port, scenarios=list(SCENARIOS), drivers=list(setup.driver_names),
-                       max_fps=getattr(args, "fps", 30.0))
-    except OSError as err:
-        raise UserError(f"cannot serve the browser view on {host}:{port} ({err}); pick another --host/--port") from None
-    print(f"browser view: open {view.url}" + (" (listening on all interfaces)" if _listens_everywhere(host) else "")
-          + " - Ctrl+C stops the session", flush=True)
-    session = build_session(spec, flow, args, setup, views=[view], auto_next=AUTO_NEXT_AFTER)
-    try:
-        session.run(seconds=args.seconds)
-    finally:
-        session.close()  # also stops the server
-    for p in session.recording_paths:
-        if p:
-            print(f"recorded {p}")
-    return 0

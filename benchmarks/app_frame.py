@@ -40,7 +40,7 @@ def pct(xs, q) -> float:
 
 
 def make_monitor(spec):
-    from app.cli import PRETRAINED
+    from app.session_setup import PRETRAINED
     from app.risk_monitor import RiskMonitor
     from gtr2l.agents import make_agent
 

@@ -53,8 +53,9 @@ def backend_rate(steps: int, seed: int) -> float:
     """Simulation steps per second of the bare HighwayBackend (what the app calls at 10-20 Hz)."""
     from gtr2l.scenarios.frame import Control
     from gtr2l.scenarios.highway.backend import HighwayBackend
+    from gtr2l.scenarios.registry import get_spec
 
-    backend = HighwayBackend(vehicles=VEHICLES, lanes=LANES)
+    backend = HighwayBackend(a_max=get_spec("highway").a_max, vehicles=VEHICLES, lanes=LANES)
     backend.reset(seed)
     t0 = time.perf_counter()
     for i in range(steps):

@@ -105,7 +105,7 @@ class EncodeOnly:
 
 
 def make_session(spec, config: str):
-    from app.cli import PRETRAINED
+    from app.session_setup import PRETRAINED
     from app.risk_monitor import RiskMonitor
     from app.session import Session
     from drivers import make_driver

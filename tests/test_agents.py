@@ -13,7 +13,7 @@ from gtr2l.agents import METHODS, load_agent, make_agent
 from gtr2l.agents.safety import ObservationReward, c_star, dual_step, reward_bounds
 from gtr2l.errors import UserError
 from gtr2l.scenarios.env import DrivingEnv
-from gtr2l.training.replay import ReplayBuffer
+from gtr2l.agents.replay import ReplayBuffer
 from gtr2l.training.train import Trainer, read_progress, resume_trainer
 
 TINY = {"hidden_sizes": [32, 32], "learning_starts": 60, "batch_size": 32}

@@ -16,6 +16,7 @@ from gtr2l.scenarios.highway.backend import LANE_WIDTH, HighwayBackend
 from gtr2l.scenarios.observation import ObservationLayout
 
 SPEC = get_spec("highway")
+A_MAX = SPEC.a_max
 
 
 def idm_control(frame: Frame) -> Control:
@@ -24,7 +25,7 @@ def idm_control(frame: Frame) -> Control:
 
 def seed_with(kind: str, latest_arm: float = 12.0) -> int:
     """The first episode seed whose plan is `kind`, armed early (keeps the test short)."""
-    backend = HighwayBackend()
+    backend = HighwayBackend(a_max=A_MAX)
     for seed in range(200):
         backend.reset(seed)
         if backend.plan.kind == kind and backend.plan.arm_time <= latest_arm:
@@ -86,7 +87,7 @@ def test_reset_with_the_same_seed_replays_the_episode():
 
 
 def test_seeds_select_both_kinds_and_traffic_size():
-    backend = HighwayBackend()
+    backend = HighwayBackend(a_max=A_MAX)
     kinds, counts = set(), set()
     for seed in range(20):
         frame = backend.reset(seed)
@@ -99,7 +100,7 @@ def test_seeds_select_both_kinds_and_traffic_size():
 
 
 def test_sudden_stop_fires_at_the_recorded_time_and_the_lead_stands_still():
-    backend = HighwayBackend()
+    backend = HighwayBackend(a_max=A_MAX)
     seed = seed_with(em.STOP)
     frame = run_until_emergency(backend, seed)
     rec = backend.emergency
@@ -124,7 +125,7 @@ def test_sudden_stop_fires_at_the_recorded_time_and_the_lead_stands_still():
 
 
 def test_cut_in_enters_the_egos_lane_with_a_short_gap():
-    backend = HighwayBackend()
+    backend = HighwayBackend(a_max=A_MAX)
     seed = seed_with(em.CUT_IN)
     frame = run_until_emergency(backend, seed)
     rec = backend.emergency
@@ -163,7 +164,7 @@ def test_env_reports_the_emergency_in_info_events():
 
 
 def test_ego_speed_never_negative_and_acceleration_bounded():
-    backend = HighwayBackend(vehicles=1, emergency="none")
+    backend = HighwayBackend(a_max=A_MAX, vehicles=1, emergency="none")
     frame = backend.reset(5)
     for accel in [-50.0] * 60 + [50.0] * 20:
         prev = frame.ego.speed
@@ -175,7 +176,7 @@ def test_ego_speed_never_negative_and_acceleration_bounded():
 
 
 def test_a_lane_change_takes_time_and_ends_in_the_next_lane():
-    backend = HighwayBackend(vehicles=1, emergency="none")
+    backend = HighwayBackend(a_max=A_MAX, vehicles=1, emergency="none")
     seed = next(s for s in range(50) if backend.reset(s).ego.lane_index < backend.lanes - 1)
     frame = backend.reset(seed)
     start = frame.ego.lane_index
@@ -196,7 +197,7 @@ def test_a_lane_change_takes_time_and_ends_in_the_next_lane():
 
 
 def test_road_map_and_goal_event():
-    backend = HighwayBackend(vehicles=1, emergency="none", goal_distance=30.0)
+    backend = HighwayBackend(a_max=A_MAX, vehicles=1, emergency="none", goal_distance=30.0)
     frame = backend.reset(2)
     rmap = backend.road_map()
     assert len(rmap.lanes) == 4 and all(ln.width == LANE_WIDTH for ln in rmap.lanes)
@@ -212,13 +213,13 @@ def test_road_map_and_goal_event():
 @pytest.mark.parametrize("options", [{"emergency": "meteor"}, {"lanes": 1}, {"vehicles": 0}, {"flow": "2"}])
 def test_bad_options_name_the_choice(options):
     with pytest.raises(ScenarioError):
-        HighwayBackend(**options)
+        HighwayBackend(a_max=A_MAX, **options)
 
 
 def test_vectorised_neighbour_search_matches_highway_env():
     from highway_env.road.road import Road
 
-    backend = HighwayBackend()
+    backend = HighwayBackend(a_max=A_MAX)
     frame = backend.reset(7)
     for _ in range(30):
         frame = backend.step(idm_control(frame))

@@ -27,11 +27,12 @@ from gtr2l.scenarios.plot import draw_scene  # noqa: E402
 
 BEHIND, AHEAD = 35.0, 85.0  # metres of road shown behind and ahead of the ego
 LATER = (1.5, 3.0)  # seconds after the emergency fires of the second and third panel
+A_MAX = get_spec("highway").a_max
 TITLES = {em.CUT_IN: "sudden cut-in", em.STOP: "sudden emergency stop"}
 
 
 def first_seed(kind: str) -> int:
-    backend = HighwayBackend()
+    backend = HighwayBackend(a_max=A_MAX)
     for seed in range(200):
         backend.reset(seed)
         if backend.plan.kind == kind and backend.plan.arm_time < 15.0:
@@ -41,7 +42,7 @@ def first_seed(kind: str) -> int:
 
 def frames_around_emergency(seed: int) -> tuple[HighwayBackend, list[Frame]]:
     """The frame at which the emergency fires and the frames LATER seconds after it (IDM driving)."""
-    backend = HighwayBackend()
+    backend = HighwayBackend(a_max=A_MAX)
     idm = IDMDriver(get_spec("highway"))
     frame = backend.reset(seed)
     while not frame.has_event(EMERGENCY):

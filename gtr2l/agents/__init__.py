@@ -57,7 +57,8 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
 def load_agent(path: str | Path, spec: ScenarioSpec | None = None):
     """Rebuild the agent saved at `path` (its scenario from the registry unless `spec` is given)."""
     from gtr2l.agents.sac import config_from_dict
-    from gtr2l.scenarios.registry import ScenarioError, get_spec
+    from gtr2l.scenarios.errors import ScenarioError
+    from gtr2l.scenarios.registry import get_spec
 
     state = read_checkpoint(path)
     cls = agent_class(state["method"])

@@ -20,7 +20,7 @@ from gtr2l.agents.safety import reward_bounds
 from gtr2l.models import StateSemantics, WorldModel, WorldModelConfig
 from gtr2l.scenarios.observation import ObservationLayout
 from gtr2l.scenarios.spec import ScenarioSpec
-from gtr2l.training.replay import ReplayBuffer
+from gtr2l.agents.replay import ReplayBuffer
 
 
 @dataclass

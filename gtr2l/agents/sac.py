@@ -29,7 +29,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from gtr2l.scenarios.spec import ScenarioSpec
-from gtr2l.training.replay import ReplayBuffer
+from gtr2l.agents.replay import ReplayBuffer
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 VECTOR_COLUMNS = ("obs", "act", "next_obs")  # replay columns kept [B, width]; the others become [B]

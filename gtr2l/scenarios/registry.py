@@ -8,13 +8,9 @@ from typing import Any
 
 import gymnasium as gym
 
-from gtr2l.errors import UserError
 from gtr2l.scenarios.env import DrivingEnv
+from gtr2l.scenarios.errors import ScenarioError
 from gtr2l.scenarios.spec import ScenarioSpec
-
-
-class ScenarioError(UserError, ValueError):
-    """Bad scenario name or option; the message names the valid choices."""
 
 
 def _sumo_backend(scenario: str):
@@ -29,6 +25,7 @@ def _sumo_backend(scenario: str):
 def _highway_backend(**kwargs):
     from gtr2l.scenarios.highway.backend import HighwayBackend
 
+    kwargs.setdefault("a_max", SCENARIOS["highway"].a_max)  # passed in: the backend never reads the registry
     return HighwayBackend(**kwargs)
 
 

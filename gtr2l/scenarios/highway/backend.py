@@ -21,6 +21,7 @@ from highway_env.road.road import RoadNetwork
 
 from gtr2l.scenarios.frame import (COLLISION, EMERGENCY, GOAL, VEHICLE, Control, EgoState, Event, Frame, Lane,
                                    RoadMap, RoadUser, wrap_angle)
+from gtr2l.scenarios.errors import ScenarioError
 from gtr2l.scenarios.highway import emergency as em
 from gtr2l.scenarios.highway.road import StraightHighway
 from gtr2l.scenarios.highway.vehicles import CutInVehicle, EgoVehicle, SuddenStopVehicle, TrafficVehicle
@@ -44,10 +45,8 @@ class HighwayBackend:
 
     dt = 0.1
 
-    def __init__(self, flow: str = "default", lanes: int = 4, vehicles: int | None = None,
-                 goal_distance: float = 1000.0, emergency: str = "random", a_max: float | None = None):
-        from gtr2l.scenarios.registry import ScenarioError, get_spec
-
+    def __init__(self, *, a_max: float, flow: str = "default", lanes: int = 4, vehicles: int | None = None,
+                 goal_distance: float = 1000.0, emergency: str = "random"):
         if flow != "default":
             raise ScenarioError(f"unknown flow {flow!r} for scenario 'highway'; choose: default")
         if not 2 <= int(lanes) <= 6:
@@ -62,7 +61,7 @@ class HighwayBackend:
         self.vehicles_count = None if vehicles is None else int(vehicles)
         self.goal_distance = float(goal_distance)
         self.emergency_choice = emergency
-        self.a_max = float(a_max if a_max is not None else get_spec("highway").a_max)
+        self.a_max = float(a_max)  # |acc| bound, m/s²: the scenario spec's (gtr2l/scenarios/registry.py passes it)
         self.network = self._network()
         self.road: StraightHighway | None = None
         self.ego: EgoVehicle | None = None

@@ -1,5 +1,8 @@
 """Replay buffers: the real experience buffer D and the imagined (world-model) buffer D' of Algorithm 1.
 
+They live under agents/, below training/ (as SB3 keeps its buffers in `common/` below the algorithms): each
+agent owns its buffers, and the training loop only drives the agent.
+
 One ring-buffer class serves both: it holds named float32 columns (``obs``, ``act``, ``rew``, ...) of fixed
 widths, so D stores (s, a, r, c, s', done) and D' stores (s^m, a^m, c^m, s^{m+1}, f) without two copies of the
 same code. Sampling takes the caller's ``numpy.random.Generator`` so a run is reproducible and resumable: the
