@@ -27,15 +27,24 @@ from gtr2l.agents.safety import dual_step
 class FNIRLConfig(ModelBasedConfig):
     """FNI-RL's fear, adversary and multiplier settings."""
 
-    rollout_horizon: int = 5  # H: imagined steps per adversarial rollout
-    fear_beta: float = 0.9  # β: weight of the violation probability against the uncertainty in the fear
-    fear_target: float = 0.1  # the multiplier pushes E[fear] below this
-    dual_lr: float = 1e-3  # multiplier learning rate
+    rollout_horizon: int = 5
+    """H: imagined steps per adversarial rollout."""
+    fear_beta: float = 0.9
+    """β: weight of the violation probability against the uncertainty in the fear."""
+    fear_target: float = 0.1
+    """The multiplier pushes E[fear] below this."""
+    dual_lr: float = 1e-3
+    """Learning rate of the multiplier λ."""
     init_lambda: float = 0.0
-    adversary_scale: float = 0.3  # ε: the adversary's largest perturbation (normalised action units)
+    """Initial multiplier λ (kept >= 0)."""
+    adversary_scale: float = 0.3
+    """ε: the adversary's largest perturbation of the action (normalised action units)."""
     adversary_lr: float = 3e-4
-    violation_threshold: float = 0.5  # predicted cost probability that counts as a violation in rollouts
-    violation_penalty: float | None = None  # C in −C/(1−γ); None -> r̄ − r̲ of the scenario
+    """Learning rate of the adversary's policy."""
+    violation_threshold: float = 0.5
+    """Predicted cost probability that counts as a violation in the rollouts (and ends them)."""
+    violation_penalty: float | None = None
+    """C in the violation target −C/(1−γ); None: r̄ − r̲ of the scenario."""
 
 
 class FNIRLAgent(ModelBasedAgent):

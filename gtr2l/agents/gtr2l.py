@@ -54,21 +54,36 @@ from gtr2l.scenarios.spec import ScenarioSpec
 class GTR2LConfig(ModelBasedConfig):
     """GTR2L on top of the model-based schedule (paper Table I values where it gives them)."""
 
-    f0: float = 0.5  # risk constraint threshold f₀ (Eq. 17)
-    dual_lr: float = 1e-3  # l_d
-    init_lambda: float = 0.0  # λ at the start (kept >= 0)
-    adaptive_horizon: bool = True  # ablation switch (w/o AH), passed to the world model config
-    game_reasoning: bool = True  # ablation switch (w/o GR): K-level reasoning or level 0 only
-    reachability: bool = True  # ablation switch (w/o RC): barrier-adjusted imagination
-    risk_reading: str = "lookahead"  # f in Eq. 22-26: "lookahead" = f(s^m, a^m) (Eq. 12) | "one_step" = f(s, a)
-    constraint: str = "mean"  # "mean": E[f] <= f0 (Eq. 17) | "hinge": E[max(0, f - f0)] <= risk_budget
-    risk_budget: float = 0.002  # the hinge's bound on E[max(0, f - f0)]; measured on S6 (seed 0, first 40
-    # episodes, f as Eq. 12): the excess ran 0.0003-0.0036 while E[f] was 0.08-0.10, far below f0
-    shield_threshold: float = 0.5  # test-time shield acts when the risk of the policy's action exceeds this
-    shield_risk: str = "path"  # "path": (calibrated) path probability of the held action | "one_step": f(s, a)
-    shield_candidates: int = 32  # Gaussian-perturbed candidate actions scored by the shield
-    shield_noise: float = 0.3  # std of the perturbation (normalised action units)
-    shield_seed: int = 12345  # seed of the shield's own generator (deterministic evaluation)
+    f0: float = 0.5
+    """Risk constraint threshold f₀ (Eq. 17, paper Table I)."""
+    dual_lr: float = 1e-3
+    """Learning rate l_d of the multiplier λ (paper Table I)."""
+    init_lambda: float = 0.0
+    """λ at the start (kept >= 0)."""
+    adaptive_horizon: bool = True
+    """Ablation switch (False: w/o AH), passed to the world model config."""
+    game_reasoning: bool = True
+    """Ablation switch (False: w/o GR): K-level reasoning, or level 0 only."""
+    reachability: bool = True
+    """Ablation switch (False: w/o RC): barrier-adjusted imagination, or none."""
+    risk_reading: str = "lookahead"
+    """Which f Eq. 22-26 read: "lookahead" = f(s^m, a^m) (Eq. 12) | "one_step" = f(s, a)."""
+    constraint: str = "mean"
+    """"mean": E[f] <= f0 (Eq. 17) | "hinge": E[max(0, f - f0)] <= risk_budget."""
+    risk_budget: float = 0.002
+    """The hinge's bound on E[max(0, f - f0)]; how it was chosen on S6 is in benchmarks/results/ (the excess
+    stayed well below the mean risk there)."""
+    shield_threshold: float = 0.5
+    """The test-time shield acts when the risk of the policy's action exceeds this."""
+    shield_risk: str = "path"
+    """What the shield scores: "path" = the (calibrated) path probability of the held action | "one_step" =
+    f(s, a)."""
+    shield_candidates: int = 32
+    """Gaussian-perturbed candidate actions the shield scores."""
+    shield_noise: float = 0.3
+    """Std of the candidates' perturbation (normalised action units)."""
+    shield_seed: int = 12345
+    """Seed of the shield's own generator (deterministic evaluation)."""
     warning_rollout: str = "hold"  # the overlay's and shield's path: "hold" the scored action for every step, or
     # "policy": the scored action first, then the agent's deterministic policy (its length: world model warning_steps)
 

@@ -27,21 +27,33 @@ from gtr2l.agents.replay import ReplayBuffer
 class ModelBasedConfig(SACConfig):
     """SAC plus the world-model schedule."""
 
-    world_model: dict = field(default_factory=dict)  # WorldModelConfig field overrides (e.g. {"ensemble_size": 7})
-    model_fit_every: int = 1  # episodes between world-model fits (Algorithm 1: every episode)
-    model_fit_updates: int = 60  # gradient steps per fit at most (early stopping may end sooner)
-    model_fit_window: int = 20_000  # fit on the newest this many real transitions
-    model_min_transitions: int = 256  # no fit (and no imagination) before D holds this many transitions
-    imagined_buffer_size: int = 20_000  # capacity of D' (old imagined data goes first)
-    imagine_every: int = 4  # agent updates between imagination rounds
-    rollout_batch: int = 64  # start states per imagination round (sampled from D)
-    safe_horizon: int = 5  # H of the c* penalty (Eq. 21)
-    reward_bounds: str = "scenario"  # r̄, r̲ of c* (Eq. 21): "scenario" = the task reward's analytic bounds
-    # (safety.reward_bounds: speed limit / ω1 and −log 2; the shipped agents' reading), "replay" = min and max
-    # of the rewards stored in D so far, "last_episode" = min and max over the last episode's rewards (the
-    # two readings of the authors' code); the stored rewards are r − c and include the +100 goal bonus
-    reward_max: float | None = None  # r̄ set explicitly (overrides reward_bounds for r̄)
-    reward_min: float | None = None  # r̲ set explicitly (overrides reward_bounds for r̲)
+    world_model: dict = field(default_factory=dict)
+    """WorldModelConfig field overrides, e.g. {"ensemble_size": 7}; they win over the method's own."""
+    model_fit_every: int = 1
+    """Episodes between world-model fits (Algorithm 1: every episode)."""
+    model_fit_updates: int = 60
+    """Gradient steps per fit at most (early stopping may end it sooner)."""
+    model_fit_window: int = 20_000
+    """Fit on the newest this many real transitions."""
+    model_min_transitions: int = 256
+    """No fit (and no imagination) before D holds this many transitions."""
+    imagined_buffer_size: int = 20_000
+    """Capacity of D' (the oldest imagined data goes first)."""
+    imagine_every: int = 4
+    """Agent updates between imagination rounds."""
+    rollout_batch: int = 64
+    """Start states per imagination round (sampled from D)."""
+    safe_horizon: int = 5
+    """H of the c* penalty (Eq. 21)."""
+    reward_bounds: str = "scenario"
+    """Where r̄, r̲ of c* (Eq. 21) come from: "scenario" = the task reward's analytic bounds
+    (safety.reward_bounds: speed limit / ω1 and −log 2; the shipped agents' reading), "replay" = min and max of
+    the rewards stored in D so far, "last_episode" = min and max over the last episode's rewards (the two
+    readings of the authors' code); the stored rewards are r − c and include the +100 goal bonus."""
+    reward_max: float | None = None
+    """r̄ set explicitly (overrides reward_bounds for r̄); None: from reward_bounds."""
+    reward_min: float | None = None
+    """r̲ set explicitly (overrides reward_bounds for r̲); None: from reward_bounds."""
 
     def __post_init__(self) -> None:
         if self.reward_bounds not in ("scenario", "replay", "last_episode"):

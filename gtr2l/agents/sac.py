@@ -41,19 +41,32 @@ CHECKPOINT_VERSION = 1
 class SACConfig:
     """Hyperparameters shared by every SAC-based method (defaults: the paper's Table I where it has one)."""
 
-    hidden_sizes: tuple[int, ...] = (256, 256)  # actor and critic MLP widths (same for every method)
-    actor_lr: float = 3e-4  # paper l_a
-    critic_lr: float = 3e-4  # paper l_c
-    alpha_lr: float = 3e-4  # entropy-temperature learning rate (paper silent; SB3 uses the actor lr)
-    gamma: float = 0.99  # discount factor
-    tau: float = 0.995  # target keep factor: target <- tau * target + (1 - tau) * online
-    batch_size: int = 64  # RL mini-batch (paper: 64)
-    buffer_size: int = 200_000  # capacity of the real replay buffer D (1000 S1 episodes are ~120k steps)
-    learning_starts: int = 500  # environment steps with uniform random actions before the first update
-    update_every: int = 1  # environment steps between update rounds (a round makes update_every updates)
-    updates_per_step: int = 1  # gradient steps per environment step
-    init_alpha: float = 1.0  # initial entropy temperature α
-    target_entropy: float | None = None  # entropy target; None -> -act_dim
+    hidden_sizes: tuple[int, ...] = (256, 256)
+    """Actor and critic MLP widths (ReLU), the same for every method."""
+    actor_lr: float = 3e-4
+    """Actor learning rate l_a (paper Table I)."""
+    critic_lr: float = 3e-4
+    """Critic learning rate l_c (paper Table I)."""
+    alpha_lr: float = 3e-4
+    """Entropy-temperature learning rate (the paper is silent; SB3 uses the actor's)."""
+    gamma: float = 0.99
+    """Discount factor γ (paper Table I)."""
+    tau: float = 0.995
+    """Target keep factor: target <- tau·target + (1 - tau)·online (the paper's τ)."""
+    batch_size: int = 64
+    """RL mini-batch size (paper Table I)."""
+    buffer_size: int = 200_000
+    """Capacity of the real replay buffer D (1000 S1 episodes are about 120k steps)."""
+    learning_starts: int = 500
+    """Environment steps with uniform random actions before the first update."""
+    update_every: int = 1
+    """Environment steps between update rounds; a round makes update_every·updates_per_step updates."""
+    updates_per_step: int = 1
+    """Gradient steps per environment step."""
+    init_alpha: float = 1.0
+    """Initial entropy temperature α (learned from there towards target_entropy)."""
+    target_entropy: float | None = None
+    """Entropy target of the temperature's update; None: -act_dim (SAC's usual choice)."""
 
 
 def mlp(inp: int, out: int, hidden: tuple[int, ...]) -> nn.Sequential:

@@ -23,10 +23,14 @@ from gtr2l.scenarios.spec import ScenarioSpec
 class SACLagConfig(SACConfig):
     """SAC plus the cost critic and the dual variable."""
 
-    cost_limit: float = 0.1  # d: allowed discounted cost per state (0.1 ≈ a 10% chance of one collision ahead)
-    cost_gamma: float = 0.99  # discount of the cost critic
-    dual_lr: float = 1e-3  # l_d (paper Table I's dual learning rate)
-    init_lambda: float = 0.0  # initial multiplier λ (kept >= 0)
+    cost_limit: float = 0.1
+    """d: allowed discounted cost per state (0.1 is about a 10% chance of one collision ahead)."""
+    cost_gamma: float = 0.99
+    """Discount of the cost critic."""
+    dual_lr: float = 1e-3
+    """Learning rate l_d of the multiplier λ (paper Table I's dual learning rate)."""
+    init_lambda: float = 0.0
+    """Initial multiplier λ (kept >= 0)."""
 
 
 class SACLagAgent(SACAgent):

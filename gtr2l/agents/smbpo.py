@@ -21,9 +21,12 @@ from gtr2l.agents.safety import ObservationReward, c_star
 class SMBPOConfig(ModelBasedConfig):
     """SMBPO's rollout settings on top of the model-based schedule."""
 
-    rollout_horizon: int = 5  # H: imagined steps per rollout (also the c* horizon)
-    real_ratio: float = 0.5  # share of real transitions in each critic/actor batch
-    unsafe_threshold: float = 0.5  # predicted cost probability above which an imagined step is unsafe
+    rollout_horizon: int = 5
+    """H: imagined steps per rollout (also the c* horizon)."""
+    real_ratio: float = 0.5
+    """Share of real transitions in each critic and actor batch (the rest from D')."""
+    unsafe_threshold: float = 0.5
+    """Predicted cost probability above which an imagined step is unsafe (and ends its rollout)."""
 
 
 class SMBPOAgent(ModelBasedAgent):

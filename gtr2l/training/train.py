@@ -2,6 +2,7 @@
 
     python main.py train --method gtr2l --scenario left-turn --flow 1 --episodes 1000 --seed 0
     python main.py train --resume runs/gtr2l-left-turn/seed-0-20260101-120000
+    python main.py train --show-config gtr2l   # every config field, its default and what it means
 
 A run directory ``runs/<method>-<scenario>/seed-<n>-<time>/`` holds
   config.json    what was run (method, scenario, flow, seed, episodes, the agent's full config)
@@ -29,8 +30,9 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from gtr2l.agents import METHODS, make_agent
+from gtr2l.agents import METHODS, agent_class, make_agent
 from gtr2l.agents.sac import config_to_dict
+from gtr2l.config_docs import describe
 from gtr2l.errors import UserError
 from gtr2l.scenarios import SCENARIOS, get_spec, make_env
 from gtr2l.scenarios.env import DrivingEnv
@@ -280,7 +282,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--update-every", type=int, default=None, help="environment steps between update rounds")
     p.add_argument("--learning-starts", type=int, default=None, help="random-action steps before learning")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override an agent config field, e.g. --set batch_size=128 (repeatable)")
+                   help="override an agent config field, e.g. --set batch_size=128 (repeatable); "
+                        "--show-config METHOD lists them")
+    p.add_argument("--show-config", metavar="METHOD", choices=list(METHODS),
+                   help="list every config field of METHOD (its world model's too) with its default and what it "
+                        "means, then exit")
     p.add_argument("--runs-dir", type=Path, default=Path("runs"))
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -312,7 +318,24 @@ def resume_trainer(run_dir: Path, episodes: int | None = None, env: DrivingEnv |
     return trainer
 
 
+def show_config(method: str) -> str:
+    """Every config field of `method` with its default and doc; for model-based methods also the
+    WorldModelConfig the method builds (its own overrides applied)."""
+    cls = agent_class(method)
+    config = cls.Config()
+    lines = [f"{method}: {type(config).__name__}; set a field with --set NAME=VALUE", *describe(config)]
+    if hasattr(cls, "world_model_config"):
+        agent = object.__new__(cls)  # world_model_config reads only .config: no networks need building
+        agent.config = config
+        lines += ["", f"world_model: WorldModelConfig as {method} builds it; set a field with "
+                      "--set 'world_model={\"NAME\": VALUE}'", *describe(agent.world_model_config())]
+    return "\n".join(lines)
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.show_config:
+        print(show_config(args.show_config))
+        return 0
     torch.set_num_threads(max(1, args.threads))
     if args.episodes is not None and args.episodes < 1:
         raise UserError("--episodes must be at least 1")
