@@ -124,7 +124,7 @@ def _problem(err: Exception) -> str:
 
 
 def load_recording(path: str | Path) -> Recording:
-    """Read a recording written by app/recorder.py; see the module docstring for what is tolerated."""
+    """Read a recording written by app/recorder/; see the module docstring for what is tolerated."""
     from mcap.records import Channel, Footer, Message, Metadata
     from mcap.stream_reader import StreamReader
 

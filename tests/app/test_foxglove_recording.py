@@ -1,5 +1,5 @@
 """Recordings open in Foxglove: the foxglove.SceneUpdate / foxglove.FrameTransform channels of an MCAP file
-written by app/recorder.py, read back with the `mcap` reader and decoded with the schemas stored in the file.
+written by app/recorder/, read back with the `mcap` reader and decoded with the schemas stored in the file.
 
 Checked: every message validates against its channel's JSON schema (jsonschema), carries the fields Foxglove's
 published schemas require, entity ids stay the same from frame to frame (a road user is one entity for as

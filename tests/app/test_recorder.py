@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from app.recorder import CHANNELS, Recorder, checkpoint_sha256, recording_path
+from app.recorder import Recorder, checkpoint_sha256, recording_path
+from app.recorder.schemas import CHANNELS
 from gtr2l.errors import UserError
 from app.replay import load_recording
 from recording_helpers import ROAD_MAP, make_frame, write_session
@@ -214,14 +215,14 @@ def test_unwritable_path_is_a_user_error(tmp_path, background):
 
 
 def test_a_dead_recording_process_is_replaced(tmp_path):
-    from app import recorder
+    from app.recorder import process
 
     write_session(tmp_path / "a.mcap", n_steps=3)
-    old = recorder._service()
+    old = process.service()
     old.proc.kill()
     old.proc.wait()
     frames = write_session(tmp_path / "b.mcap", n_steps=3)  # a fresh process takes over
-    assert recorder._service() is not old
+    assert process.service() is not old
     assert list(load_recording(tmp_path / "b.mcap").frames) == frames
 
 
