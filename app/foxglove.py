@@ -12,8 +12,9 @@ rather than stacking copies; a road user that leaves is deleted by id. Everythin
 
 Messages are built as dicts and encoded with orjson, except the per-frame road users: a scene with 20 of
 them is written every simulation step, so each entity's JSON is cached once (id, size, colour, metadata)
-and only its timestamp and pose are formatted per frame -- the dict route cost several times more, most of
-the recorder's budget (<= 5 % of a step). A test checks both routes give the same JSON.
+and only its timestamp and pose are formatted per frame (the dict route, timed against it, is in
+benchmarks/results/measurements_from_comments.md). tests/app/test_recorder.py checks that both routes give
+the same JSON.
 """
 from __future__ import annotations
 
@@ -194,9 +195,10 @@ class SceneWriter:
         """The SceneUpdate for one frame, given as its JSON dict (Frame.to_dict(), as on the /frame channel).
 
         Each road user's fixed JSON is cached (`_template`); per frame only the timestamp and the pose are
-        printed, at fixed precision (mm, 1e-5 for the quaternion): shortest-repr floats cost 7x more and a
-        viewer needs no more (the /frame channel keeps full precision). This runs for every road user every
-        simulation step, so the loop does no more than look the template up and fill it in.
+        printed, at fixed precision (mm, 1e-5 for the quaternion): a viewer needs no more, and the /frame
+        channel keeps full precision (test_fast_scene_text_matches_the_dict_route holds it to those
+        tolerances). This runs for every road user every simulation step, so the loop does no more than look
+        the template up and fill it in.
         """
         ts = orjson.dumps(stamp(t)).decode()
         cache, risk, template_for = self._parts, self.actor_risk, self._template

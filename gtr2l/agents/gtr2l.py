@@ -71,8 +71,8 @@ class GTR2LConfig(ModelBasedConfig):
     constraint: str = "mean"
     """"mean": E[f] <= f0 (Eq. 17) | "hinge": E[max(0, f - f0)] <= risk_budget."""
     risk_budget: float = 0.002
-    """The hinge's bound on E[max(0, f - f0)]; how it was chosen on S6 is in benchmarks/results/ (the excess
-    stayed well below the mean risk there)."""
+    """The hinge's bound on E[max(0, f - f0)]; what the excess measured on S6 when it was chosen is in
+    benchmarks/results/measurements_from_comments.md."""
     shield_threshold: float = 0.5
     """The test-time shield acts when the risk of the policy's action exceeds this."""
     shield_risk: str = "path"
@@ -84,8 +84,9 @@ class GTR2LConfig(ModelBasedConfig):
     """Std of the candidates' perturbation (normalised action units)."""
     shield_seed: int = 12345
     """Seed of the shield's own generator (deterministic evaluation)."""
-    warning_rollout: str = "hold"  # the overlay's and shield's path: "hold" the scored action for every step, or
-    # "policy": the scored action first, then the agent's deterministic policy (its length: world model warning_steps)
+    warning_rollout: str = "hold"
+    """The overlay's and the shield's path: "hold" the scored action for every step, or "policy": the scored
+    action first, then the agent's deterministic policy (its length: the world model's warning_steps)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -54,7 +54,8 @@ def aggregate(means: torch.Tensor, variances: torch.Tensor, cost_probs: torch.Te
         sample=draw,
         cost=cost_probs.mean(0),
         aleatoric_dims=variances.mean(0),
-        # written out: torch.var over the member dim is ~50x slower on CPU for these shapes
+        # the population variance over members (Eq. 8), written out rather than torch.var (timed in
+        # benchmarks/results/measurements_from_comments.md); tests/models/test_model_equations.py checks it
         epistemic_dims=((means - mean) ** 2).mean(0),
     )
 
