@@ -15,9 +15,11 @@ os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")  # keep pygame's banner
 COMMANDS: dict[str, tuple[str, str]] = {
     "app": ("app.cli", "run the app (default): agent or human driving with the live risk overlay"),
     "evaluate": ("gtr2l.training.evaluate", "evaluate a method on a scenario and print the metrics table"),
-    "train": ("gtr2l.training.train", "train an agent (gtr2l, sac, sac-lag, smbpo, fni-rl)"),
+    "train": ("gtr2l.training.train", "train an agent: GTR2L or a baseline (`main.py train --help` lists the methods)"),
     "experiment": ("gtr2l.training.experiment", "run a grid of trainings (methods x scenarios x seeds) on Ray, resumable"),
     "report": ("gtr2l.training.report", "the paper's tables, curves and statistics of an experiment folder"),
+    "pretrained": ("gtr2l.training.pretrained", "ship a training run's agent as gtr2l/pretrained/<scenario>.pt, "
+                   "evaluated beside baselines"),
     "replay": ("app.replay", "replay a recorded MCAP session"),
     "web": ("app.web_session", "run a live session in the browser view (viser)"),
     "calibrate-wheel": ("drivers.calibrate", "write a calibration file for a USB steering wheel"),
@@ -37,6 +39,25 @@ def _usage() -> str:
     return "\n".join(lines)
 
 
+def typo_distance(a: str, b: str) -> float:
+    """Edit distance from `a` to `b` in which swapping two neighbouring letters, the commonest slip, costs half."""
+    d = [[float(i + j) if i * j == 0 else 0.0 for j in range(len(b) + 1)] for i in range(len(a) + 1)]
+    for i in range(1, len(a) + 1):
+        for j in range(1, len(b) + 1):
+            d[i][j] = min(d[i - 1][j] + 1, d[i][j - 1] + 1, d[i - 1][j - 1] + (a[i - 1] != b[j - 1]))
+            if i > 1 and j > 1 and a[i - 1] == b[j - 2] and a[i - 2] == b[j - 1]:
+                d[i][j] = min(d[i][j], d[i - 2][j - 2] + 0.5)
+    return d[-1][-1]
+
+
+def unknown_command(word: str) -> str:
+    """The message for a first word that is neither a command nor an option of the default `app` command."""
+    best = min(COMMANDS, key=lambda name: typo_distance(word, name))
+    if typo_distance(word, best) <= max(1, len(word) // 3):
+        return f"unknown command '{word}' — did you mean '{best}'?"
+    return f"unknown command '{word}'; choose one of: {', '.join(COMMANDS)} (`main.py --help` says what each does)"
+
+
 def main(argv: list[str] | None = None) -> int:
     import argparse
 
@@ -44,6 +65,9 @@ def main(argv: list[str] | None = None) -> int:
     if argv and argv[0] in ("-h", "--help"):
         print(_usage())
         return 0
+    if argv and argv[0] not in COMMANDS and not argv[0].startswith("-"):
+        print(f"error: {unknown_command(argv[0])}", file=sys.stderr)  # the app takes options only, no words
+        return 2
     name = argv.pop(0) if argv and argv[0] in COMMANDS else "app"
     module = importlib.import_module(COMMANDS[name][0])
     parser = argparse.ArgumentParser(prog=f"main.py {name}", description=COMMANDS[name][1])
@@ -54,6 +78,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(module.run(args) or 0)
     except UserError as err:
+        if isinstance(err, RuntimeError):
+            # a failure while running, not bad input (a simulator crash: SumoCrashError): show what failed
+            import traceback
+
+            traceback.print_exception(err, file=sys.stderr)
+            print(f"error: {err}", file=sys.stderr)
+            return 1
         print(f"error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -29,7 +29,7 @@ from gtr2l.scenarios.frame import PEDESTRIAN, Frame, RoadMap
 DEFAULT_ZOOM = ZOOMS.index(6.0)
 LOOK_AHEAD = 0.12  # the camera sits this fraction of the screen height ahead of the ego
 VIEW_CENTRE_Y = 0.56  # the camera's point on screen: the middle of the band between the top cards and the f series
-SCENARIO_KEYS = {getattr(pygame, f"K_{i}"): str(i) for i in range(1, 7)}
+SCENARIO_KEYS = {getattr(pygame, f"K_{i}"): str(i) for i in hud_panels.SCENARIO_DIGITS}
 
 
 def has_display() -> bool:

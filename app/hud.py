@@ -11,18 +11,28 @@ import pygame
 
 from app import theme
 from app.theme import Fonts
+from gtr2l.scenarios.registry import SCENARIOS
 
 MARGIN = 14
 CARD_W = 300
 SERIES_H = 132
 SERIES_WINDOW = 40.0  # seconds of f shown
 TIMELINE_H = 46
-F0 = 0.5  # the paper's risk threshold, marked on the gauge and the series
+# the digit keys that switch scenario: each registered scenario's paper index (a 7th scenario gets key 7)
+SCENARIO_DIGITS = tuple(sorted(s.paper_index for s in SCENARIOS.values() if 1 <= s.paper_index <= 9))
+F0 = 0.5  # the paper's risk threshold f0: marked where the session has no agent of its own to read it from
+
+
+def risk_threshold(hud: dict) -> float:
+    """The f0 to mark on the gauge and the series: the loaded agent's (its checkpoint's config), else the paper's."""
+    f0 = hud.get("f0")
+    return F0 if f0 is None else float(f0)
+
 
 HELP = [
     ("Space", "pause / resume"),
     ("R / N", "restart this seed / next seed"),
-    ("1 - 6", "scenario 1-6"),
+    (f"{SCENARIO_DIGITS[0]} - {SCENARIO_DIGITS[-1]}", f"scenario {SCENARIO_DIGITS[0]}-{SCENARIO_DIGITS[-1]}"),
     ("Tab", "next driver (agent, keyboard, wheel, IDM, reference)"),
     ("K / G", "keyboard takes over / GTR2L agent drives"),
     ("W / Up", "accelerate (keyboard driver)"),
@@ -38,6 +48,7 @@ REPLAY_HELP = [
     ("Left / Right", "seek -5 s / +5 s"),
     ("Home / End", "start / end"),
     ("[ / ]", "slower / faster (x0.25 - x8)"),
+    ("N / B", "next / previous event (collision, emergency, near miss, risk peak)"),
     ("click timeline", "seek"),
     ("O", "risk overlay on / off"),
     ("+ / - , wheel", "zoom"),
@@ -279,7 +290,7 @@ class Panels:
         if risk is None:
             rect.h = 74
         key = (None if risk is None else (id(risk), risk.time, risk.f, risk.p_collision), human, hud.get("risk_available"),
-               hud.get("a_max"), hud.get("decision_interval"))
+               hud.get("a_max"), hud.get("decision_interval"), hud.get("f0"))
         self._layer("risk", key, rect, screen, lambda surf: self._risk_card(surf, hud, risk, rect))
 
     def _risk_card(self, screen: pygame.Surface, hud: dict, risk, rect: pygame.Rect) -> None:
@@ -294,7 +305,7 @@ class Panels:
             return
         value, label = shown_risk(risk)
         self._gauge(screen, (rect.x + 84, rect.y + 112), value, label,
-                    F0 if risk.p_collision is None else risk.alarm_threshold)
+                    risk_threshold(hud) if risk.p_collision is None else risk.alarm_threshold)
         gx = rect.x + 164
         rows = [
             *([("f(s^m, a^m)", f"{risk.f:.2f}", risk.f)] if risk.p_collision is not None else []),
@@ -331,7 +342,7 @@ class Panels:
         if human:
             self._shadow(screen, pygame.Rect(rect.x, y + 26, rect.w, 90), hud, risk)
 
-    def _gauge(self, screen, centre: tuple[int, int], f: float, label: str = "risk f", mark: float = F0) -> None:
+    def _gauge(self, screen, centre: tuple[int, int], f: float, label: str, mark: float) -> None:
         """A half-ring gauge of a risk in [0, 1] with its alarm threshold marked."""
         r_out, r_in = 62, 48
         if self._gauge_track is None:
@@ -390,14 +401,14 @@ class Panels:
         """f over the last SERIES_WINDOW seconds, threshold f0 dashed, events as labelled vertical marks."""
         rect = self.series_rect(screen)
         hist, marks = hud.get("risk_history", ()), hud.get("event_marks", ())
-        key = (hud.get("time", 0.0), len(hist), hist[-1] if hist else None, len(marks))
+        key = (hud.get("time", 0.0), len(hist), hist[-1] if hist else None, len(marks), hud.get("f0"))
         self._layer("series", key, rect, screen, lambda surf: self._series(surf, hud, rect))
 
     def _series(self, screen: pygame.Surface, hud: dict, rect: pygame.Rect) -> None:
         t = self.fonts.text
         plot = pygame.Rect(rect.x + 44, rect.y + 30, rect.w - 58, rect.h - 52)
         sy = lambda v: plot.bottom - min(max(v, 0.0), 1.0) * plot.h  # noqa: E731
-        screen.blit(self._series_background(rect, plot, sy), rect.topleft)
+        screen.blit(self._series_background(rect, plot, sy, risk_threshold(hud)), rect.topleft)
         now = hud.get("time", 0.0)
         t1 = max(now, SERIES_WINDOW)
         t0 = t1 - SERIES_WINDOW
@@ -433,9 +444,9 @@ class Panels:
                 screen.blit(lab, (lx, plot.y))
                 label_right = max(xx, lx + lab.get_width()) + 8
 
-    def _series_background(self, rect: pygame.Rect, plot: pygame.Rect, sy) -> pygame.Surface:
-        """The card, title, axis labels and dashed f0 line (static for a screen size), drawn once."""
-        key = (rect.size, plot.size)
+    def _series_background(self, rect: pygame.Rect, plot: pygame.Rect, sy, f0: float) -> pygame.Surface:
+        """The card, title, axis labels and dashed f0 line (static for a screen size and f0), drawn once."""
+        key = (rect.size, plot.size, f0)
         if getattr(self, "_series_bg_key", None) != key:
             t = self.fonts.text
             surf = pygame.Surface(rect.size, pygame.SRCALPHA)
@@ -447,7 +458,7 @@ class Panels:
             for v in (0.0, 0.5, 1.0):
                 surf.blit(t(f"{v:.1f}", 11, theme.TEXT_DIM), (14, sy(v) - 7 + dy))
             pygame.draw.line(surf, theme.PANEL_EDGE, (plot.x + dx, plot.bottom + dy), (plot.right + dx, plot.bottom + dy))
-            y0 = sy(F0) + dy
+            y0 = sy(f0) + dy
             for xx in range(plot.x, plot.right, 12):
                 pygame.draw.line(surf, theme.TEXT_DIM, (xx + dx, y0), (min(xx + 6, plot.right) + dx, y0))
             surf.blit(t("f0", 11, theme.TEXT_DIM), (plot.right - 14 + dx, y0 - 15))

@@ -433,6 +433,7 @@ class Session:
             "action": [float(v) for v in self.last_action],
             "a_max": spec.a_max,
             "risk_available": self.risk_monitor is not None,
+            "f0": _agent_f0(self.risk_monitor),
             "risk_history": self.risk_history,
             "event_marks": self.event_marks,
             "recent_events": [
@@ -441,3 +442,8 @@ class Session:
             ],
             "decision_interval": spec.decision_interval,
         }
+
+
+def _agent_f0(monitor) -> float | None:
+    """The risk threshold f0 the monitor's agent was trained with (its checkpoint's config); None without one."""
+    return getattr(getattr(getattr(monitor, "agent", None), "config", None), "f0", None)

@@ -65,7 +65,6 @@ LIBRARY_ROWS = 40  # recordings shown in the library's table (the menu lists the
 TEXT_HZ = 5.0
 PLOT_HZ = 4.0
 PLOT_WINDOW = 40.0  # seconds of f shown
-F0 = 0.5  # the paper's risk threshold
 VEHICLE_HEIGHT = 1.5
 PEDESTRIAN_HEIGHT = 1.8
 LIGHT_HEIGHT = 4.0
@@ -172,7 +171,7 @@ class WebView:
         with gui.add_folder("Risk", order=3):
             self.risk_text = gui.add_markdown("waiting for the world model…")
             self.plot = gui.add_uplot(
-                data=(np.array([-PLOT_WINDOW, 0.0]), np.zeros(2), np.full(2, F0)),
+                data=(np.array([-PLOT_WINDOW, 0.0]), np.zeros(2), np.full(2, hud_panels.F0)),
                 series=(uplot.Series(label="s ago"),
                         uplot.Series(label="f", stroke=_hex(theme.DANGER), width=2),
                         uplot.Series(label="f0", stroke=_hex(theme.TEXT_DIM), dash=(4.0, 4.0), width=1)),
@@ -553,13 +552,14 @@ class WebView:
     def _draw_plot(self, hud: dict, now: float) -> None:
         """f over the last PLOT_WINDOW seconds, scrolling left as simulated time goes on."""
         history = [(t, f) for t, f in hud.get("risk_history", ()) if now - PLOT_WINDOW <= t <= now + 1e-9]
-        key = (len(history), history[-1] if history else None, round(now, 1))
+        f0 = hud_panels.risk_threshold(hud)
+        key = (len(history), history[-1] if history else None, round(now, 1), f0)
         if key == self._plot_key:
             return
         self._plot_key = key
         t = np.array([p[0] - now for p in history] or [-PLOT_WINDOW], dtype=np.float64)
         f = np.array([p[1] for p in history] or [np.nan], dtype=np.float64)
-        self.plot.data = (t, f, np.full(len(t), F0))
+        self.plot.data = (t, f, np.full(len(t), f0))
 
 
 def _check_bindable(host: str) -> None:
@@ -621,7 +621,7 @@ def _risk_markdown(risk, hud: dict) -> str:
         return "waiting for the world model…" if hud.get("risk_available", True) else "no world model loaded"
     # the warning lines first, worded as on the desktop card (app/hud.py risk_lines); alarms in bold
     rows = [f"**{text}**" if level != "dim" else text for text, level in hud_panels.risk_lines(risk)]
-    rows += [f"f(s^m, a^m) **{risk.f:.2f}** (f0 {F0}) · ĉ {risk.cost:.2f} · σ̂ {risk.sigma:.2f} "
+    rows += [f"f(s^m, a^m) **{risk.f:.2f}** (f0 {hud_panels.risk_threshold(hud):g}) · ĉ {risk.cost:.2f} · σ̂ {risk.sigma:.2f} "
              f"(al {risk.aleatoric:.2f}, ep {risk.epistemic:.2f})",
              f"m* {risk.m_star} · b {risk.barrier:.2f}"]
     if risk.shadow_action is not None:

@@ -9,7 +9,8 @@ import pytest
 import torch
 
 from fake_backend import fake_spec
-from gtr2l.agents import METHODS, load_agent, make_agent
+from gtr2l.agents import METHODS, agent_class, load_agent, make_agent
+from gtr2l.agents.model_based import ModelBasedAgent
 from gtr2l.agents.safety import ObservationReward, c_star, dual_step, reward_bounds
 from gtr2l.errors import UserError
 from gtr2l.scenarios.env import DrivingEnv
@@ -22,7 +23,8 @@ TINY_MODEL = {"world_model": {"hidden": [32, 32], "ensemble_size": 3, "max_epoch
 
 
 def tiny(method: str) -> dict:
-    return {**TINY, **(TINY_MODEL if method in ("gtr2l", "smbpo", "fni-rl") else {})}
+    model_based = issubclass(agent_class(method), ModelBasedAgent)  # from METHODS: a new method needs no edit here
+    return {**TINY, **(TINY_MODEL if model_based else {})}
 
 
 @pytest.fixture(autouse=True)

@@ -12,6 +12,7 @@ from typing import Callable
 import numpy as np
 from tqdm import tqdm
 
+from gtr2l.agents import METHODS
 from gtr2l.errors import UserError
 from gtr2l.scenarios import SCENARIOS, get_spec, make_env
 from gtr2l.scenarios.env import DrivingEnv
@@ -20,7 +21,6 @@ from gtr2l.training.metrics import EpisodeRecord, EpisodeTally, Summary, markdow
 
 EVAL_SEED_BASE = 10_000_000
 Policy = Callable[[np.ndarray, Frame], np.ndarray]  # (observation, frame) -> normalised action
-LEARNED_METHODS = ("gtr2l", "sac", "sac-lag", "smbpo", "fni-rl")
 
 
 def episode_seeds(run_seed: int, episodes: int) -> list[int]:
@@ -75,29 +75,57 @@ def make_policy(method: str, env: DrivingEnv, checkpoint: str | None, shield: bo
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--method", default="idm", choices=(*RULE_METHODS, *LEARNED_METHODS),
+    p.add_argument("--method", default="idm", choices=(*RULE_METHODS, *METHODS),
                    help="reference = the ground-truth gap-acceptance driver that certifies a scenario passable")
     p.add_argument("--scenario", default="left-turn", help=f"one of: {', '.join(SCENARIOS)}")
     p.add_argument("--flow", default=None, help="flow option of the scenario (S1-S3: 1 or 2; S4: mixed, 1, 2)")
     p.add_argument("--episodes", type=int, default=50, help="episodes per run seed")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0], help="run seeds (one per checkpoint for learned methods)")
+    p.add_argument("--seeds", type=int, nargs="+", default=None,
+                   help="run seeds (default 0; with --checkpoint one per checkpoint, default 0..N-1)")
     p.add_argument("--checkpoint", nargs="+", default=None, help="checkpoint file(s) of a learned method, one per seed")
     p.add_argument("--no-shield", action="store_true", help="GTR2L: act without the test-time risk shield")
     p.add_argument("--csv", type=Path, default=None, help="summary CSV (default runs/eval/<method>-<scenario>-flow<f>.csv)")
+
+
+def run_seeds(seeds: list[int] | None, checkpoints: list[str] | None) -> list[int]:
+    """The run seeds to evaluate: as given, one per checkpoint; left out, 0 (or 0..N-1 for N checkpoints)."""
+    if seeds is None:
+        return list(range(len(checkpoints))) if checkpoints else [0]
+    if checkpoints and len(checkpoints) != len(seeds):
+        raise UserError(f"{len(checkpoints)} checkpoint(s) but {len(seeds)} run seed(s) in --seeds; give one run "
+                        f"seed per checkpoint, or leave --seeds out to use 0..{len(checkpoints) - 1}")
+    return list(seeds)
+
+
+def check_checkpoint(path: str, method: str, scenario: str) -> None:
+    """The checkpoint must hold an agent of `method` trained on `scenario`; else say which it holds."""
+    from gtr2l.agents import read_checkpoint
+
+    state = read_checkpoint(path)
+    held, trained_on = state.get("method"), state.get("scenario")
+    if held != method:
+        raise UserError(f"{path} is a {held} checkpoint, not {method}; pass --method {held} "
+                        f"or a {method} checkpoint")
+    if trained_on is not None and trained_on != scenario:
+        raise UserError(f"{path} was trained on {trained_on}, not {scenario}; pass --scenario {trained_on} "
+                        f"or a checkpoint trained on {scenario}")
 
 
 def run(args: argparse.Namespace) -> int:
     spec = get_spec(args.scenario)
     if args.episodes < 1:
         raise UserError("--episodes must be at least 1")
-    checkpoints = args.checkpoint or [None]
-    if args.checkpoint and len(args.checkpoint) != len(args.seeds):
-        args.seeds = list(range(len(args.checkpoint)))
+    if args.checkpoint and args.method in RULE_METHODS:
+        raise UserError(f"--method {args.method} needs no checkpoint; pass the learned method the checkpoint "
+                        f"holds (one of: {', '.join(METHODS)}) or leave out --checkpoint")
+    seeds = run_seeds(args.seeds, args.checkpoint)
+    checkpoints = args.checkpoint or [None] * len(seeds)
+    for path in args.checkpoint or ():
+        check_checkpoint(path, args.method, spec.name)
     env = make_env(spec.name, flow=args.flow)
     try:
         records: dict[int, list[EpisodeRecord]] = {}
-        for i, seed in enumerate(args.seeds):
-            ckpt = checkpoints[i] if i < len(checkpoints) else checkpoints[-1]
+        for seed, ckpt in zip(seeds, checkpoints):
             policy = make_policy(args.method, env, ckpt, shield=not args.no_shield)
             records[seed] = evaluate_policy(env, policy, episode_seeds(seed, args.episodes), desc=f"{args.method} seed {seed}")
     finally:

@@ -1,6 +1,7 @@
 """Ship a trained agent as package data: ``gtr2l/pretrained/<scenario>.pt`` plus ``<scenario>.json``.
 
-    python -m gtr2l.training.pretrained RUN_DIR [--episodes 20] [--compare idm sac:RUN_DIR2]
+    python main.py pretrained RUN_DIR [--episodes 20] [--compare idm sac:RUN_DIR2]
+    python -m gtr2l.training.pretrained RUN_DIR ...        the same, without main.py
 
 The .pt is the run's final policy, world model and barrier without buffers or optimiser states (a few MB,
 loadable with `gtr2l.agents.load_agent`). The .json records the training command and budget (episodes,
@@ -66,6 +67,9 @@ def evaluate_methods(spec, flow, entries: list[tuple[str, str | None]], episodes
 def export(run_dir: Path, episodes: int, compare: list[str], note: str = "") -> Path:
     run_dir = Path(run_dir)
     final = run_dir / FINAL_NAME
+    if not final.is_file():
+        raise UserError(f"{run_dir} is not a finished training run (no {FINAL_NAME} in it); pass the folder "
+                        "`main.py train` wrote, runs/<method>-<scenario>/seed-<n>-<time>/")
     state = read_checkpoint(final)
     spec = get_spec(state["scenario"])
     agent = load_agent(final, spec)
@@ -100,7 +104,7 @@ def write_readme() -> Path:
              "scenario, each with `<scenario>.json` beside it: the exact training command and budget and the evaluation",
              "on fresh episode seeds (run seed 0 of `main.py evaluate`; 20 or 40 episodes, the note under each scenario",
              "says), next to IDM and SAC trained with the same budget, on those same seeds. Written by",
-             "`python -m gtr2l.training.pretrained RUN_DIR --compare idm sac:RUN`. Each agent is one training seed of",
+             "`python main.py pretrained RUN_DIR --compare idm sac:RUN`. Each agent is one training seed of",
              "300-1000 episodes on a shared 2-core CPU (the paper trains 1000 episodes over several seeds): read the",
              "numbers as such.", "",
              "| scenario | training (episodes / env steps / wall) | method | DS | SR | CR | VR | mean speed (m/s) | mean abs acc (m/s²) |",
@@ -123,22 +127,31 @@ def write_readme() -> Path:
     return path
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("run_dir", type=Path)
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run_dir", type=Path, help="a training run folder (runs/<method>-<scenario>/seed-...)")
     p.add_argument("--episodes", type=int, default=20, help="evaluation episodes on fresh seeds")
     p.add_argument("--compare", nargs="*", default=["idm"], help="idm and/or METHOD:RUN_DIR of a baseline run")
     p.add_argument("--note", default="", help="free text stored in the json (e.g. 'briefly trained')")
-    args = p.parse_args(argv)
+
+
+def run(args: argparse.Namespace) -> int:
+    """`main.py pretrained`: export the run's agent, evaluate it beside --compare, rewrite the README table."""
     torch.set_num_threads(1)
-    try:
-        out = export(args.run_dir, args.episodes, args.compare, args.note)
-    except UserError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    out = export(args.run_dir, args.episodes, args.compare, args.note)
     print(json.dumps(json.loads(out.with_suffix(".json").read_text())["evaluation"]["metrics"], indent=1))
     print(f"wrote {out} and {out.with_suffix('.json')}; table in {write_readme()}")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m gtr2l.training.pretrained`: the same command as `main.py pretrained`."""
+    p = argparse.ArgumentParser(prog="python -m gtr2l.training.pretrained", description=__doc__.splitlines()[0])
+    add_arguments(p)
+    try:
+        return run(p.parse_args(argv))
+    except UserError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -166,3 +166,18 @@ def test_scenario_switch_that_fails_keeps_the_old_scenario():
     other = fake_spec(name="other")
     s.switch_scenario(other)
     assert s.spec is other and s.seed == 4 and s.frame.step == 0
+
+
+def test_the_hud_carries_the_f0_of_the_loaded_agent():
+    """f0 comes from the agent's checkpoint config, not the paper's 0.5; without a world model there is none."""
+    import types
+
+    spec = fake_spec()
+    agent = FakeAgent(spec)
+    agent.config = types.SimpleNamespace(f0=0.3)
+    monitor = RiskMonitor(None, spec, agent=agent)
+    try:
+        assert make(risk_monitor=monitor).hud()["f0"] == 0.3
+    finally:
+        monitor.close()
+    assert make().hud()["f0"] is None

@@ -107,3 +107,26 @@ def test_tiles_paint_lanes_where_the_map_has_them():
     assert tuple(screen.get_at((200, 100)))[:3] == theme.ASPHALT  # on the lane
     assert tuple(screen.get_at((200, 40)))[:3] == theme.BACKGROUND  # 15 m off it
     assert tiles.tile(z, 5, 5) is None  # far from the map: nothing rendered
+
+
+def test_every_registered_scenario_has_its_digit_key_and_the_help_lists_them(live):
+    from app.hud import HELP, REPLAY_HELP
+    from gtr2l.scenarios.registry import SCENARIOS
+
+    _, view = live
+    for spec in SCENARIOS.values():
+        pygame.event.post(pygame.event.Event(pygame.KEYDOWN, key=getattr(pygame, f"K_{spec.paper_index}"), mod=0,
+                                             unicode=""))
+        assert view.handle_events() == [cmd.SCENARIO + str(spec.paper_index)]
+    last = max(s.paper_index for s in SCENARIOS.values())
+    assert (f"1 - {last}", f"scenario 1-{last}") in HELP
+    assert any(key == "N / B" and "event" in what for key, what in REPLAY_HELP)  # replay's jumps (app/replay.py)
+
+
+def test_the_f0_line_follows_the_agents_threshold(live):
+    s, view = live
+    hud = s.hud()
+    low = view.render(s.prev_frame, s.frame, 1.0, s.risk, dict(hud, f0=0.2)).copy()
+    high = view.render(s.prev_frame, s.frame, 1.0, s.risk, dict(hud, f0=0.8)).copy()
+    series = view.panels.series_rect(low)
+    assert np.abs(region(low, series).astype(int) - region(high, series).astype(int)).sum() > 1000

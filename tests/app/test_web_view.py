@@ -401,3 +401,18 @@ def test_chase_camera_follows_the_ego_and_top_camera_frames_the_map():
     finally:
         client.close()
         view.close()
+
+
+def test_the_f_plot_and_risk_text_mark_the_agents_f0():
+    from app.risk_monitor import Risk
+
+    view = WebView(port=0, max_fps=1e9)
+    try:
+        view.set_map(FakeBackend().road_map())
+        f = _frame(0, [_car(0, 20.0)])
+        risk = Risk(time=0.0, f=0.4, cost=0.3, sigma=0.2, aleatoric=0.1, epistemic=0.1, m_star=3, barrier=0.2)
+        view.draw(f, f, 1.0, risk, {"risk_history": [(0.0, 0.4)], "f0": 0.3})
+        assert np.allclose(view.plot.data[2], 0.3)
+        assert "(f0 0.3)" in view.risk_text.content
+    finally:
+        view.close()
