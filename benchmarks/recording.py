@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/recording.py [--scenario left-turn] [--seeds 0 1 ... 9] [--rounds 6] [--minutes 30]
 
 1. Overhead. One Session drives the same seeds with and without a Recorder. A repetition is one seed's episode
-   driven in seven arms in rotating order (same traffic, same machine load, milliseconds apart):
+   driven in ten arms in rotating order (same traffic, same machine load, milliseconds apart):
    - off / headless / floor, steps back to back as `main.py --headless` runs them: no recording; the Recorder
      (messages encoded and handed over every SEND_BATCH messages, inside the steps); `EncodeOnly`, a recorder
      that only JSON-encodes each message when written and keeps nothing -- the share of recording that cannot
@@ -13,7 +13,10 @@
      idle() (the loop's spare time, where the encoding and hand-over happen; timed on its own) and a
      PACE_SLEEP sleep, against the same paced loop without recording;
    - off, desktop / desktop: the same with the desktop view (1280x720, offscreen SDL without a display)
-     drawing each frame with its HUD and risk overlay before idle(), as Session.run does.
+     drawing each frame with its HUD and risk overlay before idle(), as Session.run does;
+   - headless / real-time / desktop, in-process: the same three loops with `Recorder(..., background=False)`,
+     which writes the MCAP (Foxglove scene, compression, fsync'd chunks) in the session's own thread: the
+     measurement that decides which of the two is the default.
    Per repetition, overhead = (mean step time with - without) / mean step time without; reported: the median
    over all repetitions with its interquartile range, for two step times: (a) the bare simulation step (IDM
    driving, no RiskMonitor: the cheapest step, so the recorder's largest share) and (b) the app's decision
@@ -78,7 +81,7 @@ class EncodeOnly:
     path = None
 
     def __init__(self) -> None:
-        from app.recorder import dumps
+        from app.recorder.schemas import dumps
 
         self.dumps = dumps
 
@@ -174,9 +177,9 @@ def process_cpu(pid: int) -> float:
 
 
 def recording_process_cpu() -> float:
-    from app import recorder
+    from app.recorder import process
 
-    service = recorder._SERVICE
+    service = process._SERVICE
     return process_cpu(service.proc.pid) if service is not None else float("nan")
 
 
@@ -186,8 +189,12 @@ def spread(xs) -> dict:
             "q75": float(np.percentile(xs, 75)), "min": float(xs.min()), "max": float(xs.max())}
 
 
-ARMS = ("off", "headless", "floor", "off, paced", "real-time", "off, desktop", "desktop")
-VIEW_ARMS = {"off, desktop", "desktop"}
+ARMS = ("off", "headless", "floor", "off, paced", "real-time", "off, desktop", "desktop", "headless, in-process",
+        "real-time, in-process", "desktop, in-process")
+VIEW_ARMS = {"off, desktop", "desktop", "desktop, in-process"}
+PAIRS = (("headless", "off"), ("floor", "off"), ("real-time", "off, paced"), ("desktop", "off, desktop"),
+         ("headless, in-process", "off"), ("real-time, in-process", "off, paced"),
+         ("desktop, in-process", "off, desktop"))  # (recording arm, its arm without recording)
 PACE_SLEEP = 0.001  # s the paced arms sleep after each step (the real-time loop sleeps ~99 % of its time)
 
 
@@ -208,15 +215,19 @@ def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep:
     session, label, ckpt = make_session(spec, config)
     counter = [0]
 
-    def plain(spec_, flow, seed, driver, road_map):
+    def plain(spec_, flow, seed, driver, road_map, background=True):
         counter[0] += 1
         md = {"scenario": spec_.name, "flow": flow, "seed": seed, "driver": driver, "checkpoint": str(ckpt or "")}
-        return Recorder(tmp / f"{config}-{counter[0]}.mcap", road_map, md)
+        return Recorder(tmp / f"{config}-{counter[0]}.mcap", road_map, md, background=background)
+
+    def in_process(*args):
+        return plain(*args, background=False)
 
     factories = {"off": None, "headless": plain, "floor": lambda *args: EncodeOnly(), "off, paced": None,
-                 "real-time": plain, "off, desktop": None, "desktop": plain}
-    paced = {"off, paced", "real-time", "off, desktop", "desktop"}
-    reps = {"headless": [], "floor": [], "real-time": [], "desktop": [], "episode": []}
+                 "real-time": plain, "off, desktop": None, "desktop": plain, "headless, in-process": in_process,
+                 "real-time, in-process": in_process, "desktop, in-process": in_process}
+    paced = {"off, paced", "real-time", "off, desktop", "desktop", "real-time, in-process", "desktop, in-process"}
+    reps = {arm: [] for arm, _ in PAIRS} | {"episode": [], "episode, in-process": []}
     view = desktop_view()
     step_ms = {arm: [] for arm in ARMS}
     closes, idle_s = [], 0.0
@@ -233,11 +244,11 @@ def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep:
                                   view=view if arm in VIEW_ARMS else None,
                                   keep=keep if (keep is not None and arm == "headless" and not keep["steps"]) else None)
                        for arm in ARMS[k:] + ARMS[:k]}
-                for arm, base in (("headless", "off"), ("floor", "off"), ("real-time", "off, paced"),
-                                  ("desktop", "off, desktop")):
+                for arm, base in PAIRS:
                     off = np.mean(got[base][0])
                     reps[arm].append(100.0 * (np.mean(got[arm][0]) - off) / off)
-                reps["episode"].append(100.0 * (got["headless"][3] - got["off"][3]) / got["off"][3])
+                for key, arm in (("episode", "headless"), ("episode, in-process", "headless, in-process")):
+                    reps[key].append(100.0 * (got[arm][3] - got["off"][3]) / got["off"][3])
                 closes.append(got["headless"][2])
                 idle_s += got["real-time"][4]
                 for arm in ARMS:
@@ -361,6 +372,17 @@ def main() -> int:
           "closed. In Recorder calls = the session thread's time inside write_* (separate pass, headless). "
           "Recording process CPU = what the other process (SCHED_IDLE) spent per recorded step: Foxglove scene, "
           "compression, writes. Target: overhead <= 5 %.")
+    print("\n### The default: the recording process or in-process writing (Recorder(..., background=False))\n")
+    print("| step time | loop | ms per step: off / recording process / in-process | recording process: overhead, "
+          "median | IQR % | in-process: overhead, median | IQR % |")
+    print("|---|---|---:|---:|---:|---:|---:|")
+    for name, r in zip(NAMES, rows):
+        for loop, arm, base in (("headless", "headless", "off"), ("real-time", "real-time", "off, paced"),
+                                ("real-time + desktop view", "desktop", "off, desktop")):
+            print(f"| {name} | {loop} | {r[base + '_ms']:.3f} / {r[arm + '_ms']:.3f} / "
+                  f"{r[arm + ', in-process_ms']:.3f} | {cell(r[arm])} | {cell(r[arm + ', in-process'])} |")
+        print(f"| {name} | episode end to end (headless) | | {cell(r['episode'])} | "
+              f"{cell(r['episode, in-process'])} |")
     print(f"\n## Replay seek, {args.minutes:g}-minute recording ({seek['frames']} frames, "
           f"{seek['actors']:.1f} road users per frame on average, {seek['size_mb']:.1f} MB)\n")
     print("| write s | load s | seek median ms | seek p99 ms | seek max ms |")
