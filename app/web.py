@@ -163,6 +163,8 @@ class WebView:
             self.pause = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE)
             self.restart = gui.add_button("Restart (same seed)", icon=viser.Icon.REFRESH)
             self.next_seed = gui.add_button("Next seed", icon=viser.Icon.PLAYER_TRACK_NEXT)
+            # the window's Esc / Q: ends the drive (or replay), its recording closed, and stops this page's server
+            self.quit_button = gui.add_button("Quit", icon=viser.Icon.PLAYER_STOP, color="red")
         with gui.add_folder("Replay", order=2, visible=False) as self.replay_folder:
             self.timeline = gui.add_slider("time (s)", min=0.0, max=1.0, step=0.1, initial_value=0.0)
             self.speed = gui.add_dropdown("speed ×", SPEEDS, initial_value="1")
@@ -188,7 +190,7 @@ class WebView:
             gui.add_markdown(
                 "Drive (keyboard driver): **↑/W** accelerate · **↓/S** brake · **←/A →/D** lane change. "
                 "**P** pause · **R** restart · **N** next seed · **K** keyboard takes over · **G** agent · "
-                "**Tab** next driver · **C** camera.")
+                "**Tab** next driver · **C** camera · **Quit** ends the drive.")
 
         self.scenario.on_update(self._from_client(lambda v: cmd.SCENARIO + v))
         self.seed.on_update(self._from_client(lambda v: f"{cmd.SEED}{int(v)}"))
@@ -197,7 +199,7 @@ class WebView:
             lambda v: f"{SEEK_FRACTION}{float(v) / max(self.timeline.max, 1e-9):.5f}"))
         self.speed.on_update(self._from_client(lambda v: SPEED + v))
         buttons = ((self.pause, cmd.PAUSE), (self.restart, cmd.RESTART), (self.next_seed, cmd.NEXT_SEED),
-                   (self.prev_moment, PREVIOUS_MOMENT), (self.next_moment, NEXT_MOMENT))
+                   (self.prev_moment, PREVIOUS_MOMENT), (self.next_moment, NEXT_MOMENT), (self.quit_button, cmd.QUIT))
         for button, command in buttons:
             button.on_click(lambda _event, c=command: self._commands.put(c))
         self.camera.on_update(lambda event: self._set_view(camera=event.target.value))

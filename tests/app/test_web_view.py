@@ -124,6 +124,25 @@ def test_browser_clicks_pause_and_restart_the_session():
         view.close()
 
 
+def test_the_quit_button_ends_a_running_drive():
+    """The page's Quit is the window's Esc: the session loop ends (and with it the drive and its recording)."""
+    view = WebView(port=0)
+    client = ViserClient(view.port)
+    session = _session(view)
+    loop = threading.Thread(target=session.run, kwargs={"seconds": 600.0}, daemon=True)
+    try:
+        assert wait_until(lambda: view.server.get_clients())
+        loop.start()
+        assert wait_until(lambda: session.frame.step > 3)
+        client.set_gui(view.quit_button, True)
+        loop.join(timeout=10)
+        assert not loop.is_alive() and session.quit and session.sim_seconds < 600.0
+        client.drain(0.5)  # read what the drive streamed, so the websocket closes at once
+    finally:
+        client.close()
+        session.close()
+
+
 def test_mirrored_inputs_do_not_echo_back_as_commands():
     """The view shows the session's scenario/seed/driver in the inputs; only a browser's change is a command."""
     view = WebView(port=0, scenarios=["fake", "other"], drivers=["keyboard", "agent"])
