@@ -6,7 +6,6 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 from gtr2l.agents.idm import IDMDriver
 from gtr2l.scenarios import ScenarioError, get_spec, make_env
@@ -43,9 +42,8 @@ def run_until_emergency(backend: HighwayBackend, seed: int, max_steps: int = 800
     raise AssertionError(f"the {backend.plan.kind} emergency of seed {seed} did not fire in {max_steps} steps")
 
 
-def test_check_env_and_spaces():
+def test_spaces():  # check_env: tests/test_registered_envs.py
     env = gym.make("gtr2l/HighwayEmergency-v0")
-    check_env(env.unwrapped, skip_render_check=True)
     assert env.observation_space.shape == (27,)
     assert env.action_space.shape == (2,)
     env.close()

@@ -1,7 +1,8 @@
-"""The SUMO scenarios as gymnasium environments: check_env, determinism, collisions, goal, crash recovery."""
+"""The SUMO scenarios as gymnasium environments: determinism, collisions, goal, crash recovery.
+
+gymnasium's check_env runs over every registered id in tests/test_registered_envs.py."""
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 from gtr2l.scenarios import make_env
 from gtr2l.scenarios.sumo.layouts import LAYOUTS
@@ -26,15 +27,6 @@ def _trajectory(env, seed: int, steps: int = 12):
         if term or trunc:
             break
     return out
-
-
-@pytest.mark.parametrize("name", SUMO_SCENARIOS)
-def test_check_env(name):
-    env = make_env(name)
-    try:
-        check_env(env.unwrapped, skip_render_check=True)
-    finally:
-        env.close()
 
 
 @pytest.mark.parametrize("name", SUMO_SCENARIOS)
