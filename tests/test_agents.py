@@ -55,7 +55,8 @@ def test_each_method_trains_with_finite_losses(method, tmp_path):
         assert action.shape == (spec.act_dim,) and {"f_before", "f_after", "shield_used"} <= set(info)
 
 
-@pytest.mark.parametrize("method", ["gtr2l", "sac"])
+# GTR2L's run takes over 20 s (world-model fits and imagination each episode): `-m slow` runs it
+@pytest.mark.parametrize("method", [pytest.param("gtr2l", marks=pytest.mark.slow), "sac"])
 def test_resume_reproduces_the_uninterrupted_run(method, tmp_path):
     spec = fake_spec()
     full = Trainer(tmp_path / "full", method, spec, "1", 20, 3, tiny(method), env=DrivingEnv(spec))
@@ -88,14 +89,23 @@ def test_c_star_matches_hand_computation():
     assert crash == pytest.approx(0.0, abs=1e-9)
 
 
+def score_actor_states(agent, n: int = 2) -> None:
+    """The actor step's risk term over n states, as an update computes it (the world model counted as fitted)."""
+    agent.model_ready = True
+    obs = torch.zeros(n, agent.obs_dim)
+    with torch.no_grad():
+        act = agent.actor(obs)[0]
+    agent.actor_penalty(obs, act)
+
+
 def test_dual_step_is_projected_gradient_descent_on_eq26():
     assert dual_step(0.2, 1e-3, 0.7 - 0.5) == pytest.approx(0.2002)
     assert dual_step(0.2, 1e-3, 0.1 - 0.5) == pytest.approx(0.1996)
     assert dual_step(1e-4, 1e-3, 0.0 - 0.5) == 0.0  # λ stays >= 0
     agent = make_agent("gtr2l", fake_spec(), {**TINY, **TINY_MODEL, "init_lambda": 0.1})
-    agent._actor_obs, agent._actor_f = torch.zeros(2, agent.obs_dim), torch.tensor([0.9, 0.7])
-    agent.after_update({})
-    assert agent.lam == pytest.approx(0.1 + 1e-3 * (0.8 - 0.5))
+    score_actor_states(agent)
+    info = agent.after_update({})
+    assert 0.0 <= info["f"] <= 1.0 and agent.lam == info["lambda"] == pytest.approx(0.1 + 1e-3 * (info["f"] - 0.5))
 
 
 def test_unsafe_transitions_get_minus_c_star_target():
@@ -169,11 +179,11 @@ def test_ablation_switches_reach_the_world_model():
     cfg = ablated.world_model.config
     assert ablated.world_model.n_levels == 1 and not cfg.adaptive_horizon and not cfg.reachability
     # without reachability the barrier is not trained
-    ablated._actor_obs, ablated._actor_f = torch.zeros(2, spec.obs_dim), torch.tensor([0.9, 0.9])
+    score_actor_states(ablated)
     before = [p.clone() for p in ablated.barrier.parameters()]
     assert "barrier_loss" not in ablated.after_update({})
     assert all(torch.equal(a, b) for a, b in zip(before, ablated.barrier.parameters()))
-    full._actor_obs, full._actor_f = torch.zeros(2, spec.obs_dim), torch.tensor([0.9, 0.9])
+    score_actor_states(full)
     assert "barrier_loss" in full.after_update({})
 
 

@@ -90,6 +90,7 @@ class FakeWorldModel:
         self.lay = ObservationLayout.for_spec(spec)
         self.spec = spec
         self.gate = gate
+        self.entered = threading.Event()  # set by the first call, before it waits at the gate
         self.calls = 0
         self.batch_sizes = []  # one entry per predict call (a lookahead makes one per step, all rows batched)
 
@@ -101,6 +102,7 @@ class FakeWorldModel:
         return np.full(len(sigma_hat), 4)
 
     def predict(self, obs, act):
+        self.entered.set()
         if self.gate is not None:
             self.gate.wait(5.0)
         obs, act = np.atleast_2d(obs), np.atleast_2d(act)

@@ -44,8 +44,7 @@ def test_keyboard_session_records_and_replays_the_same_frames(tmp_path):
         shown.append(session.frame)
         pedal.append(session.last_action[0])
     assert max(pedal) > 0.5 and min(pedal) < -0.3  # the injected keys really drove the car
-    backend = session.backend
-    session._close_recorder()
+    session.close()  # ends the recording
 
     rec = load_recording(paths[0])
     assert rec.metadata["driver"] == "keyboard" and rec.complete
@@ -54,7 +53,10 @@ def test_keyboard_session_records_and_replays_the_same_frames(tmp_path):
     assert len(actions) == len(shown) - 1 and {a["driver"] for _, a in rec.actions} == {"keyboard"}
     assert rec.inputs and "pedal" in rec.inputs[0][1]["raw"]
 
-    frame = backend.reset(int(rec.metadata["seed"]))  # same seed + recorded actions -> the same drive
-    replayed = [frame] + [backend.step(action_to_control(a, spec)) for a in actions]
+    backend = spec.make_backend(flow=rec.metadata["flow"], **spec.options)  # a fresh simulation of the scenario
+    try:
+        frame = backend.reset(int(rec.metadata["seed"]))  # same seed + recorded actions -> the same drive
+        replayed = [frame] + [backend.step(action_to_control(a, spec)) for a in actions]
+    finally:
+        backend.close()
     assert replayed == shown
-    session.close()

@@ -168,9 +168,9 @@ def test_the_browser_library_lists_recordings_and_opens_one(tmp_path):
         wait_until(lambda: getattr(view, "library_pick", None) is not None and len(view.library_pick.options) == 3,
                    timeout=20)
         assert "unreadable" in view.library_table.content
-        view._commands.put(OPEN + "broken.mcap")
+        view.post(OPEN + "broken.mcap")
         wait_until(lambda: "cannot open" in view.library_note.content, timeout=20)
-        view._commands.put(OPEN + "drive-1.mcap")
+        view.post(OPEN + "drive-1.mcap")
         wait_until(lambda: "drive-1.mcap" in opened, timeout=20)
         assert view.road_map is not None and "playing" in view.library_note.content
     finally:

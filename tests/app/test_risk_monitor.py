@@ -3,7 +3,6 @@ import dataclasses
 import json
 import math
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -61,8 +60,7 @@ def test_submit_never_blocks_and_latest_wins():
     b = FakeBackend()
     frames = [b.reset(0)] + [b.step(Control(0.0)) for _ in range(3)]
     mon.submit(frames[0], build_observation(frames[0], spec), np.array([0.0]))
-    while mon._pending is not None:  # the worker has taken the first job and is now stuck in the model
-        time.sleep(0.001)
+    assert agent.world_model.entered.wait(5.0)  # the worker has taken the first job and is now stuck in the model
     for f in frames[1:]:  # every submit must still return at once
         mon.submit(f, build_observation(f, spec), np.array([0.0]))
     assert mon.latest() is None and not gate.is_set()

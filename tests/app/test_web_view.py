@@ -21,7 +21,7 @@ from drivers.keyboard import KeyboardDriver
 from gtr2l.scenarios.frame import EgoState, Frame, RoadUser
 from fake_backend import FakeBackend, OpenRoadBackend, fake_spec
 from polling import wait_until
-from viser_client import ViserClient
+from viser_client import PageScene, ViserClient
 
 
 
@@ -224,27 +224,30 @@ def _car(i: int, x: float, heading: float = 0.0) -> RoadUser:
 
 
 def test_road_users_keep_their_handles_and_are_updated_in_place():
+    """What the page receives: one box per road user, created once and moved in place, removed when it leaves."""
     view = WebView(port=0, max_fps=1e9)
-    sent = []
-    queue_message = view.server.scene._websock_interface.queue_message
-    view.server.scene._websock_interface.queue_message = lambda m: (sent.append(type(m).__name__), queue_message(m))[1]
+    page = PageScene(ViserClient(view.port))
     try:
+        assert wait_until(lambda: view.server.get_clients())
         view.set_map(FakeBackend().road_map())
         frames = [_frame(k, [_car(i, 10.0 * i + 0.5 * k, 0.01 * k) for i in range(5)]) for k in range(4)]
         view.draw(frames[0], frames[0], 1.0, None, {})
-        handles = dict(view._actors)
+        boxes = set(page.sync().under("/actors/"))
+        assert len(boxes) == 5
         for prev, frame in zip(frames, frames[1:]):
-            sent.clear()
             view.draw(prev, frame, 1.0, None, {})
-            assert view._actors == handles and all(view._actors[k] is handles[k] for k in handles)
-            assert "BoxMessage" not in sent  # nothing re-created
-            assert sent.count("SetPositionMessage") == 5 + 1  # five cars and the ego
+            assert set(page.sync().under("/actors/")) == boxes
+            assert page.sent["BoxMessage"] == 0  # nothing re-created
+            assert page.sent["SetPositionMessage"] == 5 + 1  # five cars and the ego
+            assert page.at("/actors/", 10.0 * 2 + 0.5 * frame.step)["wxyz"] == pytest.approx(heading_wxyz(0.01 * frame.step))
         # car4 leaves, car9 arrives: one removed, one created, the rest untouched
         last = _frame(9, [_car(i, 10.0 * i) for i in range(4)] + [_car(9, 90.0)])
         view.draw(frames[-1], last, 1.0, None, {})
-        assert set(view._actors) == {"car0", "car1", "car2", "car3", "car9"}
-        assert all(view._actors[k] is handles[k] for k in ("car0", "car1", "car2", "car3"))
+        now = set(page.sync().under("/actors/"))
+        assert page.sent["BoxMessage"] == 1 and page.sent["RemoveSceneNodeMessage"] == 1
+        assert len(now & boxes) == 4 and page.nodes[(now - boxes).pop()]["position"][0] == pytest.approx(90.0)
     finally:
+        page.client.close()
         view.close()
 
 
@@ -252,32 +255,41 @@ def test_risk_colours_road_users_and_draws_the_predicted_path():
     from app.risk_monitor import Risk
 
     view = WebView(port=0, max_fps=1e9)
+    client = ViserClient(view.port)
+    page = PageScene(client)
     try:
+        assert wait_until(lambda: view.server.get_clients())
         view.set_map(FakeBackend().road_map())
         f0 = _frame(0, [_car(0, 20.0), _car(1, 40.0)])
         risk = Risk(time=0.0, f=0.7, cost=0.6, sigma=0.3, aleatoric=0.2, epistemic=0.1, m_star=3, barrier=0.2,
                     path=[(0.0, 0.0), (5.0, 0.0), (10.0, 0.5)], path_sigma=[0.2, 0.6, 1.2],
                     actor_risk={"car0": 0.6})
         view.draw(f0, f0, 1.0, risk, {"risk_history": [(0.0, 0.7)]})
-        hot, cold = view._actors["car0"].color, view._actors["car1"].color
+        page.sync()
+        hot, cold = page.at("/actors/", 20.0)["props"]["color"], page.at("/actors/", 40.0)["props"]["color"]
         assert hot != cold and hot[0] > hot[1]  # reddish for the risky one
-        assert view._path_line.visible and view._path_band.visible
-        assert len(view._path_line.points) == 2  # two segments for three points
-        width0 = np.linalg.norm(view._path_band.vertices[0] - view._path_band.vertices[1])
-        width2 = np.linalg.norm(view._path_band.vertices[4] - view._path_band.vertices[5])
+        line, band = page.nodes["/risk/path"], page.nodes["/risk/band"]
+        assert line["visible"] and band["visible"]
+        assert line["props"]["points"].reshape(-1, 2, 3).shape[0] == 2  # two segments for three points
+        vertices = band["props"]["vertices"].reshape(-1, 3)
+        width0 = np.linalg.norm(vertices[0] - vertices[1])
+        width2 = np.linalg.norm(vertices[4] - vertices[5])
         assert width2 > width0  # the band widens with the uncertainty
-        line, band = view._path_line, view._path_band
         later = Risk(time=0.5, f=0.2, cost=0.1, sigma=0.1, aleatoric=0.1, epistemic=0.0, m_star=4, barrier=0.1,
                      path=[(1.0, 0.0), (6.0, 0.0), (11.0, 0.0), (16.0, 0.0)], path_sigma=[0.1, 0.2, 0.3, 0.4])
         view.draw(f0, f0, 1.0, later, {})
-        assert view._path_line is line and view._path_band is band  # updated in place
+        page.sync()
+        assert page.sent["LineSegmentsMessage"] == page.sent["MeshMessage"] == 0  # updated in place
+        points = page.nodes["/risk/path"]["props"]["points"].reshape(-1, 2, 3)
         # drawn from where the ego is (the path's first point sits on the ego; the shape is relative to it)
-        assert len(line.points) == 3 and np.allclose(line.points[-1, 1, :2], (15.0, 0.0))
-        assert np.allclose(line.position, (f0.ego.x, f0.ego.y, 0.0)) and np.allclose(band.position, line.position)
-        view._set_view(overlay=False)
-        view.draw(f0, f0, 1.0, risk, {})
-        assert not view._path_line.visible
+        assert len(points) == 3 and np.allclose(points[-1, 1, :2], (15.0, 0.0))
+        ego = (f0.ego.x, f0.ego.y, 0.0)
+        assert np.allclose(page.nodes["/risk/path"]["position"], ego)
+        assert np.allclose(page.nodes["/risk/band"]["position"], ego)
+        client.set_gui(view.overlay, False)  # the page's "risk overlay" checkbox
+        assert wait_until(lambda: view.draw(f0, f0, 1.0, risk, {}) or not page.sync(quiet=0.1).nodes["/risk/path"]["visible"])
     finally:
+        client.close()
         view.close()
 
 
@@ -384,20 +396,23 @@ def test_traffic_lights_and_their_stop_lines_follow_the_live_state():
     from app import theme
 
     view = WebView(port=0, max_fps=1e9)
+    page = PageScene(ViserClient(view.port))
     try:
+        assert wait_until(lambda: view.server.get_clients())
         view.set_map(ROAD_MAP)
-        (stop,) = view._stop_lines["tl0"]
         red, green = make_frame(0), make_frame(20)  # tl0 is red at step 0, green at step 20
         view.draw(red, red, 1.0, None, {})
-        lamp = view._lights["tl0"]
-        assert tuple(lamp.color) == theme.LIGHT["r"] and tuple(np.asarray(stop.colors).reshape(-1)[:3]) == theme.LIGHT["r"]
+        (stop,) = page.sync().under("/map/stop_").values()  # ROAD_MAP's one stop line, tl0's
+        (lamp,) = page.under("/lights/").values()
+        assert tuple(lamp["props"]["color"]) == theme.LIGHT["r"] and tuple(stop["props"]["colors"][:3]) == theme.LIGHT["r"]
         view.draw(red, green, 1.0, None, {})
-        assert view._lights["tl0"] is lamp and tuple(lamp.color) == theme.LIGHT["g"]
-        assert tuple(np.asarray(stop.colors).reshape(-1)[:3]) == theme.LIGHT["g"]
+        assert page.sync().sent["BoxMessage"] == 0 and tuple(lamp["props"]["color"]) == theme.LIGHT["g"]
+        assert tuple(stop["props"]["colors"][:3]) == theme.LIGHT["g"]
         gone = Frame(time=2.1, step=21, ego=green.ego)  # the light is no longer near the ego
         view.draw(green, gone, 1.0, None, {})
-        assert not lamp.visible
+        assert not page.sync().under("/lights/")[next(iter(page.under("/lights/")))]["visible"]
     finally:
+        page.client.close()
         view.close()
 
 
@@ -412,10 +427,10 @@ def test_chase_camera_follows_the_ego_and_top_camera_frames_the_map():
         view.draw(f, f, 1.0, None, {})
         assert np.allclose(handle.camera.position, (10.0 - 16.0, 0.0, 8.0))
         assert np.allclose(handle.camera.look_at, (10.0 + 8.0, 0.0, 0.0))
-        view._set_view(camera="top")
-        view.draw(f, f, 1.0, None, {})
+        client.set_gui(view.camera, "top")  # the page's camera menu
         x0, y0, x1, y1 = FakeBackend().road_map().bounds
-        assert np.allclose(handle.camera.look_at, ((x0 + x1) / 2, (y0 + y1) / 2, 0.0))
+        centre = ((x0 + x1) / 2, (y0 + y1) / 2, 0.0)
+        assert wait_until(lambda: view.draw(f, f, 1.0, None, {}) or np.allclose(handle.camera.look_at, centre))
         assert handle.camera.position[2] > 100.0  # high above, looking down
     finally:
         client.close()
