@@ -221,3 +221,9 @@ def test_a_simulator_failure_ends_only_that_episode(tmp_path):
     assert len(trainer.records) == 10
     failed = [r for r in trainer.records if "env_error" in r.extra]
     assert len(failed) == 1 and not failed[0].success and failed[0].length > 0
+
+
+def test_ablation_switches_are_set_on_the_agent_only():
+    """One home: GTR2LConfig's switches drive the world model; the same switch inside world_model is refused."""
+    with pytest.raises(UserError, match="ablation switch.*reachability.*not inside world_model"):
+        make_agent("gtr2l", fake_spec(), {**TINY, **TINY_MODEL, "world_model": {"reachability": False}})

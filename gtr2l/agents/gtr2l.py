@@ -50,6 +50,9 @@ from gtr2l.models.calibration import RiskCalibration
 from gtr2l.scenarios.spec import ScenarioSpec
 
 
+ABLATION_SWITCHES = ("adaptive_horizon", "game_reasoning", "reachability")  # paper's w/o AH, w/o GR, w/o RC
+
+
 @dataclass
 class GTR2LConfig(ModelBasedConfig):
     """GTR2L on top of the model-based schedule (paper Table I values where it gives them)."""
@@ -61,11 +64,12 @@ class GTR2LConfig(ModelBasedConfig):
     init_lambda: float = 0.0
     """λ at the start (kept >= 0)."""
     adaptive_horizon: bool = True
-    """Ablation switch (False: w/o AH), passed to the world model config."""
+    """Ablation switch (False: w/o AH). The three switches are set here only: the world model's config takes
+    them from here (`world_model_overrides`), and a `world_model` entry for one of them is refused."""
     game_reasoning: bool = True
     """Ablation switch (False: w/o GR): K-level reasoning, or level 0 only."""
     reachability: bool = True
-    """Ablation switch (False: w/o RC): barrier-adjusted imagination, or none."""
+    """Ablation switch (False: w/o RC): barrier-adjusted imagination and a trained barrier, or neither."""
     risk_reading: str = "lookahead"
     """Which f Eq. 22-26 read: "lookahead" = f(s^m, a^m) (Eq. 12) | "one_step" = f(s, a)."""
     constraint: str = "mean"
@@ -97,6 +101,10 @@ class GTR2LConfig(ModelBasedConfig):
             ("warning_rollout", self.warning_rollout, ("hold", "policy"))) if value not in ok]
         if bad:
             raise ValueError("GTR2LConfig: " + "; ".join(bad))
+        twice = sorted(set(self.world_model) & set(ABLATION_SWITCHES))
+        if twice:
+            raise ValueError(f"GTR2LConfig: set the ablation switch(es) {', '.join(twice)} on the agent "
+                             f"(e.g. --set {twice[0]}=false), not inside world_model")
 
 
 class GTR2LAgent(ModelBasedAgent):
@@ -116,9 +124,7 @@ class GTR2LAgent(ModelBasedAgent):
         self._imagined_f: tuple[torch.Tensor, torch.Tensor] | None = None  # the last imagination round's f(s^m, a^m)
 
     def world_model_overrides(self):
-        cfg = self.config
-        return {**super().world_model_overrides(), "adaptive_horizon": cfg.adaptive_horizon,
-                "game_reasoning": cfg.game_reasoning, "reachability": cfg.reachability}
+        return {**super().world_model_overrides(), **{name: getattr(self.config, name) for name in ABLATION_SWITCHES}}
 
     # -- lines 21-26: imagination into D' ------------------------------------------------------------------
     def imagine(self, start_obs: torch.Tensor) -> dict[str, float]:
@@ -195,7 +201,7 @@ class GTR2LAgent(ModelBasedAgent):
         self.lam = dual_step(self.lam, self.config.dual_lr, self.constraint_violation(self._actor_f))
         info = {"lambda": self.lam, "f": f_mean, "f_excess": float(torch.clamp(self._actor_f - self.config.f0, min=0).mean()),
                 "c_star": self.c_star()}
-        if self.config.reachability:
+        if self.world_model.config.reachability:  # the switch as the world model runs it (GTR2LConfig sets it)
             loss = self.barrier.loss(self._actor_obs, self._actor_f)
             self.barrier.optimizer.zero_grad(set_to_none=True)
             loss.backward()
