@@ -9,7 +9,9 @@ decision steps rather than falling behind or blocking the frame.
 
 What is shown (issue 14):
 - The predicted path holds the driver's action for m* decision steps (the "if I keep doing this" path:
-  `WorldModel.lookahead`, mixture mean, no barrier margin, the same rollout the shield and the benchmark score). `p_path` = 1 − Π(1 − ĉ_t) over its
+  `WorldModel.lookahead`, mixture mean, no barrier margin, the same rollout the shield and the benchmark score),
+  or, when the checkpoint's calibration was fitted on a warning reading, for its fixed `warning_steps`, with the
+  agent's policy after the first step where `warning_rollout = "policy"` (GTR2LAgent.warning_lookahead). `p_path` = 1 − Π(1 − ĉ_t) over its
   steps; `p_collision` is that through the checkpoint's `RiskCalibration` (P(collision within horizon_s)), or
   the raw value with `calibrated` False. `alarm` compares it with the calibration's threshold (set for a
   target false-alarm rate on validation episodes; 0.5 without a calibration). `lead_s` is when the path first
@@ -107,8 +109,13 @@ def _floats(x) -> np.ndarray:
 class RiskMonitor:
     """Scores the driver's (and the shadow agent's) action with a GTR2L agent's world model and barrier."""
 
-    def __init__(self, checkpoint_path: str | Path | None, spec: ScenarioSpec, *, agent: Any = None):
-        """Load the agent from `checkpoint_path` (or use `agent`, already loaded); it must carry a world model."""
+    def __init__(self, checkpoint_path: str | Path | None, spec: ScenarioSpec, *, agent: Any = None,
+                 fast: bool = True):
+        """Load the agent from `checkpoint_path` (or use `agent`, already loaded); it must carry a world model.
+
+        `fast`: roll the paths out with the numpy copy of the lookahead (gtr2l.models.lookahead_fast, a snapshot
+        of the weights taken here; tests compare it with the plain path); False uses WorldModel.lookahead itself.
+        """
         if agent is None:
             from gtr2l.agents import load_agent
 
@@ -122,6 +129,11 @@ class RiskMonitor:
         self.spec = spec
         self.layout = ObservationLayout.for_spec(spec)
         self.checkpoint_path = None if checkpoint_path is None else Path(checkpoint_path)
+        from gtr2l.models import WorldModel
+        from gtr2l.models.lookahead_fast import FastLookahead
+
+        self.fast = bool(fast) and isinstance(self.model, WorldModel)  # a stand-in model keeps its own lookahead
+        self._lookahead = FastLookahead(self.model) if self.fast else self.model.lookahead
         self._cond = threading.Condition()
         self._pending: tuple | None = None
         self._latest: Risk | None = None
@@ -228,7 +240,7 @@ class RiskMonitor:
                 rows_act.append(action)
             # the driver's (and the shadow's) path rolls out; the occlusions are scored one step ahead only (each
             # row rolled out would multiply the per-decision cost, measured: benchmarks/results/app_frame.md)
-            la = self.model.lookahead(np.stack(rows_obs), np.stack(rows_act), shared_horizon=True, roll_rows=first_occ)
+            la = self._warning_path(np.stack(rows_obs), np.stack(rows_act), shared_horizon=True, roll_rows=first_occ)
             first_f = _floats(la.first_risk)  # f(s, a) of every row, the occlusions' from the same first call
             m_star = int(_floats(la.m_star)[0])
             cumulative = _array(la.cumulative())  # [M, rows] raw, non-decreasing along each path
@@ -237,7 +249,7 @@ class RiskMonitor:
             path, path_sigma = self._path(frame, _array(la.next_obs)[:m_star, 0], _array(la.var_obs)[:m_star, 0])
             shadow_f = None if suggestion is None else float(p[1])
             if suggestion is not None and shadow_f > self._shield_threshold():
-                suggestion, info = self.agent.shielded_act(obs)  # the agent's shield would replace its action
+                suggestion, info = self._shielded_act(obs)  # the agent's shield would replace its action
                 suggestion = np.clip(_floats(suggestion).astype(np.float32), -1.0, 1.0)
                 shadow_f = float(info.get("f_after", shadow_f)) if isinstance(info, dict) else shadow_f
             barrier = self._barrier(obs)
@@ -275,6 +287,19 @@ class RiskMonitor:
             ttc_alarm=bool(ttc_thr is not None and inv_ttc > ttc_thr),
             latency_ms=(time.perf_counter() - start) * 1e3,
         )
+
+    def _warning_path(self, obs: np.ndarray, act: np.ndarray, **kw):
+        """The path the overlay scores: the agent's warning path (its length and rollout, gtr2l.agents.gtr2l), or
+        the world model's lookahead for an agent without one; through the fast or the plain lookahead."""
+        if hasattr(self.agent, "warning_lookahead"):
+            return self.agent.warning_lookahead(obs, act, lookahead=self._lookahead, **kw)
+        return self._lookahead(obs, act, **kw)
+
+    def _shielded_act(self, obs: np.ndarray):
+        """The agent's shielded action, its candidates scored through this monitor's lookahead (fast or plain)."""
+        if hasattr(self.agent, "warning_lookahead"):
+            return self.agent.shielded_act(obs, lookahead=self._lookahead)
+        return self.agent.shielded_act(obs)
 
     def _calibration(self):
         return getattr(self.agent, "risk_calibration", None)

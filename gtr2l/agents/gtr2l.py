@@ -216,48 +216,51 @@ class GTR2LAgent(ModelBasedAgent):
             o = torch.as_tensor(obs, dtype=torch.float32).reshape(1, -1).expand(len(actions), -1)
             return self.world_model.risk(o, torch.as_tensor(actions, dtype=torch.float32)).f.numpy()
 
-    def warning_lookahead(self, obs, actions, **kw):
+    def warning_lookahead(self, obs, actions, lookahead=None, **kw):
         """The path the overlay and the shield score for rows obs [B, D] / actions [B, A]: its length is the world
         model's warning_steps (None: m* of Eq. 11, the paper's lookahead); `warning_rollout` says whether the
-        action is held or the policy takes over after it. Training's imagination is not affected."""
+        action is held or the policy takes over after it. Training's imagination is not affected. `lookahead`:
+        another implementation of WorldModel.lookahead with its signature (the app's fast path)."""
         policy = self.deterministic_policy if self.config.warning_rollout == "policy" else None
-        return self.world_model.lookahead(obs, actions, policy=policy, **kw)
+        return (lookahead or self.world_model.lookahead)(obs, actions, policy=policy, **kw)
 
     def deterministic_policy(self, obs: torch.Tensor) -> torch.Tensor:
         return self.actor(obs, True)[0]
 
-    def path_risk_of(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    def path_risk_of(self, obs: np.ndarray, actions: np.ndarray, lookahead=None) -> np.ndarray:
         """Raw path probability 1 − Π(1 − ĉ_t) of each of [K, act_dim] actions along the warning path."""
         o = np.repeat(np.asarray(obs, dtype=np.float32).reshape(1, -1), len(actions), axis=0)
-        return self.warning_lookahead(o, np.asarray(actions, dtype=np.float32)).path_probability().numpy()
+        la = self.warning_lookahead(o, np.asarray(actions, dtype=np.float32), lookahead=lookahead)
+        return la.path_probability().numpy()
 
     def calibrated(self, raw: np.ndarray) -> np.ndarray:
         """The checkpoint's calibration applied to raw path probabilities (identity without one)."""
         return raw if self.risk_calibration is None else self.risk_calibration(raw)
 
-    def shield_score(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    def shield_score(self, obs: np.ndarray, actions: np.ndarray, lookahead=None) -> np.ndarray:
         """The risk the shield compares with its threshold, per candidate action (see `shield_risk`)."""
         if self.config.shield_risk == "one_step":
             return self.risk_of(obs, actions)
-        return self.calibrated(self.path_risk_of(obs, actions))
+        return self.calibrated(self.path_risk_of(obs, actions, lookahead))
 
-    def shielded_act(self, obs: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+    def shielded_act(self, obs: np.ndarray, lookahead=None) -> tuple[np.ndarray, dict[str, Any]]:
         """The deterministic policy action, replaced by the lowest-risk perturbed candidate when its risk
         exceeds the threshold.
 
         info: f_before (risk of the policy's action), f_after (risk of the action returned), shield_used
-        (bool), candidates (how many were scored; 0 when the shield stayed off).
+        (bool), candidates (how many were scored; 0 when the shield stayed off). `lookahead`: another
+        implementation of WorldModel.lookahead to score with (the app's fast path).
         """
         cfg = self.config
         action = self.act(obs, deterministic=True)
-        f_before = float(self.shield_score(obs, action[None])[0]) if self.model_ready else 0.0
+        f_before = float(self.shield_score(obs, action[None], lookahead)[0]) if self.model_ready else 0.0
         info: dict[str, Any] = {"f_before": f_before, "f_after": f_before, "shield_used": False, "candidates": 0}
         if not self.model_ready or f_before <= cfg.shield_threshold:
             return action, info
         noise = torch.randn((cfg.shield_candidates, self.act_dim), generator=self.shield_rng).numpy()
         candidates = np.clip(action[None] + cfg.shield_noise * noise, -1.0, 1.0).astype(np.float32)
         candidates = np.concatenate([action[None], candidates])
-        risks = self.shield_score(obs, candidates)
+        risks = self.shield_score(obs, candidates, lookahead)
         best = int(np.argmin(risks))
         info.update(f_after=float(risks[best]), shield_used=best != 0, candidates=len(candidates))
         return candidates[best], info
