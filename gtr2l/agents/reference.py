@@ -228,7 +228,8 @@ class ReferenceDriver:
         light = frame.next_light()
         if light is not None and light.state in ("r", "y"):
             stop_gap = light.distance - 0.5 * ego.length
-            if light.state == "r" or ego.speed**2 / (2.0 * max(stop_gap, 0.1)) <= self.params.max_brake:
+            max_brake = min(self.params.max_brake, self.spec.a_max)  # what the ego can brake, not more
+            if light.state == "r" or ego.speed**2 / (2.0 * max(stop_gap, 0.1)) <= max_brake:
                 candidates.append((max(stop_gap, 0.0), ego.speed))
         if not candidates:
             return idm_acceleration(ego.speed, v0, None, 0.0, p)

@@ -54,10 +54,10 @@ SCENARIOS: dict[str, ScenarioSpec] = {
         ScenarioSpec(
             name="composite", env_id="gtr2l/Composite-v0", paper_index=4,
             description="junction -> roundabout -> junction -> right turn at a signal -> on-ramp -> highway to goal",
-            sector_choice="soonest", version=2,
+            sector_choice="soonest", version=3,  # 3: lighter traffic, 360 s limit (passable by the reference)
             make_backend=_sumo_backend("composite"), flows=("mixed", "1", "2"), lane_change=True,
             has_goal_feature=True, has_light_feature=True, goal_reward=True, d_max=2600.0, v_max=25.0,
-            time_limit=300.0,
+            time_limit=360.0,  # the reference driver needs 160-305 s (tuning seeds); 300 s in version 2
         ),
         ScenarioSpec(
             name="ped-left-turn", env_id="gtr2l/PedLeftTurn-v0", paper_index=5,

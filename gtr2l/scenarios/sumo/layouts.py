@@ -176,7 +176,10 @@ _add(SumoLayout(
 # round) -> J2 (unsignalised) -> right turn at the signalised J3 -> on-ramp -> westbound highway (an acceleration
 # lane that merges) -> goal. Flows 1 and 2 mixed: each approach draws 0.5 or 0.8 veh/s from the seed, scaled down on the
 # single-lane urban roads and the roundabout arms (a single lane cannot carry 0.8 veh/s into a junction), two
-# approaches (one per lane) on the highway.
+# approaches on the highway. The scales (0.42 / 0.35 / 0.28 in town, 0.5 on the highway; 0.6 / 0.5 / 0.4 / 1.0 in
+# version 1) were set on tuning seeds 0-39 (flow 2) so that the reference driver reaches the goal within the time limit:
+# at version 1's scales queues at the roundabout and the signal, and waiting for a highway gap at the end of the
+# acceleration lane, ran 3-4 of 10 flow-2 episodes past 300 s (docs/scenarios/README.md).
 _RING_TO_EAST = "J12RW RW2RS RS2RE RE2J2"
 _TO_HIGHWAY = "J32K K2M M2M2 M22HW"
 _WEST_VIA_RING = "J22RE RE2RN RN2RW RW2J1 J12A"
@@ -190,25 +193,25 @@ _add(SumoLayout(
         Approach("west", (("A2J1 J12J1N", 0.1), ("A2J1 J12J1S", 0.1), ("A2J1 J12RW RW2RS RS2RSS", 0.1),
                           ("A2J1 J12RW RW2RS RS2RE RE2RN RN2RNN", 0.1), (f"A2J1 {_RING_TO_EAST} J22J2N", 0.1),
                           (f"A2J1 {_RING_TO_EAST} J22J3 J32J3E", 0.2), (f"A2J1 {_RING_TO_EAST} J22J3 {_TO_HIGHWAY}", 0.3)),
-                 rate_scale=0.6),
+                 rate_scale=0.42),
         Approach("east", ((f"J3E2J3 J32J2 {_WEST_VIA_RING}", 0.4), ("J3E2J3 J32J3N", 0.15),
                           (f"J3E2J3 {_TO_HIGHWAY}", 0.15), ("J3E2J3 J32J2 J22J2S", 0.1), ("J3E2J3 J32J2 J22J2N", 0.1),
-                          ("J3E2J3 J32J2 J22RE RE2RN RN2RNN", 0.1)), rate_scale=0.6),
+                          ("J3E2J3 J32J2 J22RE RE2RN RN2RNN", 0.1)), rate_scale=0.42),
         Approach("j3-north", ((f"J3N2J3 J32J2 {_WEST_VIA_RING}", 0.3), ("J3N2J3 J32J3E", 0.3),
-                              (f"J3N2J3 {_TO_HIGHWAY}", 0.4)), rate_scale=0.5),
+                              (f"J3N2J3 {_TO_HIGHWAY}", 0.4)), rate_scale=0.35),
         Approach("j1-north", (("J1N2J1 J12J1S", 0.5), (f"J1N2J1 {_RING_TO_EAST} J22J3 J32J3E", 0.25),
-                              ("J1N2J1 J12A", 0.25)), rate_scale=0.5),
+                              ("J1N2J1 J12A", 0.25)), rate_scale=0.35),
         Approach("j1-south", (("J1S2J1 J12J1N", 0.5), ("J1S2J1 J12A", 0.25), ("J1S2J1 J12RW RW2RS RS2RSS", 0.25)),
-                 rate_scale=0.5),
+                 rate_scale=0.35),
         Approach("ring-north", (("RNN2RN RN2RW RW2J1 J12A", 0.4), ("RNN2RN RN2RW RW2RS RS2RSS", 0.3),
-                                ("RNN2RN RN2RW RW2RS RS2RE RE2J2 J22J3 J32J3E", 0.3)), rate_scale=0.4),
+                                ("RNN2RN RN2RW RW2RS RS2RE RE2J2 J22J3 J32J3E", 0.3)), rate_scale=0.28),
         Approach("ring-south", (("RSS2RS RS2RE RE2RN RN2RNN", 0.4), (f"RSS2RS RS2RE RE2J2 J22J3 {_TO_HIGHWAY}", 0.3),
-                                ("RSS2RS RS2RE RE2RN RN2RW RW2J1 J12A", 0.3)), rate_scale=0.4),
+                                ("RSS2RS RS2RE RE2RN RN2RW RW2J1 J12A", 0.3)), rate_scale=0.28),
         Approach("j2-north", (("J2N2J2 J22J2S", 0.5), ("J2N2J2 J22J3 J32J3E", 0.25),
-                              ("J2N2J2 J22RE RE2RN RN2RNN", 0.25)), rate_scale=0.5),
+                              ("J2N2J2 J22RE RE2RN RN2RNN", 0.25)), rate_scale=0.35),
         Approach("j2-south", (("J2S2J2 J22J2N", 0.5), (f"J2S2J2 {_WEST_VIA_RING}", 0.25),
-                              (f"J2S2J2 J22J3 {_TO_HIGHWAY}", 0.25)), rate_scale=0.5),
-        Approach("highway-a", (("HE2M M2M2 M22HW", 1.0),)),
-        Approach("highway-b", (("HE2M M2M2 M22HW", 1.0),)),
+                              (f"J2S2J2 J22J3 {_TO_HIGHWAY}", 0.25)), rate_scale=0.35),
+        Approach("highway-a", (("HE2M M2M2 M22HW", 1.0),), rate_scale=0.5),
+        Approach("highway-b", (("HE2M M2M2 M22HW", 1.0),), rate_scale=0.5),
     ),
 ))
