@@ -1,8 +1,9 @@
-"""How a live session is set up, shared by every front end (window and headless in app/cli.py, browser in app/web.py).
+"""How a live session is set up, shared by every front end: window and headless (app/cli.py), browser
+(app/web_session.py).
 
-It is its own module so that app/cli.py can hand a session to the browser view and app/web.py can build one
-without either importing the other: the options they share, `AppSetup` (drivers, RiskMonitor, recorder and
-on-screen notices as scenario or driver change), `build_session`, and the checks and messages all of them print.
+A module of its own so that no front end imports another for it (app/cli.py hands its session to the browser
+when there is no display): the options they share, `AppSetup` (drivers, RiskMonitor, recorder and on-screen
+notices as scenario or driver change), `build_session`, and the `--seconds` check and "recorded ..." lines.
 """
 from __future__ import annotations
 
