@@ -129,3 +129,32 @@ def test_at_lambda_zero_the_dual_reads_the_imagination_rounds_m_step_risk():
     agent.lam = 0.5  # with λ > 0 the actor's own states are rolled out, with gradient
     act = agent.actor(torch.as_tensor(obs[16:48]))[0]
     assert agent.actor_penalty(torch.as_tensor(obs[16:48]), act).requires_grad
+
+
+def test_the_warning_reading_and_its_calibration_round_trip_through_the_checkpoint(tmp_path):
+    from gtr2l.training.risk_quality import use_reading
+
+    agent, obs = ready_agent()
+    cal = RiskCalibration.fit(np.array([0.0, 0.2, 0.6, 0.9]), np.array([0, 0, 1, 1]), threshold=0.25,
+                              reading="path_h4", fitted_on="hand")
+    use_reading(agent, "path_h4", cal)  # the overlay / shield read 4 fixed steps; training keeps Eq. 11
+    assert agent.world_model.config.warning_steps == 4 and agent.config.warning_rollout == "hold"
+    agent.save(tmp_path / "w.pt")
+    raw = torch.load(tmp_path / "w.pt", weights_only=True)
+    assert raw["extra"]["risk_calibration"]["reading"] == "path_h4"
+    back = load_agent(tmp_path / "w.pt", fake_spec())
+    assert back.risk_calibration.reading == "path_h4" and back.world_model.config.warning_steps == 4
+    grid = np.linspace(0, 1, 21)
+    assert np.all(np.diff(back.calibrated(grid)) >= 0) and np.array_equal(back.calibrated(grid), cal(grid))
+    actions = np.array([[0.5], [-0.5]], dtype=np.float32)
+    la = back.world_model.lookahead(np.repeat(obs[:1], 2, 0), actions, steps=4)
+    assert la.m_star.tolist() == [4, 4]
+    assert np.allclose(back.shield_score(obs[0], actions), cal(la.path_probability().numpy()), atol=1e-6)
+    # the policy rollout option: the scored action first, then the deterministic policy
+    back.config.warning_rollout = "policy"
+    pol = back.world_model.lookahead(np.repeat(obs[:1], 2, 0), actions, steps=4, policy=back.deterministic_policy)
+    assert np.allclose(back.path_risk_of(obs[0], actions), pol.path_probability().numpy(), atol=1e-6)
+    # imagination in training still runs Eq. 11's horizon (here m_base = 2 everywhere), not the warning steps
+    back.world_model.config.adaptive_horizon, back.world_model.config.m_base = False, 2.0
+    img = back.world_model.imagine(torch.as_tensor(obs[:8]), back.policy_for_imagination)
+    assert img.m_star.tolist() == [2] * 8

@@ -86,3 +86,22 @@ def test_logs_round_trip_through_npz(tmp_path):
     assert [lg.seed for lg in back["val"]] == [1] and [lg.seed for lg in back["test"]] == [2, 3]
     assert back["test"][1].collision_time is None and back["val"][0].collision_time == pytest.approx(5.1)
     assert np.array_equal(back["test"][1].scores["r"], logs[2].scores["r"])
+
+
+def test_readings_derived_from_the_logged_steps_by_hand():
+    from gtr2l.training.risk_quality import derive_readings, parse_reading
+
+    c = np.array([[0.1, 0.5], [0.2, 0.0], [0.5, 0.5]])  # ĉ at steps 1..3 (rows) for two decision steps
+    f = np.array([[0.2, 0.6], [0.3, 0.1], [0.6, 0.6]])
+    scores = {"m_star": np.array([2.0, 1.0]), **{f"c{t + 1}": c[t] for t in range(3)},
+              **{f"f{t + 1}": f[t] for t in range(3)}, "pc1": c[0], "pc2": np.array([0.0, 0.0]), "pc3": np.array([0.5, 0.5])}
+    out = derive_readings(scores)
+    # the paper's path: m* = 2 -> 1 - 0.9·0.8; m* = 1 -> 0.5; f(s^m, a^m) = f at step m*
+    assert out["path"].tolist() == pytest.approx([1 - 0.9 * 0.8, 0.5]) and out["f_m"].tolist() == [0.3, 0.6]
+    assert out["path_h3"].tolist() == pytest.approx([1 - 0.9 * 0.8 * 0.5, 1 - 0.5 * 1.0 * 0.5])
+    assert out["max_h2"].tolist() == [0.2, 0.5] and out["f_h3"].tolist() == [0.6, 0.6]
+    assert out["pi_path_h3"].tolist() == pytest.approx([1 - 0.9 * 1.0 * 0.5, 1 - 0.5 * 1.0 * 0.5])
+    assert parse_reading("path") == (None, "hold") and parse_reading("path_h4") == (4, "hold")
+    assert parse_reading("pi_path_h3") == (3, "policy")
+    with pytest.raises(Exception, match="warning-reading"):
+        parse_reading("max_h4")

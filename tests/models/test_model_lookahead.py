@@ -119,3 +119,21 @@ def test_roll_rows_scores_the_extra_rows_one_step_only():
     assert la.cost.shape == (3, 1) and la.path_probability().item() == pytest.approx(1 - 0.9 * 0.9 * 0.1)
     full = wm.lookahead(obs, act)
     assert torch.allclose(la.first_risk, full.risk[0])  # f(s, a) of both rows from the first call
+
+
+def test_fixed_steps_and_a_policy_rollout_on_the_toy_model_by_hand():
+    # Eq. 11 gives m* = 1 here (u2 large, σ̂ > 0.02); the warning reading's `steps` runs 4 steps whatever σ̂
+    wm = toy(adaptive_horizon=True, m_base=3.0, m_max=5, u2=100.0)
+    obs = torch.tensor([[-0.85, speed_feature(5.0), speed_feature(10.0), 0.0]])
+    assert wm.lookahead(obs, torch.tensor([[-0.05]])).m_star.tolist() == [1]
+    la = wm.lookahead(obs, torch.tensor([[-0.05]]), steps=4)
+    # d = -0.85, -0.90, -0.95, -1.00 at the four steps scored: ĉ = 0.1, 0.1, 0.9, 0.9
+    assert la.m_star.tolist() == [4] and la.cost[:, 0].tolist() == pytest.approx([0.1, 0.1, 0.9, 0.9])
+    assert la.path_probability().item() == pytest.approx(1 - 0.9 * 0.9 * 0.1 * 0.1)
+    # the policy takes over after the first action: it moves d back by +0.05 a step, so d = -0.85, -0.90,
+    # -0.85, -0.80 and no step is below -0.92
+    pol = wm.lookahead(obs, torch.tensor([[-0.05]]), steps=4, policy=lambda o: torch.full((o.shape[0], 1), 0.05))
+    assert pol.cost[:, 0].tolist() == pytest.approx([0.1, 0.1, 0.1, 0.1])
+    assert pol.next_obs[:, 0, 0].tolist() == pytest.approx([-0.90, -0.85, -0.80, -0.75])
+    with pytest.raises(ValueError, match="steps"):
+        wm.lookahead(obs, torch.tensor([[-0.05]]), steps=0)
