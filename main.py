@@ -2,6 +2,8 @@
 
     python main.py                      the app: a trained GTR2L agent drives scenario 1 with live risk
     python main.py <command> --help     help on one command
+
+Exit status: 0 done; 2 bad input (one line naming the fix); 1 a simulator crash (its cause printed); 130 Ctrl+C.
 """
 from __future__ import annotations
 
@@ -78,15 +80,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(module.run(args) or 0)
     except UserError as err:
-        if isinstance(err, RuntimeError):
-            # a failure while running, not bad input (a simulator crash: SumoCrashError): show what failed
+        crashed = isinstance(err, RuntimeError)  # failed while running (SumoCrashError), not bad input
+        if crashed:
             import traceback
 
-            traceback.print_exception(err, file=sys.stderr)
-            print(f"error: {err}", file=sys.stderr)
-            return 1
+            traceback.print_exception(err, file=sys.stderr)  # the simulator's own error and where it happened
         print(f"error: {err}", file=sys.stderr)
-        return 2
+        return 1 if crashed else 2
     except KeyboardInterrupt:
         return 130
 
