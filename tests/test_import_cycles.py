@@ -45,7 +45,7 @@ def import_graph(modules: dict[str, Path]) -> dict[str, set[str]]:
                 if node.level:  # relative import
                     anchor = package.split(".")[: len(package.split(".")) - (node.level - 1)]
                     base = ".".join(anchor + ([base] if base else []))
-                targets = [f"{base}.{alias.name}" if f"{base}.{alias.name}" in modules else base for alias in node.names]
+                targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base for a in node.names]
             for target in targets:
                 while target and target not in modules:  # `import a.b.c` where only a.b is ours, or outside imports
                     target = target.rpartition(".")[0]
