@@ -245,6 +245,27 @@ def markdown(rows: list[Row]) -> str:
     return "\n".join(lines)
 
 
+TRADEOFF_BUDGETS = (0.2, 0.5, 1.0, 2.0, 5.0)  # false alarms per minute of collision-free driving
+
+
+def tradeoff_markdown(val: list[M.EpisodeLog], groups: dict[str, list[M.EpisodeLog]], names: tuple[str, ...],
+                      budgets: tuple[float, ...] = TRADEOFF_BUDGETS) -> str:
+    """Share of collisions warned >= 1 s ahead (and the false alarms / min that gave) when each score's threshold
+    is set on the validation episodes for each false-alarm budget: how far the target budget is from a warning."""
+    head = "| driver | score | " + " | ".join(f"budget {b:g}/min: warned >= 1 s (FA/min)" for b in budgets) + " |"
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    thr = {(n, b): M.threshold_for_false_alarms(val, n, b) for n in names for b in budgets}
+    for driver, logs in groups.items():
+        for n in names:
+            cells = []
+            for b in budgets:
+                leads = M.lead_times(logs, n, thr[(n, b)])
+                warned = float(np.mean(leads >= 1.0)) if len(leads) else float("nan")
+                cells.append(f"{warned:.0%} ({M.false_alarms_per_minute(logs, n, thr[(n, b)]):.2f})")
+            lines.append(f"| {driver} | {n} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def reliability_png(logs: list[M.EpisodeLog], names: tuple[str, ...], path: Path, title: str) -> None:
     import matplotlib
 
@@ -448,6 +469,9 @@ def run(args: argparse.Namespace) -> int:
     finally:
         env.close()
     table, val_table = markdown(rows), markdown(val_rows)
+    tradeoff = tradeoff_markdown(val, groups, tuple(n for n in ("path", "f_m", "warning", "inv_ttc") if n in scores))
+    (out / "tradeoff.md").write_text("thresholds set on the validation episodes for each budget; reported on the "
+                                     "test episodes\n\n" + tradeoff + "\n")
     print(table)
     print("\n" + json.dumps(diag, indent=1))
     if shield:
@@ -470,7 +494,7 @@ def run(args: argparse.Namespace) -> int:
         agent.save(args.write_checkpoint)
         print(f"wrote {args.write_checkpoint} (overlay reading {reading}, alarm threshold "
               f"{agent.risk_calibration.threshold:.3f})")
-    print(f"wrote {out}/table.md, val_table.md, summary.json, reliability.png")
+    print(f"wrote {out}/table.md, val_table.md, tradeoff.md, summary.json, reliability.png")
     return 0
 
 
