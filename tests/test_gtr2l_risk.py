@@ -120,11 +120,14 @@ def test_bad_reward_bounds_reading_is_a_user_error():
 def test_at_lambda_zero_the_dual_reads_the_imagination_rounds_m_step_risk():
     agent, obs = ready_agent()
     o = torch.as_tensor(obs[:16])
+    torch.manual_seed(5)  # the same draws for the expected value and for the round itself
+    with torch.no_grad():
+        img = agent.world_model.imagine(o, agent.policy_for_imagination, barrier=agent.barrier)
+        f_m = float(img.final_risk().mean())  # f(s^m, a^m) of the round's start states (Eq. 12)
+    torch.manual_seed(5)
     agent.imagine(o)
     assert agent.actor_penalty(torch.as_tensor(obs[16:48]), agent.actor(torch.as_tensor(obs[16:48]))[0]) is None
-    assert torch.equal(agent._actor_obs, o) and torch.equal(agent._actor_f, agent._imagined_f[1])
-    info = agent.after_update({})
-    f_m = float(agent._imagined_f[1].mean())
+    info = agent.after_update({})  # the round's m-step risk, not a rollout of the actor's states
     assert info["f"] == pytest.approx(f_m) and info["lambda"] == pytest.approx(max(0.0, 1e-3 * (f_m - 0.5)))
     agent.lam = 0.5  # with λ > 0 the actor's own states are rolled out, with gradient
     act = agent.actor(torch.as_tensor(obs[16:48]))[0]
