@@ -101,10 +101,7 @@ class GaussianEnsemble(nn.Module):
     def predict(self, x: torch.Tensor, variance: bool = True):
         """Like `forward` with the variance exp(logvar) instead of logvar, or None when not asked for
         (a lower K level feeds only its mean and cost to the next one)."""
-        return self.split_head(self._head_output(x), variance)
-
-    def split_head(self, out: torch.Tensor, variance: bool = True):
-        """Raw head output [..., 2·out + 1] -> (mean, variance or None, cost logit)."""
+        out = self._head_output(x)
         d = self.out_dim
         mean, logit = out[..., :d], out[..., 2 * d]
         var = soft_bounded_variance(out[..., d : 2 * d], self.max_logvar, self.min_logvar) if variance else None
@@ -165,7 +162,9 @@ def hand_gradients(ensembles: list[GaussianEnsemble], out: torch.Tensor, y: torc
 
     out [K, N, B, 2D+1]: the head outputs of the K ensembles (one tensor program for all of them); y, c as
     for `training_loss`. Sets the log-variance bounds' gradients as `.grad` and returns (loss,
-    ∂L/∂out [K, N, B, 2D+1]) for `backward_layers`; the loss value itself comes from `training_loss`.
+    ∂L/∂out [K, N, B, 2D+1]) for `backward_layers`. The loss value is formed from the same intermediates
+    rather than by calling `training_loss` again (timed in benchmarks/results/world_model.md); tests hold
+    both the value and the gradient to `training_loss` through autograd.
 
     With v = e^min + u, u = 1 / (e^-max + e^-raw), logvar = log v, q = (mean - y) / v,
     w = (mean - y)·q, g = ∂L/∂logvar = (1 - w) / 2M (M = B·D), r = u / v, s = e^-max·u = σ(raw - max)
@@ -175,9 +174,6 @@ def hand_gradients(ensembles: list[GaussianEnsemble], out: torch.Tensor, y: torc
     """
     d, b = ensembles[0].out_dim, out.shape[-2]
     m = b * d
-    loss = training_loss(ensembles, [(mean, var.log(), logit) for mean, var, logit in
-                                     (ens.split_head(o) for ens, o in zip(ensembles, out))],
-                         y, c, cost_weight, bound_weight)
     max_lv = torch.stack([e.max_logvar for e in ensembles])  # [K, 1, 1, D]
     min_lv = torch.stack([e.min_logvar for e in ensembles])
     mean, raw, logit = out[..., :d], out[..., d : 2 * d], out[..., 2 * d]
@@ -188,6 +184,9 @@ def hand_gradients(ensembles: list[GaussianEnsemble], out: torch.Tensor, y: torc
     q = err / v
     w = err.mul_(q)
     c = c.expand_as(logit)
+    loss = (0.5 / m) * (w.sum() + v.log().sum()) \
+        + (cost_weight / b) * F.binary_cross_entropy_with_logits(logit, c, reduction="sum") \
+        + bound_weight * (max_lv - min_lv).sum()
 
     g = w.sub_(1.0).mul_(-0.5 / m)  # ∂L/∂logvar
     r = u.div_(v)
