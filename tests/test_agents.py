@@ -127,11 +127,11 @@ def test_shield_takes_the_lowest_risk_candidate(monkeypatch):
     obs = np.zeros(agent.obs_dim, dtype=np.float32)
     monkeypatch.setattr(agent, "act", lambda o, deterministic=False: np.array([0.2], dtype=np.float32))
     # candidate 0 is the policy's own action, then 3 perturbed ones
-    monkeypatch.setattr(agent, "shield_score", lambda o, acts: np.array([0.9, 0.6, 0.2, 0.4])[: len(acts)])
+    monkeypatch.setattr(agent, "shield_score", lambda o, acts, lookahead=None: np.array([0.9, 0.6, 0.2, 0.4])[: len(acts)])
     action, info = agent.shielded_act(obs)
     assert info["shield_used"] and info["f_before"] == 0.9 and info["f_after"] == 0.2 and info["candidates"] == 4
     assert action.shape == (1,) and action[0] != 0.2
-    monkeypatch.setattr(agent, "shield_score", lambda o, acts: np.array([0.3, 0.1, 0.1, 0.1])[: len(acts)])
+    monkeypatch.setattr(agent, "shield_score", lambda o, acts, lookahead=None: np.array([0.3, 0.1, 0.1, 0.1])[: len(acts)])
     action, info = agent.shielded_act(obs)  # below the threshold: the policy's action, untouched
     assert not info["shield_used"] and info["candidates"] == 0 and action[0] == pytest.approx(0.2)
 
