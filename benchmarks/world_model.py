@@ -7,9 +7,9 @@ in a Python loop, and trained the plain way, through autograd: per member its ow
 step (or, `loop_shared`, one summed loss and one Adam). The batched arm trains as WorldModel does by default,
 through autograd on ensemble.training_loss; `batched_hand` is the same model with the opt-in hand-derived
 gradient (WorldModelConfig.hand_gradients, tested equal to autograd's), so the fast path's worth is measured
-beside the default. Same sizes, same data, same mini-batch indices, same start states and policy. The arms are timed in a rotating order, call by call (and, for training, also in
-turns of consecutive steps as fit() runs them), so load from other jobs on this shared machine falls on
-every arm alike.
+beside the default. Same sizes, same data, same mini-batch indices, same start states and policy. The arms
+are timed in a rotating order, call by call (and, for training, also in turns of consecutive steps as fit()
+runs them), so load from other jobs on this shared machine falls on every arm alike.
 
 Both arms run with torch.set_num_threads(1), so neither gains from intra-op threads on this shared 2-core
 machine. Both arms do the same arithmetic; batching saves the per-member dispatch (Python, autograd and
