@@ -33,6 +33,7 @@ from gtr2l.agents.idm import IDMDriver
 from gtr2l.scenarios.registry import check_flow, get_spec, make_env
 from gtr2l.scenarios.observation import SENSOR_RANGE
 from gtr2l.scenarios.sumo.backend import LANE_CHANGE_MODE_NONE, SPEED_MODE_NO_CHECKS
+from gtr2l.scenarios.sumo.binaries import load_libsumo
 from gtr2l.scenarios.sumo.demand import EGO_ID
 
 SCENARIOS = ("left-turn", "crossing", "two-signals", "composite", "ped-left-turn")
@@ -42,8 +43,8 @@ def record(env, driver, seed: int, decisions: int) -> tuple[list[np.ndarray], li
     """The actions the driver takes in this episode and the ego speed the environment sets each simulation
     step (an untimed run)."""
     backend, speeds, actions = env.backend, [], []
-    set_speed = backend._set_speed
-    backend._set_speed = lambda vid, v: (speeds.append(v), set_speed(vid, v))[1]
+    set_speed = backend.calls.set_speed
+    backend.calls.set_speed = lambda vid, v: (speeds.append(v), set_speed(vid, v))[1]
     try:
         _, info = env.reset(seed=seed)
         for _ in range(decisions):
@@ -53,7 +54,7 @@ def record(env, driver, seed: int, decisions: int) -> tuple[list[np.ndarray], li
             if term or trunc:
                 break
     finally:
-        backend._set_speed = set_speed
+        backend.calls.set_speed = set_speed
     if env.scenario.lane_change:
         assert all(abs(a[1]) <= 1.0 / 3.0 for a in actions), "the raw arm replays no lane changes"
     return actions, speeds
@@ -90,7 +91,7 @@ def launch_raw(env, seed: int):
     libsumo."""
     backend = env.backend
     backend.launch(seed)
-    sumo = backend._sumo
+    sumo = load_libsumo()
     sumo.vehicle.setSpeedMode(EGO_ID, SPEED_MODE_NO_CHECKS)
     sumo.vehicle.setLaneChangeMode(EGO_ID, LANE_CHANGE_MODE_NONE)
     return sumo
@@ -119,11 +120,12 @@ def run_calls(env, seed: int, speeds: list[float]) -> float:
     b = env.backend
     sumo = launch_raw(env, seed)
     walkers, tls = bool(b.layout.walkers), [stop.tls_id for stop in b.route.stops]
-    v_pos, v_angle, v_speed, v_acc, v_ids = b._vehicle_getters
-    p_pos, p_angle, p_speed, p_ids = b._person_getters
+    calls = b.calls
+    v_pos, v_angle, v_speed, v_acc, v_ids = calls.vehicles
+    p_pos, p_angle, p_speed, p_ids = calls.persons
     persons = set(p_ids())
-    set_speed, step = b._set_speed, b._simulation_step
-    ego_position, ego_angle, ego_speed = b._ego_getters
+    set_speed, step = calls.set_speed, calls.simulation_step
+    ego_position, ego_angle, ego_speed = calls.ego
     r2 = SENSOR_RANGE * SENSOR_RANGE
     t = time.process_time()
     for k, v in enumerate(speeds):
@@ -131,15 +133,15 @@ def run_calls(env, seed: int, speeds: list[float]) -> float:
         step()
         ex, ey = ego_position(EGO_ID)
         ego_angle(EGO_ID), ego_speed(EGO_ID)
-        b._collisions()
-        b._vehicles_departed()
+        calls.collisions()
+        calls.vehicles_departed()
         if walkers:
-            persons.update(b._persons_departed())
+            persons.update(calls.persons_departed())
         if k % 5 == 4:
-            for get in b._lane_getters:
+            for get in calls.lane:
                 get(EGO_ID)
             for tls_id in tls:
-                b._light_state(tls_id)
+                calls.light_state(tls_id)
             for vid in v_ids():
                 x, y = v_pos(vid)
                 if (x - ex) ** 2 + (y - ey) ** 2 <= r2:
@@ -172,7 +174,7 @@ def measure(name: str, flow: str | None, seeds: int, min_steps: int, rounds: int
     env = make_env(name, flow=flow)
     driver = IDMDriver(spec)
     per_decision = env._sim_steps_per_decision
-    sumo = env.backend._sumo
+    sumo = load_libsumo()
     arms = ("env", "raw", "calls") if calls else ("env", "raw")
     try:
         episodes = seeds_for(env, driver, decisions, seeds, min_steps)

@@ -28,25 +28,24 @@ from sumo_step import run_calls, run_env, run_raw, seeds_for
 ARMS = ("raw", "calls", "env, no listing", "env, no observation", "env")
 
 
-def _watch_nothing(backend, ego: dict) -> list:
+def _watch_nothing(backend, ego, step: int) -> list:
     """A listing of no road users (so none is watched for the collision check until the next one)."""
-    backend._watched_vehicles, backend._watched_persons = [], []
-    backend._far_vehicle_clear, backend._watch_slack = math.inf, math.inf
-    backend._watch_origin = (ego["x"], ego["y"], backend._step)
+    backend.collisions.watch.relisted(ego.x, ego.y, step, [], 0.0, math.inf, [], math.inf)
     return []
 
 
 def run_env_without(env, seed: int, actions: list, listing: bool) -> float:
     """run_env with a constant observation and, unless `listing`, no road users listed."""
-    backend, observe, all_users = env.backend, env.observe, env.backend._all_users
+    backend, observe = env.backend, env.observe
     constant = np.zeros(env.observation_space.shape, np.float32)
     env.observe = lambda frame: constant
     if not listing:
-        backend._all_users = lambda ego: _watch_nothing(backend, ego)
+        backend.surroundings.list = lambda ego, step: _watch_nothing(backend, ego, step)
     try:
         return run_env(env, seed, actions)[0]
     finally:
-        env.observe, backend._all_users = observe, all_users
+        env.observe = observe
+        backend.surroundings.__dict__.pop("list", None)
 
 
 def main() -> None:

@@ -3,6 +3,7 @@ import dataclasses
 import math
 import shutil
 
+import numpy as np
 import pytest
 
 from gtr2l.errors import UserError
@@ -12,7 +13,10 @@ from gtr2l.scenarios.geometry import rectangles_overlap
 from gtr2l.scenarios.sumo import backend as backend_module
 from gtr2l.scenarios.sumo import binaries
 from gtr2l.scenarios.sumo.backend import EGO_LENGTH, SumoBackend, SumoCrashError
+from gtr2l.scenarios.sumo.binaries import load_libsumo
+from gtr2l.scenarios.sumo.layouts import LAYOUTS
 from gtr2l.scenarios.sumo.netbuild import NETS_DIR, build_net
+from gtr2l.scenarios.sumo.simulation import DT
 
 
 # -- geometry -------------------------------------------------------------------------------------------------
@@ -90,7 +94,6 @@ def test_an_ego_that_arrives_at_its_route_end_has_reached_its_goal(monkeypatch):
     from gtr2l.agents.idm import IDMDriver
     from gtr2l.scenarios.env import action_to_control
     from gtr2l.scenarios.registry import get_spec
-    from gtr2l.scenarios.sumo import backend as backend_module
 
     spec = get_spec("left-turn")
     driver = IDMDriver(spec)
@@ -98,9 +101,8 @@ def test_an_ego_that_arrives_at_its_route_end_has_reached_its_goal(monkeypatch):
     layouts["left-turn"] = dataclasses.replace(layouts["left-turn"], goal_before_end=5.0)
     monkeypatch.setattr(backend_module, "LAYOUTS", layouts)
     b = SumoBackend("left-turn", flow="1")
+    arrived = load_libsumo().simulation.getArrivedIDList  # the vehicles SUMO removed at their route's end this step
     arrivals = []
-    past_the_end = b._past_the_end
-    b._past_the_end = lambda: arrivals.append(b._step) or past_the_end()
     goals = 0
     try:
         for seed in range(30):
@@ -112,6 +114,8 @@ def test_an_ego_that_arrives_at_its_route_end_has_reached_its_goal(monkeypatch):
                     break
             assert frame.collided or frame.reached_goal
             goals += frame.reached_goal
+            if frame.reached_goal and "ego" in arrived():  # gone before it was read: the goal seen as its arrival
+                arrivals.append(frame.step)
         assert goals >= 2 and arrivals, (goals, arrivals)  # and some goals were seen only as the arrival
     finally:
         b.close()
@@ -174,7 +178,7 @@ def test_crash_mid_episode_raises_clearly_and_reset_recovers():
     try:
         b.reset(3)
         b.step(Control(0.0))
-        b._sumo.close()  # the simulation dies under the backend
+        load_libsumo().close()  # the simulation dies under the backend
         with pytest.raises(SumoCrashError, match="SUMO failed.*reset"):
             b.step(Control(0.0))
         with pytest.raises(SumoCrashError, match="reset"):
@@ -198,13 +202,14 @@ def test_a_second_backend_takes_over_the_process_simulation():
     finally:
         first.close()
         second.close()
-    assert backend_module._owner is None
+    with pytest.raises(load_libsumo().FatalTraCIError):  # closing the owner closed the process's simulation
+        load_libsumo().simulation.getTime()
 
 
 def test_geometric_detection_catches_what_sumo_misses(monkeypatch):
     b = SumoBackend("left-turn", flow="2")
     try:
-        monkeypatch.setattr(b, "_collisions", lambda: [])  # SUMO's own detector silenced
+        monkeypatch.setattr(b.collisions, "sumo_reported", lambda: [])  # SUMO's own detector silenced
         events = []
         for seed in range(40):  # full throttle through the junction until some episode hits a foe
             frame = b.reset(seed)
@@ -317,7 +322,7 @@ def test_pedestrians_are_road_users_and_crossings_are_mapped():
         assert frame.ego.lane_index == 1
         # The walkers listed (tracked from departures; arrivals dropped at the listing) are those person.getIDList
         # has in range, in order, also after some have arrived.
-        person = b._sumo.person
+        person = load_libsumo().person
         walking_at_first = set(person.getIDList())
         for k in range(12):
             e = frame.ego
@@ -331,25 +336,27 @@ def test_pedestrians_are_road_users_and_crossings_are_mapped():
         b.close()
 
 
-def test_pedestrians_move_within_the_watch_bound():
-    """The geometric check skips a watched walker while it cannot have closed on the ego: that needs every walker
-    to stay within PEDESTRIAN_JUMP + k * PEDESTRIAN_STEP of where it was k steps before (they jump ~2 m when
-    stepping onto a walking area or crossing)."""
+def test_pedestrians_stay_within_the_motion_bounds():
+    """The geometric check skips a watched walker while it cannot have closed on the ego: every walker must stay
+    within motion_bounds.walker_reach(k) of where it was k steps before. The bound's walking part comes from the
+    walker type (desiredMaxSpeed 1.25 m/s x speedFactor <= 1.2); walkers also jump ~2 m sideways when stepping
+    onto a walking area or crossing (PEDESTRIAN_JUMP covers it)."""
     b = SumoBackend("ped-left-turn", flow="default")
+    person = load_libsumo().person
     try:
         worst = 0.0
         for seed in (1, 11):
             b.reset(seed)
+            assert b.motion_bounds.walker_step == pytest.approx(1.5 * DT)
             tracks: dict[str, list] = {}
             for _ in range(400):
                 b.step(Control(-3.0), observe=False)  # the ego waits; the walkers walk
-                for p in b._sumo.person.getIDList():
-                    tracks.setdefault(p, []).append(b._sumo.person.getPosition(p))
+                for p in person.getIDList():
+                    tracks.setdefault(p, []).append(person.getPosition(p))
             for track in tracks.values():
                 for k in range(1, 11):
                     for a, z in zip(track, track[k:]):
-                        worst = max(worst, math.dist(a, z) / (backend_module.PEDESTRIAN_JUMP
-                                                              + k * backend_module.PEDESTRIAN_STEP))
+                        worst = max(worst, math.dist(a, z) / b.motion_bounds.walker_reach(k))
         assert 0.2 < worst < 1.0  # some walkers jumped, none beyond the bound
     finally:
         b.close()
@@ -384,12 +391,13 @@ def test_pedestrian_overlap_is_a_collision_by_geometry(monkeypatch):
     b = SumoBackend("ped-left-turn", flow="default")
     try:
         frame = b.reset(0)
-        monkeypatch.setattr(b, "_collisions", lambda: [])  # SUMO's own detector silenced
+        monkeypatch.setattr(b.collisions, "sumo_reported", lambda: [])  # SUMO's own detector silenced
         walker = next(a for a in frame.actors if a.kind == PEDESTRIAN).id
 
         def put_in_front_of_ego(frame):  # 1 m ahead of the ego's centre: inside its footprint
             e = frame.ego
-            b._sumo.person.moveToXY(walker, "", e.x + math.cos(e.heading), e.y + math.sin(e.heading), keepRoute=2)
+            x, y = e.x + math.cos(e.heading), e.y + math.sin(e.heading)
+            load_libsumo().person.moveToXY(walker, "", x, y, keepRoute=2)
 
         put_in_front_of_ego(frame)
         frame = b.step(Control(-3.0))  # observed: lists the walker near the ego, so it is watched from now on
@@ -413,108 +421,88 @@ def _drive(b, seed: int, controls, steps_per_call: int = 5):
     return out
 
 
-def test_reading_the_ego_lane_only_where_it_matters_changes_nothing(monkeypatch):
-    """_read_ego reads the ego's lane on the steps where it can matter (a junction, a lane's end, a stop line,
-    the goal, a lane change) and moves the route coordinate on by speed * DT elsewhere. Every Frame and event
-    must be what reading the lane every step gives: through S3's two signals (red-light checks), S5's left turn
-    (a junction, lane changes) and S1 up to its goal."""
+def test_reading_the_ego_lane_only_where_it_matters_changes_nothing():
+    """The ego's lane is read on the steps where it can matter (a junction, a lane's end, a stop line, the
+    goal, a lane change) and the route coordinate moves on by speed * DT elsewhere. Every Frame and event must
+    be what the reference mode (the lane read every step) gives: through S3's two signals (red-light checks),
+    S5's left turn (a junction, lane changes) and S1 up to its goal."""
     plans = {"two-signals": ("1", [Control(1.0)] * 30 + [Control(0.0)] * 60),
              "ped-left-turn": ("default", [Control(1.5), Control(1.5, 1)] * 6 + [Control(0.5)] * 60),
              "left-turn": ("1", [Control(2.0)] * 80)}
     for name, (flow, controls) in plans.items():
-        b = SumoBackend(name, flow=flow)
+        fast, reference = SumoBackend(name, flow=flow), SumoBackend(name, flow=flow, reference=True)
         try:
             for seed in (0, 3):
-                lazy = _drive(b, seed, controls)
-                with monkeypatch.context() as m:
-                    m.setattr(b, "_lane_matters", lambda speed, accel: True)
-                    eager = _drive(b, seed, controls)
-                assert lazy == eager, (name, seed)
+                assert _drive(fast, seed, controls) == _drive(reference, seed, controls), (name, seed)
         finally:
-            b.close()
+            fast.close()
+            reference.close()
 
 
-def _vehicles_near(b, ego) -> tuple[set[str], set[str]]:
-    """Read from every vehicle in the simulation: those whose front is within their `touch` of the ego's centre
-    (the ones that can overlap it, which the watch must read) and those whose footprint overlaps the ego's."""
-    me = (ego["x"], ego["y"], ego["heading"], EGO_LENGTH, backend_module.EGO_WIDTH)
-    near, hits = set(), set()
-    for vid in b._sumo.vehicle.getIDList():
-        if vid == "ego":
-            continue
-        x, y = b._sumo.vehicle.getPosition(vid)
-        length, width, _, touch = b._lengths.get(vid) or b._size(vid)
-        if math.dist((x, y), (ego["x"], ego["y"])) <= touch:
-            near.add(vid)
-        h = math.radians(90.0 - b._sumo.vehicle.getAngle(vid))
-        if rectangles_overlap(me, (x - math.cos(h) * length / 2, y - math.sin(h) * length / 2, h, length, width)):
-            hits.add(vid)
-    return near, hits
+def _plans(rng, lane_change: bool):
+    """(controls, steps per call) of the drives compared: full throttle into traffic, an ego standing while
+    traffic passes (long calls that outlast the watch and list afresh), and random controls."""
+    random = [Control(float(rng.uniform(-4.0, 3.0)), int(rng.integers(-1, 2)) if lane_change else 0)
+              for _ in range(60)]
+    return (([Control(3.0)] * 80, 5), ([Control(-3.0)] * 10, 40), (random, int(rng.integers(1, 8))))
 
 
-def test_watched_vehicles_give_the_hits_of_checking_every_vehicle(monkeypatch):
-    """The geometric check reads only the vehicles that may have come close enough since the last listing (and
-    those that departed since). At every step it must read every vehicle that could overlap the ego and report
-    the hits that checking every vehicle finds: full-throttle drives into traffic, and an ego standing while
-    traffic passes it, in short intervals and in long ones that outlast the watch and list afresh."""
-    near_seen, hits_seen, refreshes = 0, 0, 0
-    for name, flow, accel, steps_per_call in (("left-turn", "2", 3.0, 5), ("crossing", "2", 3.0, 5),
-                                              ("composite", "mixed", 3.0, 5), ("left-turn", "2", 3.0, 40),
-                                              ("left-turn", "2", -3.0, 40), ("ped-left-turn", "default", -3.0, 40)):
-        b = SumoBackend(name, flow=flow)
-        monkeypatch.setattr(b, "_collisions", lambda: [])  # SUMO's detector silenced: geometry finds every hit
-        watched_hits, all_users, getters = b._geometric_hits, b._all_users, b._vehicle_getters
-        listings, read = [], set()
-
-        def reading(vid, get=getters[0]):
-            read.add(vid)
-            return get(vid)
-
-        def checked(ego, skip, watched_hits=watched_hits, b=b):
-            nonlocal near_seen, hits_seen
-            read.clear()
-            found = {uid for uid, kind in watched_hits(ego, skip) if kind == VEHICLE}
-            near, hits = _vehicles_near(b, ego)
-            assert near <= read and found == hits, (name, b._step, near - read, found ^ hits)
-            near_seen += len(near)
-            hits_seen += bool(found)
-            return [(uid, VEHICLE) for uid in sorted(found)]
-
-        monkeypatch.setattr(b, "_vehicle_getters", (reading,) + getters[1:])
-        monkeypatch.setattr(b, "_geometric_hits", checked)
-        monkeypatch.setattr(b, "_all_users", lambda ego, all_users=all_users: listings.append(b._step) or all_users(ego))
+@pytest.mark.parametrize("name", list(LAYOUTS))
+def test_the_fast_path_finds_what_the_reference_mode_finds(name, monkeypatch):
+    """The default backend reads, between listings, only the road users that may have come close enough to touch
+    the ego (by motion_bounds), the ego's lane and the signals only where they matter, and reuses standing
+    vehicles' RoadUsers; the reference mode reads everything every step. On every SUMO scenario both must give
+    the same Frames and events: with SUMO's own detector silenced (so geometry finds every collision) and under
+    the paper's model where it applies, at unsignalised junctions (geometric overlaps are then `overlap` events,
+    which end nothing, so many are compared)."""
+    flow = LAYOUTS[name].flows[0]
+    geometric = 0
+    signalised = bool(SumoBackend(name, flow=flow).route.stops)
+    for collision in ("physical",) if signalised else ("physical", "paper"):
+        fast = SumoBackend(name, flow=flow, collision=collision)
+        reference = SumoBackend(name, flow=flow, collision=collision, reference=True)
+        if collision == "physical":
+            for b in (fast, reference):
+                monkeypatch.setattr(b.collisions, "sumo_reported", lambda: [])
         try:
-            for seed in range(6):
-                calls = len(listings)
-                frames = _drive(b, seed, [Control(accel)] * (400 // steps_per_call), steps_per_call)
-                refreshes += len(listings) - calls - len(frames)  # one listing per Frame returned, the rest afresh
+            for seed in range(3):
+                for controls, steps in _plans(np.random.default_rng([seed, 5]), LAYOUTS[name].lane_change):
+                    a, b = _drive(fast, seed, controls, steps), _drive(reference, seed, controls, steps)
+                    assert a == b, (name, collision, seed, steps)
+                    geometric += sum(e.detail.startswith("geometry:") for _, events in a[1:] for e in events)
         finally:
-            b.close()
-    assert near_seen >= 100 and hits_seen >= 10 and refreshes > 0, (near_seen, hits_seen, refreshes)
+            fast.close()
+            reference.close()
+    assert geometric >= 1, f"{name}: no geometric hit was compared"
 
 
-def test_vehicles_move_within_the_watch_bound():
-    """A watched vehicle is not read while it cannot have come close enough: that needs every vehicle's front
-    to stay within k*DT*v + VEHICLE_ACCEL*(k*DT)^2 + VEHICLE_LATERAL*k + VEHICLE_JUMP of where it was, at speed
-    v, k steps before (v the speed read then), through junctions, the roundabout and highway lane changes."""
-    worst = 0.0
-    for name, flow in (("left-turn", "2"), ("composite", "mixed"), ("ped-left-turn", "default")):
-        b = SumoBackend(name, flow=flow)
-        try:
-            b.reset(2)
-            tracks: dict[str, list] = {}
-            for _ in range(300):
-                b.step(Control(-3.0), observe=False)  # the ego waits at its start; the traffic drives
-                for vid in b._sumo.vehicle.getIDList():
-                    if vid != "ego":
-                        tracks.setdefault(vid, []).append((b._sumo.vehicle.getPosition(vid), b._sumo.vehicle.getSpeed(vid)))
-            for track in tracks.values():
-                for k in range(1, 11):
-                    t = k * backend_module.DT
-                    for (a, v), (z, _) in zip(track, track[k:]):
-                        bound = (t * v + backend_module.VEHICLE_ACCEL * t * t + backend_module.VEHICLE_LATERAL * k
-                                 + backend_module.VEHICLE_JUMP)
-                        worst = max(worst, math.dist(a, z) / bound)
-        finally:
-            b.close()
-    assert 0.5 < worst < 1.0  # vehicles used much of the bound, none went beyond it
+@pytest.mark.parametrize("name, flow", [("left-turn", "2"), ("two-signals", "2"), ("composite", "mixed"),
+                                        ("ped-left-turn", "default")])
+def test_vehicles_stay_within_the_motion_bounds(name, flow):
+    """A watched vehicle is not read while it cannot have come close enough: every vehicle's front must stay
+    within motion_bounds.vehicle_reach(k, v) of where it was, at speed v, k steps before, through junctions, the
+    roundabout and highway lane changes, and no vehicle may go faster than the bound's speed cap. The bounds come
+    from the vehicle types the scenario declares (S1-S2: FNI-RL's four types, accel <= 3, maxSpeed <= 15;
+    S3-S5: "car", accel 2.6, SUMO's passenger maxSpeed)."""
+    libsumo = load_libsumo()
+    b = SumoBackend(name, flow=flow)
+    try:
+        b.reset(2)
+        bounds = b.motion_bounds
+        assert (bounds.vehicle_accel, bounds.vehicle_speed_cap) == ((3.0, 15.0) if name == "left-turn"
+                                                                    else (2.6, pytest.approx(200 / 3.6)))
+        tracks: dict[str, list] = {}
+        for _ in range(300):
+            b.step(Control(-3.0), observe=False)  # the ego waits at its start; the traffic drives
+            for vid in libsumo.vehicle.getIDList():
+                if vid != "ego":
+                    tracks.setdefault(vid, []).append((libsumo.vehicle.getPosition(vid), libsumo.vehicle.getSpeed(vid)))
+        worst = 0.0
+        for track in tracks.values():
+            assert max(v for _, v in track) <= bounds.vehicle_speed_cap
+            for k in range(1, 11):
+                for (a, v), (z, _) in zip(track, track[k:]):
+                    worst = max(worst, math.dist(a, z) / bounds.vehicle_reach(k, v))
+    finally:
+        b.close()
+    assert 0.3 < worst < 1.0, worst  # vehicles used much of the bound, none went beyond it

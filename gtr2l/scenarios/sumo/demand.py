@@ -7,6 +7,9 @@ numpy from the same seed, so one seed fixes the whole episode.
 """
 from __future__ import annotations
 
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
@@ -23,6 +26,30 @@ FOREVER = 100000  # end time of vehicle flows, seconds
 # SUMO expands person flows into single persons when it loads them (vehicle flows it expands lazily), so they
 # stop after the longest episode: a 100000 s person flow makes start-up take seconds.
 WALKERS_FOR = 600.0  # seconds after the ego enters
+
+
+@dataclass(frozen=True)
+class DeclaredType:
+    """A vType of the route file, with what its XML says of a walker's speed (SUMO's getters do not)."""
+
+    id: str
+    desired_max_speed: float | None  # desiredMaxSpeed, m/s, where declared
+    speed_factor_max: float  # the upper end of speedFactor (its normc clip, or its value; 1 if none)
+
+
+def declared_types(layout: SumoLayout) -> tuple[list[DeclaredType], list[DeclaredType]]:
+    """The background vehicle types and the person types this layout's route file declares (not the ego's)."""
+    def parse(lines) -> list[DeclaredType]:
+        out = []
+        for t in ET.fromstring(f"<routes>{''.join(lines)}</routes>").iter("vType"):
+            factor = t.get("speedFactor", "1")
+            clipped = re.fullmatch(r"normc\(([^,]+),([^,]+),([^,]+),([^,)]+)\)", factor)
+            desired = t.get("desiredMaxSpeed")
+            out.append(DeclaredType(t.get("id"), None if desired is None else float(desired),
+                                    float(clipped.group(4) if clipped else factor)))
+        return out
+
+    return parse(VEHICLE_TYPES[layout.vehicle_types]), parse([PEDESTRIAN_TYPE] if layout.walkers else [])
 
 
 def approach_rates(layout: SumoLayout, flow: str, seed: int) -> dict[str, float]:
