@@ -13,13 +13,19 @@ from gtr2l.scenarios.errors import ScenarioError
 from gtr2l.scenarios.spec import ScenarioSpec
 
 
-def _sumo_backend(scenario: str):
+def _sumo(scenario: str) -> dict[str, Any]:
+    """A SUMO scenario's backend and the facts its layout declares, read from there (their one home,
+    gtr2l/scenarios/sumo/layouts.py): its flow options and whether the ego may change lanes. The layouts are
+    plain data; SUMO itself is imported only when a backend is made."""
+    from gtr2l.scenarios.sumo.layouts import LAYOUTS
+
     def make(**kwargs):
         from gtr2l.scenarios.sumo.backend import SumoBackend
 
         return SumoBackend(scenario, **kwargs)
 
-    return make
+    layout = LAYOUTS[scenario]
+    return {"make_backend": make, "flows": layout.flows, "lane_change": layout.lane_change}
 
 
 def _highway_backend(**kwargs):
@@ -36,35 +42,33 @@ SCENARIOS: dict[str, ScenarioSpec] = {
             name="left-turn", env_id="gtr2l/LeftTurn-v0", paper_index=1,
             description="unprotected left turn at an unsignalised 4-way junction (oncoming + lateral flows)",
             sector_choice="soonest", version=2,
-            make_backend=_sumo_backend("left-turn"), omega1=10.0, time_limit=60.0,
+            **_sumo("left-turn"), omega1=10.0, time_limit=60.0,
         ),
         ScenarioSpec(
             name="crossing", env_id="gtr2l/Crossing-v0", paper_index=2,
             description="straight through an unsignalised junction against oncoming left-turners and lateral flows",
             sector_choice="soonest", version=2,
-            make_backend=_sumo_backend("crossing"), omega1=10.0, time_limit=60.0,
+            **_sumo("crossing"), omega1=10.0, time_limit=60.0,
         ),
         ScenarioSpec(
             name="two-signals", env_id="gtr2l/TwoSignals-v0", paper_index=3,
             description="two signalised intersections 470 m apart, traffic from all directions, to a goal",
             sector_choice="soonest", version=2,
-            make_backend=_sumo_backend("two-signals"), lane_change=True, has_goal_feature=True,
+            **_sumo("two-signals"), has_goal_feature=True,
             has_light_feature=True, goal_reward=True, d_max=800.0, time_limit=150.0,
         ),
         ScenarioSpec(
             name="composite", env_id="gtr2l/Composite-v0", paper_index=4,
             description="junction -> roundabout -> junction -> right turn at a signal -> on-ramp -> highway to goal",
             sector_choice="soonest", version=3,  # 3: lighter traffic, 360 s limit (passable by the reference)
-            make_backend=_sumo_backend("composite"), flows=("mixed", "1", "2"), lane_change=True,
-            has_goal_feature=True, has_light_feature=True, goal_reward=True, d_max=2600.0, v_max=25.0,
-            time_limit=360.0,  # the reference driver needs 160-305 s (tuning seeds); 300 s in version 2
+            **_sumo("composite"), has_goal_feature=True, has_light_feature=True, goal_reward=True, d_max=2600.0,
+            v_max=25.0, time_limit=360.0,  # the reference driver needs 160-305 s (tuning seeds); 300 s in version 2
         ),
         ScenarioSpec(
             name="ped-left-turn", env_id="gtr2l/PedLeftTurn-v0", paper_index=5,
             description="unprotected urban left turn among 10-15 vehicles at 20-50 km/h and crossing pedestrians",
             sector_choice="soonest", version=2,
-            make_backend=_sumo_backend("ped-left-turn"), flows=("default",), lane_change=True,
-            has_goal_feature=True, goal_reward=True, d_max=300.0, time_limit=90.0,
+            **_sumo("ped-left-turn"), has_goal_feature=True, goal_reward=True, d_max=300.0, time_limit=90.0,
         ),
         ScenarioSpec(
             name="highway", env_id="gtr2l/HighwayEmergency-v0", paper_index=6,

@@ -72,14 +72,14 @@ class SumoLayout:
     approaches: tuple[Approach, ...] = ()
     goal_before_end: float = 5.0
     netconvert_options: tuple[str, ...] = ()
-    lane_change: bool = False  # the ego may change lanes (action [acc, L])
+    lane_change: bool = False  # the ego may change lanes (action [acc, L]); registry's ScenarioSpec reads it here
     warmup: float = 30.0  # simulated seconds of background traffic before the ego enters
     random_light_phase: bool = True  # start each traffic light at a seed-chosen point of its cycle
     # Scenario 5: a fixed number of vehicles per episode (drawn from the seed) at random speeds, not flows.
     vehicle_count: tuple[int, int] | None = None  # inclusive range
     vehicle_speed: tuple[float, float] = (20 / 3.6, 50 / 3.6)  # m/s, range of desired speeds
     walkers: tuple[Walkers, ...] = ()
-    flows: tuple[str, ...] = ("1", "2")
+    flows: tuple[str, ...] = ("1", "2")  # the `flow` options, the first the default (read by ScenarioSpec too)
     flow_rates: tuple[tuple[str, float], ...] = tuple(FLOW_RATES.items())  # flow option -> veh/s per approach
     vehicle_types: str = "car"  # a key of VEHICLE_TYPES
 
