@@ -40,7 +40,9 @@ Choices where the paper is silent (each documented where it lives):
 - la = wm.lookahead(obs, act): the action held for m* steps (or warning_steps), mixture mean, no barrier:
   la.path_probability() = 1 − Π(1 − ĉ_t) (what the app shows and the shield scores), la.final_risk() =
   f(s^m, a^m) (Eq. 12), la.cumulative() per step. RiskCalibration (calibration.py) maps the path probability
-  to P(collision within 2 s), fitted on validation episodes by `main.py risk-quality`.
+  to P(collision within 2 s), fitted on validation episodes by `main.py risk-quality`. lookahead(..., steps=k)
+  runs k steps whatever σ̂ (the warning reading; training keeps Eq. 11), policy=π takes over after the first
+  action. FastLookahead (lookahead_fast.py) is the same rollout in numpy for the app, tested against it.
 - m* is computed once per start state from σ̂(s⁰, π(s⁰)); an imagined step with ĉ > stop_on_cost ends it.
 - barrier objective f·(1-b)² + w·(1-f)·b² with optimum b* = f / (f + w(1-f)) (barrier.py).
 - `levels` counts levels: the paper's K = 2 is levels 0 and 1.
