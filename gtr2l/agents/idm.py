@@ -28,13 +28,20 @@ from gtr2l.scenarios.spec import ScenarioSpec
 class IDMParams:
     """IDM constants (Treiber's city-traffic values); desired speed defaults to the scenario's v_max."""
 
-    desired_speed: float | None = None  # v0, m/s; None -> spec.v_max
-    time_headway: float = 1.5  # T, s
-    min_gap: float = 2.0  # s0, m
-    max_accel: float = 1.5  # a_max, m/s²
-    comfortable_decel: float = 2.0  # b, m/s²
-    exponent: float = 4.0  # δ
-    look_ahead: float = 100.0  # m, leaders further away are ignored
+    desired_speed: float | None = None
+    """v0, m/s; None: the scenario's v_max."""
+    time_headway: float = 1.5
+    """T, s."""
+    min_gap: float = 2.0
+    """s0, m."""
+    max_accel: float = 1.5
+    """a_max, m/s²."""
+    comfortable_decel: float = 2.0
+    """b, m/s²."""
+    exponent: float = 4.0
+    """δ, the free-road acceleration exponent."""
+    look_ahead: float = 100.0
+    """m; leaders further away are ignored."""
 
 
 def idm_acceleration(v: float, v0: float, gap: float | None, dv: float, p: IDMParams) -> float:

@@ -44,20 +44,34 @@ from gtr2l.scenarios.spec import ScenarioSpec
 class ReferenceParams:
     """The reference driver's constants (chosen on training seeds, never on the evaluation seeds)."""
 
-    horizon: float = 8.0  # s, how far ahead the plan and the other road users are predicted
-    dt: float = 0.25  # s, time step of that prediction
-    go_accel: float = 3.0  # m/s², the plan's acceleration towards the desired speed
-    max_brake: float = 4.5  # m/s², the hardest braking it plans with
-    margin: float = 0.5  # m, clearance kept from every predicted road user (footprints as 3 circles each) ...
-    standing_margin: float = 0.15  # m, ... or from one standing still (nothing uncertain about where it will be)
-    time_buffer: float = 0.5  # s, ... wherever it is predicted to be up to this much earlier or later
-    stop_gap: float = 2.0  # m, where it stops short of a conflict outside junctions
-    gentler_accels: tuple[float, ...] = (1.0, 0.0, -1.0, -2.0)  # m/s², plans tried when going on conflicts
-    lateral_accel: float = 3.0  # m/s², the most it takes in a curve: its speed there is sqrt(that * radius)
-    approach_decel: float = 1.5  # m/s², how it slows down before a curve
-    lane_match: float = 1.6  # m, how far from a lane's centre line a vehicle counts as on it
-    heading_match: float = math.radians(35.0)  # how far its heading may differ from the lane's
+    horizon: float = 8.0
+    """s, how far ahead the plan and the other road users are predicted."""
+    dt: float = 0.25
+    """s, time step of that prediction."""
+    go_accel: float = 3.0
+    """m/s², the plan's acceleration towards the desired speed."""
+    max_brake: float = 4.5
+    """m/s², the hardest braking it plans with."""
+    margin: float = 0.5
+    """m, clearance kept from every predicted road user (footprints as 3 circles each) ..."""
+    standing_margin: float = 0.15
+    """m, ... or from one standing still (nothing uncertain about where it will be) ..."""
+    time_buffer: float = 0.5
+    """s, ... wherever it is predicted to be up to this much earlier or later."""
+    stop_gap: float = 2.0
+    """m, where it stops short of a conflict outside junctions."""
+    gentler_accels: tuple[float, ...] = (1.0, 0.0, -1.0, -2.0)
+    """m/s², the plans tried when going on would conflict."""
+    lateral_accel: float = 3.0
+    """m/s², the most it takes in a curve: its speed there is sqrt(that · radius)."""
+    approach_decel: float = 1.5
+    """m/s², how it slows down before a curve."""
+    lane_match: float = 1.6
+    """m, how far from a lane's centre line a vehicle counts as on it."""
+    heading_match: float = math.radians(35.0)
+    """rad, how far a vehicle's heading may differ from the lane's for it to count as on it."""
     idm: IDMParams = IDMParams(max_accel=2.0, comfortable_decel=2.5, time_headway=1.2)
+    """Its car following (IDM with these constants)."""
 
 
 CURVE_WINDOW = 8.0  # m either side over which the route's curvature is measured (ReferenceDriver._curve_speeds)

@@ -8,11 +8,14 @@ import pytest
 
 import main
 from gtr2l.agents import METHODS, agent_class
+from gtr2l.agents.idm import IDMParams
+from gtr2l.agents.reference import ReferenceParams
 from gtr2l.config_docs import field_docs
 from gtr2l.models import WorldModelConfig
 
 
-@pytest.mark.parametrize("config_cls", [*(agent_class(m).Config for m in METHODS), WorldModelConfig],
+@pytest.mark.parametrize("config_cls", [*(agent_class(m).Config for m in METHODS), WorldModelConfig, IDMParams,
+                                       ReferenceParams],
                          ids=lambda cls: cls.__name__)
 def test_every_config_field_has_a_docstring(config_cls):
     docs = field_docs(config_cls)
