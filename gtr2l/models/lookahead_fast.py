@@ -3,9 +3,9 @@
 `WorldModel.lookahead` (torch) is the plain path and the reference: this module computes the same rollout —
 the K-level mixture (Eq. 4-8, 13), κ, σ̂ and f (Eq. 7-10, 12), m* (Eq. 11), the mixture-mean next states —
 with the same arithmetic in numpy float32, on a snapshot of the weights taken when it is built. The rollout
-is ~80 tiny tensor operations per step on a handful of rows; each costs torch ~4-6 µs of dispatch and numpy
-~1-2 µs, while the six small matmuls per step cost the same in both, so they stay in torch (see `_matmul`).
-Measured: benchmarks/results/risk_quality.md (RiskMonitor latency).
+is many tiny operations per step on a handful of rows, where numpy's per-call overhead is below torch's
+dispatch; the six small matmuls per step stay in torch (see `_matmul`). Timings:
+benchmarks/results/risk_quality.md (RiskMonitor latency) and measurements_from_comments.md.
 tests/models/test_lookahead_fast.py compares the two on random and real models (every output field, every
 option). A change to the model's forward pass or to risk.py must be made here too, or the app switched back to
 the plain path (`RiskMonitor(..., fast=False)`).
@@ -107,7 +107,7 @@ class FastLookahead:
         """Mixture summary and risk of one step: mean Δs (std. units), σ²_a / σ²_e per dim, ĉ, σ̂, f."""
         cfg = self.model.config
         means, variances, probs = self._members(obs, act, level)
-        inv_c, inv_d = 1.0 / means.shape[0], 1.0 / means.shape[-1]  # means by sums: np.mean's wrapper costs µs
+        inv_c, inv_d = 1.0 / means.shape[0], 1.0 / means.shape[-1]  # means as sums · 1/n (not np.mean: its wrapper is slow)
         mean = means.sum(0) * inv_c
         ale_dims, epi_dims = variances.sum(0) * inv_c, np.square(means - mean).sum(0) * inv_c
         cost = probs.sum(0) * inv_c
