@@ -107,7 +107,7 @@ class FastLookahead:
         """Mixture summary and risk of one step: mean Δs (std. units), σ²_a / σ²_e per dim, ĉ, σ̂, f."""
         cfg = self.model.config
         means, variances, probs = self._members(obs, act, level)
-        inv_c, inv_d = 1.0 / means.shape[0], 1.0 / means.shape[-1]  # means as sums · 1/n (not np.mean: its wrapper is slow)
+        inv_c, inv_d = 1.0 / means.shape[0], 1.0 / means.shape[-1]  # means as sums · 1/n, not np.mean
         mean = means.sum(0) * inv_c
         ale_dims, epi_dims = variances.sum(0) * inv_c, np.square(means - mean).sum(0) * inv_c
         cost = probs.sum(0) * inv_c
