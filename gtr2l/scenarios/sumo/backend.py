@@ -114,10 +114,11 @@ class SumoBackend:
         self.lights = RouteLights(self.route, self.calls.light_state, reference)
         self._sizes = VehicleSizes(sumo)
         walkers = bool(layout.walkers)
-        self.surroundings = Surroundings(sumo, self.calls, self._sizes, walkers, reference)
-        watch = CollisionWatch(sumo, self.calls, self._sizes, lambda ego: self.surroundings.list(ego, self._step),
-                               walkers)
-        self.surroundings.watch = watch
+        surroundings = self.surroundings = Surroundings(sumo, self.calls, self._sizes, walkers, reference)
+        # (a lambda over the part, not over self: the backend stays out of reference cycles, so its finalizer
+        # removes its work folder as soon as it is dropped)
+        watch = CollisionWatch(sumo, self.calls, self._sizes, lambda ego, step: surroundings.list(ego, step), walkers)
+        surroundings.watch = watch
         self.collisions = CollisionChecks(sumo, self.calls, self.collision, watch, self._sizes, reference)
 
     # -- Backend protocol ----------------------------------------------------------------------------------

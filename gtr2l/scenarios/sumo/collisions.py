@@ -172,7 +172,7 @@ class CollisionWatch:
     """
 
     def __init__(self, libsumo: ModuleType, calls: LibsumoCalls, sizes: VehicleSizes,
-                 list_users: Callable[[EgoReading], object], walkers: bool):
+                 list_users: Callable[[EgoReading, int], object], walkers: bool):
         self._sumo, self._calls, self._sizes = libsumo, calls, sizes
         self._list_users, self._walkers = list_users, walkers
         self.bounds: MotionBounds | None = None
@@ -205,7 +205,7 @@ class CollisionWatch:
             self._watch_departures(departed, ox, oy)
         if (self._far_vehicle_clear <= moved + t * bounds.vehicle_speed_cap + spread
                 or (self._walkers and FAR_PERSON_CLEAR <= moved + bounds.walker_reach(k))):
-            self._list_users(ego)  # a road user not watched might be near by now: watch afresh from here
+            self._list_users(ego, step)  # a road user not watched might be near by now: watch afresh from here
             moved, k, t, spread = 0.0, 0, 0.0, VEHICLE_JUMP
         me = ego_footprint(ego)
         hits = []
