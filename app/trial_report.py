@@ -72,7 +72,7 @@ def _values(row: dict, group: str) -> DriveValues:
 def human_drives(target: str, recordings: Path) -> tuple[str, Path, list[DriveValues]]:
     """(protocol name, recordings root, measured drives) from a protocol file or a folder of trial recordings."""
     from app.recordings_index import RecordingsIndex, index_root
-    from app.trials import FINISHED, MEASURED, load_protocol
+    from app.protocol import FINISHED, MEASURED, load_protocol
     from gtr2l.scenarios.registry import get_spec
 
     path = Path(target)

@@ -94,11 +94,7 @@ def find_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 # Cycles known and owned elsewhere, each with the fix it waits for. The test fails when one disappears too, so
 # the entry is removed with the fix.
-KNOWN_CYCLES = [
-    # `main.py trial report` is dispatched from app/trials.py, and the report reads protocols from it: the fix is
-    # protocol loading (load_protocol, FINISHED, MEASURED) in a module of its own, by whoever owns app/trials.py.
-    ["app.trial_report", "app.trials"],
-]
+KNOWN_CYCLES: list[list[str]] = []  # none; a cycle that cannot be broken yet is listed here with why
 
 
 def subpackage_graph(graph: dict[str, set[str]]) -> dict[str, set[str]]:

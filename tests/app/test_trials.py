@@ -18,8 +18,8 @@ import main
 from app.recordings_index import RecordingsIndex
 from app.replay import load_recording
 from app.trial_report import DriveValues, compare, wilcoxon
-from app.trials import (MEASURED, PRACTICE, TrialRunner, TrialScreens, TrialView, check_pseudonym, latin_square,
-                        load_protocol, participant_index, plan, run_headless)
+from app.protocol import MEASURED, PRACTICE, check_pseudonym, latin_square, load_protocol, participant_index, plan
+from app.trials import TrialRunner, TrialScreens, TrialView, run_headless
 from gtr2l.errors import UserError
 from gtr2l.training.metrics import EpisodeRecord
 
