@@ -160,3 +160,17 @@ def test_the_paper_rule_misses_a_side_overlap_that_the_physical_model_counts():
     frame, seen = _drive_through_a_car_standing_in_the_junction("paper")
     assert frame.reached_goal and not frame.collided  # drove through it, as the paper's rule allows
     assert any(e.kind == OVERLAP and e.actor_id == "blocker" for e in seen)  # reported, not counted
+
+
+def test_paper_model_keeps_signals_and_unregulates_the_other_junctions(tmp_path):
+    """collision="paper" builds S3 and S4: their signals stay signals, every other junction becomes unregulated."""
+    import xml.etree.ElementTree as ET
+
+    from gtr2l.scenarios.sumo.layouts import LAYOUTS
+    from gtr2l.scenarios.sumo.netbuild import build_net
+
+    for name, signals in (("two-signals", {"J1", "J2"}), ("composite", {"J3"})):
+        net = ET.parse(build_net(name, LAYOUTS[name].netconvert_options, cache=tmp_path, junction_type="unregulated"))
+        types = {j.get("id"): j.get("type") for j in net.getroot().iter("junction") if j.get("type") != "internal"}
+        assert {j for j, t in types.items() if t == "traffic_light"} == signals
+        assert all(t in ("unregulated", "dead_end") for j, t in types.items() if j not in signals), types

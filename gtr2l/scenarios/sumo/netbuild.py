@@ -61,7 +61,7 @@ def build_net(name: str, options: tuple[str, ...] = (), nets_dir: Path = NETS_DI
               junction_type: str | None = None) -> Path:
     """The path of scenario `name`'s built net, running netconvert first if its sources changed.
     `junction_type` (e.g. "unregulated", for the paper's collision model) replaces the type of every node that is
-    not a dead end."""
+    neither a dead end nor signalised (the paper's signals stay signals)."""
     files = source_files(name, nets_dir)
     variant = () if junction_type is None else ("junction-type", junction_type)
     out_dir = (cache or cache_root()) / "nets" / f"{name}-{sources_hash(files, tuple(options) + variant)}"
@@ -91,12 +91,14 @@ def build_net(name: str, options: tuple[str, ...] = (), nets_dir: Path = NETS_DI
 
 
 def _retyped_nodes(nodes: Path, junction_type: str, folder: Path) -> Path:
-    """A copy of a node file in `folder` whose junctions (all but dead ends) have type `junction_type`."""
+    """A copy of a node file in `folder` whose junctions (all but dead ends and signals) have type `junction_type`.
+    Signals are kept: the paper's Scenarios 3-4 are about obeying them, and netconvert rejects a signal program on
+    an unregulated node."""
     import xml.etree.ElementTree as ET
 
     tree = ET.parse(nodes)
     for node in tree.getroot().iter("node"):
-        if node.get("type") != "dead_end":
+        if node.get("type") not in ("dead_end", "traffic_light"):
             node.set("type", junction_type)
     out = folder / "sources" / nodes.name
     out.parent.mkdir(parents=True, exist_ok=True)
