@@ -342,8 +342,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "(default: the checkpoint's shield_noise)")
     p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                    help="world-model config overrides for this run, e.g. risk_levels=top kappa_floor=0.5")
-    p.add_argument("--from-logs", type=Path, default=None, metavar="STEPS_NPZ",
-                   help="report (and calibrate) from the steps.npz of an earlier run instead of driving")
+    p.add_argument("--from-logs", type=Path, nargs="+", default=None, metavar="STEPS_NPZ",
+                   help="report (and calibrate) from the steps.npz of earlier runs instead of driving (several: "
+                        "their validation and test episodes are pooled; give runs on disjoint seeds)")
     p.add_argument("--val-seed-base", type=int, default=VALIDATION_SEED_BASE,
                    help="validation (calibration) episodes play seeds BASE + i")
     p.add_argument("--test-seed-base", type=int, default=TEST_SEED_BASE, help="reported episodes play seeds BASE + i")
@@ -408,13 +409,14 @@ def run(args: argparse.Namespace) -> int:
     test_seeds = [args.test_seed_base + i for i in range(args.episodes)]
     val: list[M.EpisodeLog] = []
     test: dict[str, list[M.EpisodeLog]] = {}
-    if args.from_logs is not None:  # report again from a run's steps.npz, without driving
-        saved = load_logs(args.from_logs)
-        val = saved["val"]
-        for lg in [*val, *saved["test"]]:
-            derive_readings(lg.scores)
-        for lg in saved["test"]:
-            test.setdefault(lg.driver, []).append(lg)
+    if args.from_logs is not None:  # report again from runs' steps.npz, without driving
+        for path in args.from_logs:
+            saved = load_logs(path)
+            val += saved["val"]
+            for lg in [*saved["val"], *saved["test"]]:
+                derive_readings(lg.scores)
+            for lg in saved["test"]:
+                test.setdefault(lg.driver, []).append(lg)
     try:
         for name in args.drivers if args.from_logs is None else ():
             driver = make_driver(name, env, agent)
@@ -425,6 +427,10 @@ def run(args: argparse.Namespace) -> int:
             test[name] = run_episodes(env, name, driver, scorer, test_seeds, f"{name} test")
         if args.from_logs is None:  # first, so nothing driven is lost if the report fails
             save_logs(out / "steps.npz", val, [x for L in test.values() for x in L])
+        if not val or not any(test.values()):
+            print(f"wrote {out}/steps.npz; no report without both validation and test episodes (pool runs with "
+                  "--from-logs A/steps.npz B/steps.npz)")
+            return 0
         if args.warning_reading not in val[0].scores:
             raise UserError(f"--warning-reading {args.warning_reading!r}: not in these logs (logged up to "
                             f"{LOGGED_STEPS} steps; pi_path_* needs the policy paths)")
