@@ -18,7 +18,7 @@ What is shown (issue 14):
   reaches the alarm level ((step + 1)·Δt), None when it does not.
 - `f` is the paper's f(s^m, a^m) at the end of that path (Eq. 12); `cost`, `sigma`, `aleatoric`, `epistemic`
   are of its first step.
-- `ttc_s` is the kinematic time-to-collision from the Frame (gtr2l.models.ttc) and `ttc_alarm` its alarm at
+- `ttc_s` is the kinematic time-to-collision from the Frame (gtr2l.scenarios.ttc) and `ttc_alarm` its alarm at
   the calibration's TTC threshold: where it warns and the model does not, the views show both, labelled.
 - Predicted ego path points: the predicted v_ego and θ_ego (features 24, 25, scales from ObservationLayout) are
   integrated from the ego's current pose. Uncertainty per point (metres) from the predicted per-feature variance
@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from gtr2l.models.ttc import inverse_ttc
+from gtr2l.scenarios.ttc import inverse_ttc
 from gtr2l.scenarios.frame import Frame
 from gtr2l.scenarios.observation import EMPTY_SECTOR, FEATURES_PER_USER, ObservationLayout, sector_users
 from gtr2l.scenarios.spec import ScenarioSpec

@@ -32,12 +32,12 @@ from typing import Any, Sequence
 
 import numpy as np
 import viser
-from viser import _messages as viser_messages
 from viser import uplot
 
 from app import hud as hud_panels
 from app import session as cmd
 from app import theme
+from app.viser_internals import run_in_every_page
 from app.web_geometry import (
     dashes,
     densify,
@@ -143,7 +143,7 @@ class WebView:
         self._replaying = False
         self._build_gui(list(scenarios), list(drivers))
         # The keyboard script rides the persistent broadcast buffer, so every client (also later ones) runs it.
-        self.server.scene._websock_interface.queue_message(viser_messages.RunJavascriptMessage(source=page_script()))
+        run_in_every_page(self.server, page_script())
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(self._on_disconnect)
 

@@ -6,7 +6,7 @@ import pytest
 
 from gtr2l.scenarios.frame import EgoState, Frame, RoadUser
 from gtr2l.training import risk_metrics as M
-from gtr2l.models.ttc import inverse_ttc
+from gtr2l.scenarios.ttc import inverse_ttc
 from gtr2l.training.risk_quality import load_logs, save_logs
 
 

@@ -37,7 +37,7 @@ import numpy as np
 
 from gtr2l.errors import UserError
 from gtr2l.scenarios.frame import Frame
-from gtr2l.models.ttc import inverse_ttc
+from gtr2l.scenarios.ttc import inverse_ttc
 from gtr2l.training import risk_metrics as M
 
 VALIDATION_SEED_BASE = 40_000_000  # not 20 000 000: the experiment grid picks models on 20 000 000 + 1000n + i

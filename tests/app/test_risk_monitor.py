@@ -118,7 +118,7 @@ def test_calibration_alarm_lead_and_the_ttc_channel():
     r = mon.compute(frame, build_observation(frame, spec), np.array([0.3]))
     assert r.calibrated and r.p_collision == pytest.approx(0.5 * r.p_path) and r.alarm_threshold == 0.1
     assert r.alarm == (r.p_collision > 0.1)
-    from gtr2l.models.ttc import inverse_ttc
+    from gtr2l.scenarios.ttc import inverse_ttc
 
     inv = inverse_ttc(frame)
     assert (r.ttc_s is None) == (inv == 0) and r.ttc_alarm == (inv > 1e-3)

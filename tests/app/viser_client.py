@@ -17,6 +17,8 @@ import viser
 import zstandard
 from websockets.sync.client import connect
 
+from app.viser_internals import gui_uuid
+
 
 class ViserClient:
     def __init__(self, port: int, timeout: float = 10.0):
@@ -31,7 +33,7 @@ class ViserClient:
 
     def set_gui(self, handle, value) -> None:
         """Change a GUI input (or click a button: value True) as the browser does."""
-        self.send({"type": "GuiUpdateMessage", "uuid": handle._impl.uuid, "updates": {"value": value}})
+        self.send({"type": "GuiUpdateMessage", "uuid": gui_uuid(handle), "updates": {"value": value}})
 
     def drain(self, seconds: float) -> int:
         """Read what the server streams for `seconds`; the number of websocket messages received."""
