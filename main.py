@@ -5,6 +5,7 @@
 
 Exit status: 0 done; 2 bad input (one line naming the fix); 1 a simulator crash (its cause printed); 130 Ctrl+C.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -18,16 +19,24 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "app": ("app.cli", "run the app (default): agent or human driving with the live risk overlay"),
     "evaluate": ("gtr2l.training.evaluate", "evaluate a method on a scenario and print the metrics table"),
     "train": ("gtr2l.training.train", "train an agent: GTR2L or a baseline (`main.py train --help` lists the methods)"),
-    "experiment": ("gtr2l.training.experiment", "run a grid of trainings (methods x scenarios x seeds) on Ray, resumable"),
+    "experiment": (
+        "gtr2l.training.experiment",
+        "run a grid of trainings (methods x scenarios x seeds) on Ray, resumable",
+    ),
     "report": ("gtr2l.training.report", "the paper's tables, curves and statistics of an experiment folder"),
-    "pretrained": ("gtr2l.training.pretrained", "ship a training run's agent as gtr2l/pretrained/<scenario>.pt, "
-                   "evaluated beside baselines"),
+    "pretrained": (
+        "gtr2l.training.pretrained",
+        "ship a training run's agent as gtr2l/pretrained/<scenario>.pt, evaluated beside baselines",
+    ),
     "replay": ("app.replay", "replay a recorded MCAP session"),
     "web": ("app.web_session", "run a live session in the browser view (viser)"),
     "calibrate-wheel": ("drivers.calibrate", "write a calibration file for a USB steering wheel"),
     "draw-map": ("gtr2l.scenarios.plot", "draw a scenario's road network with traffic to a PNG"),
     "scenarios": ("gtr2l.scenarios.listing", "list the scenarios and their options"),
-    "risk-quality": ("gtr2l.training.risk_quality", "score a GTR2L world model's risk as a warning (AUROC, AP, lead, false alarms) and calibrate it"),
+    "risk-quality": (
+        "gtr2l.training.risk_quality",
+        "score a GTR2L world model's risk as a warning (AUROC, AP, lead, false alarms) and calibrate it",
+    ),
     "trial": ("app.trials", "human-driver trials: `trial run PROTOCOL --participant P`, `trial report PROTOCOL`"),
     "recordings": ("app.recordings_index", "the recordings library: list / filter / export recorded sessions"),
 }

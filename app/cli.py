@@ -10,6 +10,7 @@ The agent is the checkpoint shipped for the scenario (gtr2l/pretrained/<scenario
 is given; where none is shipped the IDM baseline drives and the screen says so (no live risk then). Every
 episode is recorded to recordings/ (app/recorder.py) unless --no-record.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -25,16 +26,28 @@ AUTOMATIC_DRIVERS = ("agent", "idm", "reference")  # those that drive without a 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_session_arguments(parser, "Tab / K / G switch in the app")
-    parser.add_argument("--headless", action="store_true", help="no window: run --seconds of simulated time as fast as possible")
-    parser.add_argument("--seconds", type=float, default=None,
-                        help=f"simulated seconds to run (headless default {DEFAULT_HEADLESS_SECONDS:g}; windowed: until you quit)")
+    parser.add_argument(
+        "--headless", action="store_true", help="no window: run --seconds of simulated time as fast as possible"
+    )
+    parser.add_argument(
+        "--seconds",
+        type=float,
+        default=None,
+        help=f"simulated seconds to run (headless default {DEFAULT_HEADLESS_SECONDS:g}; windowed: until you quit)",
+    )
     parser.add_argument("--size", default="1280x720", help="window size WIDTHxHEIGHT (default: 1280x720)")
     parser.add_argument("--fps", type=float, default=60.0, help="display frame rate cap (default: 60)")
     parser.add_argument("--screenshot", type=Path, default=None, help="save the window as PNG when the run ends")
-    parser.add_argument("--wheel-calibration", type=Path, default=None, help="wheel calibration TOML (main.py calibrate-wheel)")
-    parser.add_argument("--can-interface", default=None, help="python-can interface of the CAN rig (default: socketcan)")
+    parser.add_argument(
+        "--wheel-calibration", type=Path, default=None, help="wheel calibration TOML (main.py calibrate-wheel)"
+    )
+    parser.add_argument(
+        "--can-interface", default=None, help="python-can interface of the CAN rig (default: socketcan)"
+    )
     parser.add_argument("--can-channel", default=None, help="CAN channel of the rig (default: can0)")
-    parser.add_argument("--dbc", type=Path, default=None, help="DBC file of the CAN rig (default: drivers/wheel_rig.dbc)")
+    parser.add_argument(
+        "--dbc", type=Path, default=None, help="DBC file of the CAN rig (default: drivers/wheel_rig.dbc)"
+    )
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -61,9 +74,11 @@ def run(args: argparse.Namespace) -> int:
         if not has_display():
             from app import web_session
 
-            print("no display found (DISPLAY is not set): serving the browser view instead (open the URL below); "
-                  "run on a desktop session / under xvfb-run for the window, or --headless for no view at all.",
-                  file=sys.stderr)
+            print(
+                "no display found (DISPLAY is not set): serving the browser view instead (open the URL below); "
+                "run on a desktop session / under xvfb-run for the window, or --headless for no view at all.",
+                file=sys.stderr,
+            )
             return web_session.run_session(spec, flow, args, AppSetup(args, spec.name))
     if headless and args.driver not in AUTOMATIC_DRIVERS:
         raise UserError(f"--headless runs an agent session; --driver {args.driver} needs the window (drop --headless)")
@@ -96,15 +111,22 @@ def run_headless(spec, flow, args, setup) -> int:
     finally:
         session.close()
     for e in episodes:
-        print(f"seed {e['seed']}: {e['outcome'] or 'running'} after {e['time']:.1f} s, "
-              f"return {e['return']:+.1f}, cost {e['cost']:.0f}")
+        print(
+            f"seed {e['seed']}: {e['outcome'] or 'running'} after {e['time']:.1f} s, "
+            f"return {e['return']:+.1f}, cost {e['cost']:.0f}"
+        )
     print_recordings(session)
     return 0
 
 
 def _summary(session) -> dict:
-    return {"seed": session.seed, "outcome": session.episode.outcome, "time": session.frame.time,
-            "return": session.episode.ret, "cost": session.episode.cost}
+    return {
+        "seed": session.seed,
+        "outcome": session.episode.outcome,
+        "time": session.frame.time,
+        "return": session.episode.ret,
+        "cost": session.episode.cost,
+    }
 
 
 def run_window(spec, flow, args, setup, size) -> int:

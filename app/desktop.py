@@ -10,6 +10,7 @@ returning command strings (app/session.py) plus the raw events a driver needs. T
 The static map comes pre-rendered in tiles per zoom level (app/map_tiles.py), so a frame blits a few surfaces,
 draws a few dozen polygons and the panels.
 """
+
 from __future__ import annotations
 
 import math
@@ -117,9 +118,16 @@ class DesktopView:
         if k == pygame.K_SPACE:
             return [cmd.PAUSE]
         if self.replay:
-            seek = {pygame.K_LEFT: "seek:-5", pygame.K_RIGHT: "seek:5", pygame.K_HOME: "seek-to-fraction:0",
-                    pygame.K_END: "seek-to-fraction:1", pygame.K_LEFTBRACKET: "speed:down",
-                    pygame.K_RIGHTBRACKET: "speed:up", pygame.K_n: "moment:next", pygame.K_b: "moment:previous"}
+            seek = {
+                pygame.K_LEFT: "seek:-5",
+                pygame.K_RIGHT: "seek:5",
+                pygame.K_HOME: "seek-to-fraction:0",
+                pygame.K_END: "seek-to-fraction:1",
+                pygame.K_LEFTBRACKET: "speed:down",
+                pygame.K_RIGHTBRACKET: "speed:up",
+                pygame.K_n: "moment:next",
+                pygame.K_b: "moment:previous",
+            }
             return [seek[k]] if k in seek else [ev]
         if k == pygame.K_r:
             return [cmd.RESTART]
@@ -263,8 +271,9 @@ class DesktopView:
         end = centre[-1]
         pygame.draw.circle(screen, colour, end, max(3, int(0.5 * ppm)))
 
-    def _draw_users(self, screen, prev: Frame, frame: Frame, alpha: float, ppm: float, ox: int, oy: int,
-                    actor_risk: dict) -> None:
+    def _draw_users(
+        self, screen, prev: Frame, frame: Frame, alpha: float, ppm: float, ox: int, oy: int, actor_risk: dict
+    ) -> None:
         """Every other road user at its interpolated pose; corners for all of them in one numpy pass."""
         actors = frame.actors
         if not actors:
@@ -315,8 +324,13 @@ class DesktopView:
         pygame.draw.polygon(screen, theme.EGO, pts)
         pygame.draw.polygon(screen, theme.EGO_OUTLINE, pts, 2)
         if ppm >= 3:
-            glass = _box(x + 0.18 * state.length * math.cos(hd), y + 0.18 * state.length * math.sin(hd), hd,
-                         0.22 * state.length, 0.8 * state.width)
+            glass = _box(
+                x + 0.18 * state.length * math.cos(hd),
+                y + 0.18 * state.length * math.sin(hd),
+                hd,
+                0.22 * state.length,
+                0.8 * state.width,
+            )
             pygame.draw.polygon(screen, (30, 70, 120), [to_px(*p) for p in glass])
         if state.lane_change:
             side = 1 if state.lane_change > 0 else -1
@@ -352,8 +366,11 @@ class DesktopView:
             outcome = hud["outcome"]
             title = {"collision": "Collision", "goal": "Goal reached", "time limit": "Time limit"}.get(outcome, outcome)
             colour = {"collision": theme.DANGER, "goal": theme.OK}.get(outcome, theme.WARN)
-            lines = [f"cost {hud.get('cost', 0.0):.0f}" if "return" not in hud
-                     else f"return {hud['return']:+.1f} · cost {hud.get('cost', 0.0):.0f}"]
+            lines = [
+                f"cost {hud.get('cost', 0.0):.0f}"
+                if "return" not in hud
+                else f"return {hud['return']:+.1f} · cost {hud.get('cost', 0.0):.0f}"
+            ]
             if hud.get("mode") == "agent" and not hud.get("timeline"):
                 lines.append("next seed in a moment · R same seed · N next seed")
             elif not hud.get("timeline"):

@@ -18,6 +18,7 @@ On top of it:
 A drive that did not end (the app closed or crashed mid-drive) has `outcome == "unfinished"` and no record:
 it is kept on disk but never scored.
 """
+
 from __future__ import annotations
 
 import math
@@ -63,8 +64,12 @@ def frame_ttc(frame: Frame, horizon: float = TTC_HORIZON) -> float:
     rel = a[:, 3] - ego.heading
     cr, sr = np.abs(np.cos(rel)), np.abs(np.sin(rel))
     v = np.stack([a[:, 2] * np.cos(rel) - ego.speed, a[:, 2] * np.sin(rel)])
-    half = np.stack([0.5 * ego.length + 0.5 * (cr * a[:, 4] + sr * a[:, 5]),  # ego half-size + road user's
-                     0.5 * ego.width + 0.5 * (sr * a[:, 4] + cr * a[:, 5])])  # extent along each ego axis
+    half = np.stack(
+        [
+            0.5 * ego.length + 0.5 * (cr * a[:, 4] + sr * a[:, 5]),  # ego half-size + road user's
+            0.5 * ego.width + 0.5 * (sr * a[:, 4] + cr * a[:, 5]),
+        ]
+    )  # extent along each ego axis
     with np.errstate(divide="ignore", invalid="ignore"):
         t1, t2 = (-half - p) / v, (half - p) / v
     still = np.abs(v) < 1e-9
@@ -85,8 +90,9 @@ def reaction_time(onset: float, actions: list[tuple[float, dict]]) -> float | No
     return None
 
 
-def key_moments(times: list[float], ttcs: list[float], events: list[tuple[float, dict]],
-                risks: list[tuple[float, dict]]) -> list[tuple[float, str]]:
+def key_moments(
+    times: list[float], ttcs: list[float], events: list[tuple[float, dict]], risks: list[tuple[float, dict]]
+) -> list[tuple[float, str]]:
     """(log time, kind) of collisions, emergency onsets, near-miss onsets and risk peaks, in time order."""
     out = [(t, ev["kind"]) for t, ev in events if ev.get("kind") in (COLLISION, EMERGENCY)]
     below = False
@@ -123,9 +129,16 @@ def score_recording(rec) -> DriveScore:
     if spec is not None:
         outcome, record, end = _episode(frames, spec, int(rec.metadata.get("seed") or 0))
         ttcs = ttcs[: end + 1]
-    return DriveScore(outcome=outcome, record=record, duration=rec.duration,
-                      min_ttc=min(ttcs, default=math.inf), reaction_time=rt, emergency=kind, peak_f=peak_f,
-                      moments=moments)
+    return DriveScore(
+        outcome=outcome,
+        record=record,
+        duration=rec.duration,
+        min_ttc=min(ttcs, default=math.inf),
+        reaction_time=rt,
+        emergency=kind,
+        peak_f=peak_f,
+        moments=moments,
+    )
 
 
 def _episode(frames: list[Frame], spec, seed: int) -> tuple[str, EpisodeRecord | None, int]:
@@ -141,8 +154,11 @@ def _episode(frames: list[Frame], spec, seed: int) -> tuple[str, EpisodeRecord |
         if frame.step % per_decision and not ends:
             continue
         res = close_interval(frame, events, spec, flags)
-        info = {"frame": frame, "cost": res.outcome.cost,
-                "events": [{"kind": e.kind, "detail": e.detail, "actor_id": e.actor_id} for e in events]}
+        info = {
+            "frame": frame,
+            "cost": res.outcome.cost,
+            "events": [{"kind": e.kind, "detail": e.detail, "actor_id": e.actor_id} for e in events],
+        }
         tally.add(res.outcome.reward, info)
         events = []
         if res.terminated or res.truncated:

@@ -16,6 +16,7 @@ and only its timestamp and pose are formatted per frame (the dict route, timed a
 benchmarks/results/measurements_from_comments.md). tests/app/test_recorder.py checks that both routes give
 the same JSON.
 """
+
 from __future__ import annotations
 
 import math
@@ -28,67 +29,139 @@ from gtr2l.scenarios.frame import PEDESTRIAN
 MAP_FRAME = "map"
 EGO_FRAME = "ego"
 
+
 # -- schemas ----------------------------------------------------------------------------------------------
 def _obj(title: str, props: dict[str, Any], description: str = "") -> dict[str, Any]:
-    return {"title": title, "description": description, "type": "object", "properties": props,
-            "required": list(props)}
+    return {"title": title, "description": description, "type": "object", "properties": props, "required": list(props)}
 
 
 def _num(description: str = "") -> dict[str, Any]:
     return {"type": "number", "description": description}
 
 
-TIME = {"type": "object", "title": "time", "properties": {
-    "sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}
-DURATION = {"type": "object", "title": "duration", "properties": {
-    "sec": {"type": "integer"}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}
+TIME = {
+    "type": "object",
+    "title": "time",
+    "properties": {
+        "sec": {"type": "integer", "minimum": 0},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
+    },
+}
+DURATION = {
+    "type": "object",
+    "title": "duration",
+    "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
+}
 VECTOR3 = _obj("foxglove.Vector3", {"x": _num(), "y": _num(), "z": _num()})
 QUATERNION = _obj("foxglove.Quaternion", {"x": _num(), "y": _num(), "z": _num(), "w": _num()})
 POSE = _obj("foxglove.Pose", {"position": VECTOR3, "orientation": QUATERNION})
 COLOR = _obj("foxglove.Color", {"r": _num(), "g": _num(), "b": _num(), "a": _num()})
 _SOLID = {"pose": POSE, "size": VECTOR3, "color": COLOR}
-LINE = _obj("foxglove.LinePrimitive", {
-    "type": {"title": "foxglove.LineType", "oneOf": [{"title": "LINE_STRIP", "const": 0},
-                                                     {"title": "LINE_LOOP", "const": 1},
-                                                     {"title": "LINE_LIST", "const": 2}]},
-    "pose": POSE, "thickness": _num(), "scale_invariant": {"type": "boolean"},
-    "points": {"type": "array", "items": VECTOR3}, "color": COLOR,
-    "colors": {"type": "array", "items": COLOR}, "indices": {"type": "array", "items": {"type": "integer"}}})
-TEXT = _obj("foxglove.TextPrimitive", {"pose": POSE, "billboard": {"type": "boolean"}, "font_size": _num(),
-                                       "scale_invariant": {"type": "boolean"}, "color": COLOR,
-                                       "text": {"type": "string"}})
+LINE = _obj(
+    "foxglove.LinePrimitive",
+    {
+        "type": {
+            "title": "foxglove.LineType",
+            "oneOf": [
+                {"title": "LINE_STRIP", "const": 0},
+                {"title": "LINE_LOOP", "const": 1},
+                {"title": "LINE_LIST", "const": 2},
+            ],
+        },
+        "pose": POSE,
+        "thickness": _num(),
+        "scale_invariant": {"type": "boolean"},
+        "points": {"type": "array", "items": VECTOR3},
+        "color": COLOR,
+        "colors": {"type": "array", "items": COLOR},
+        "indices": {"type": "array", "items": {"type": "integer"}},
+    },
+)
+TEXT = _obj(
+    "foxglove.TextPrimitive",
+    {
+        "pose": POSE,
+        "billboard": {"type": "boolean"},
+        "font_size": _num(),
+        "scale_invariant": {"type": "boolean"},
+        "color": COLOR,
+        "text": {"type": "string"},
+    },
+)
 _ANY_PRIMITIVE = {"type": "array", "items": {"type": "object"}}  # primitives this recorder never writes
-SCENE_ENTITY = _obj("foxglove.SceneEntity", {
-    "timestamp": TIME, "frame_id": {"type": "string"}, "id": {"type": "string"}, "lifetime": DURATION,
-    "frame_locked": {"type": "boolean"},
-    "metadata": {"type": "array", "items": _obj("foxglove.KeyValuePair", {"key": {"type": "string"},
-                                                                          "value": {"type": "string"}})},
-    "arrows": _ANY_PRIMITIVE,
-    "cubes": {"type": "array", "items": _obj("foxglove.CubePrimitive", _SOLID)},
-    "spheres": {"type": "array", "items": _obj("foxglove.SpherePrimitive", _SOLID)},
-    "cylinders": _ANY_PRIMITIVE,
-    "lines": {"type": "array", "items": LINE},
-    "triangles": _ANY_PRIMITIVE,
-    "texts": {"type": "array", "items": TEXT},
-    "models": _ANY_PRIMITIVE,
-}, "A visual element in a 3D scene")
-SCENE_UPDATE_SCHEMA = _obj("foxglove.SceneUpdate", {
-    "deletions": {"type": "array", "items": _obj("foxglove.SceneEntityDeletion", {
+SCENE_ENTITY = _obj(
+    "foxglove.SceneEntity",
+    {
         "timestamp": TIME,
-        "type": {"title": "foxglove.SceneEntityDeletionType", "oneOf": [{"title": "MATCHING_ID", "const": 0},
-                                                                        {"title": "ALL", "const": 1}]},
-        "id": {"type": "string"}})},
-    "entities": {"type": "array", "items": SCENE_ENTITY},
-}, "An update to the entities displayed in a 3D scene")
-FRAME_TRANSFORM_SCHEMA = _obj("foxglove.FrameTransform", {
-    "timestamp": TIME, "parent_frame_id": {"type": "string"}, "child_frame_id": {"type": "string"},
-    "translation": VECTOR3, "rotation": QUATERNION}, "A transform between two reference frames in 3D space")
-LOG_SCHEMA = _obj("foxglove.Log", {
-    "timestamp": TIME,
-    "level": {"title": "foxglove.LogLevel", "oneOf": [{"title": n, "const": i} for i, n in enumerate(
-        ("UNKNOWN", "DEBUG", "INFO", "WARNING", "ERROR", "FATAL"))]},
-    "message": {"type": "string"}, "name": {"type": "string"}, "file": {"type": "string"},
-    "line": {"type": "integer", "minimum": 0}}, "A log message")
+        "frame_id": {"type": "string"},
+        "id": {"type": "string"},
+        "lifetime": DURATION,
+        "frame_locked": {"type": "boolean"},
+        "metadata": {
+            "type": "array",
+            "items": _obj("foxglove.KeyValuePair", {"key": {"type": "string"}, "value": {"type": "string"}}),
+        },
+        "arrows": _ANY_PRIMITIVE,
+        "cubes": {"type": "array", "items": _obj("foxglove.CubePrimitive", _SOLID)},
+        "spheres": {"type": "array", "items": _obj("foxglove.SpherePrimitive", _SOLID)},
+        "cylinders": _ANY_PRIMITIVE,
+        "lines": {"type": "array", "items": LINE},
+        "triangles": _ANY_PRIMITIVE,
+        "texts": {"type": "array", "items": TEXT},
+        "models": _ANY_PRIMITIVE,
+    },
+    "A visual element in a 3D scene",
+)
+SCENE_UPDATE_SCHEMA = _obj(
+    "foxglove.SceneUpdate",
+    {
+        "deletions": {
+            "type": "array",
+            "items": _obj(
+                "foxglove.SceneEntityDeletion",
+                {
+                    "timestamp": TIME,
+                    "type": {
+                        "title": "foxglove.SceneEntityDeletionType",
+                        "oneOf": [{"title": "MATCHING_ID", "const": 0}, {"title": "ALL", "const": 1}],
+                    },
+                    "id": {"type": "string"},
+                },
+            ),
+        },
+        "entities": {"type": "array", "items": SCENE_ENTITY},
+    },
+    "An update to the entities displayed in a 3D scene",
+)
+FRAME_TRANSFORM_SCHEMA = _obj(
+    "foxglove.FrameTransform",
+    {
+        "timestamp": TIME,
+        "parent_frame_id": {"type": "string"},
+        "child_frame_id": {"type": "string"},
+        "translation": VECTOR3,
+        "rotation": QUATERNION,
+    },
+    "A transform between two reference frames in 3D space",
+)
+LOG_SCHEMA = _obj(
+    "foxglove.Log",
+    {
+        "timestamp": TIME,
+        "level": {
+            "title": "foxglove.LogLevel",
+            "oneOf": [
+                {"title": n, "const": i}
+                for i, n in enumerate(("UNKNOWN", "DEBUG", "INFO", "WARNING", "ERROR", "FATAL"))
+            ],
+        },
+        "message": {"type": "string"},
+        "name": {"type": "string"},
+        "file": {"type": "string"},
+        "line": {"type": "integer", "minimum": 0},
+    },
+    "A log message",
+)
 
 INFO, WARNING, ERROR = 2, 3, 4
 EVENT_LEVEL = {"collision": ERROR, "red_light_violation": WARNING, "emergency": WARNING}  # others: INFO
@@ -98,9 +171,13 @@ EGO_COLOR = (0.15, 0.45, 0.95, 1.0)
 VEHICLE_COLOR = (0.62, 0.64, 0.68, 1.0)
 PEDESTRIAN_COLOR = (0.95, 0.65, 0.15, 1.0)
 LIGHT_COLOR = {"r": (0.9, 0.1, 0.1, 1.0), "y": (0.95, 0.8, 0.1, 1.0), "g": (0.1, 0.8, 0.2, 1.0)}
-LANE_COLOR = {"driving": (0.25, 0.25, 0.28, 1.0), "internal": (0.3, 0.3, 0.33, 1.0),
-              "sidewalk": (0.55, 0.55, 0.5, 1.0), "crossing": (0.85, 0.85, 0.85, 1.0),
-              "walkingarea": (0.5, 0.5, 0.45, 1.0)}
+LANE_COLOR = {
+    "driving": (0.25, 0.25, 0.28, 1.0),
+    "internal": (0.3, 0.3, 0.33, 1.0),
+    "sidewalk": (0.55, 0.55, 0.5, 1.0),
+    "crossing": (0.85, 0.85, 0.85, 1.0),
+    "walkingarea": (0.5, 0.5, 0.45, 1.0),
+}
 ROUTE_COLOR = (0.2, 0.8, 0.4, 0.8)
 PATH_COLOR = (0.95, 0.3, 0.9, 0.9)
 VEHICLE_HEIGHT, PEDESTRIAN_HEIGHT = 1.5, 1.8
@@ -124,8 +201,10 @@ def color(c) -> dict[str, float]:
 
 
 def pose(x: float, y: float, z: float = 0.0, yaw: float = 0.0) -> dict[str, Any]:
-    return {"position": {"x": x, "y": y, "z": z},
-            "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(0.5 * yaw), "w": math.cos(0.5 * yaw)}}
+    return {
+        "position": {"x": x, "y": y, "z": z},
+        "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(0.5 * yaw), "w": math.cos(0.5 * yaw)},
+    }
 
 
 PRIMITIVES = ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models")
@@ -133,15 +212,25 @@ PRIMITIVES = ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "
 
 def entity(t: float, entity_id: str, metadata: dict[str, str] | None = None, **primitives) -> dict[str, Any]:
     """A SceneEntity in the map frame with every primitive list present (empty unless given)."""
-    e = {"timestamp": stamp(t), "frame_id": MAP_FRAME, "id": entity_id, "lifetime": {"sec": 0, "nsec": 0},
-         "frame_locked": False, "metadata": [{"key": k, "value": v} for k, v in (metadata or {}).items()]}
+    e = {
+        "timestamp": stamp(t),
+        "frame_id": MAP_FRAME,
+        "id": entity_id,
+        "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": False,
+        "metadata": [{"key": k, "value": v} for k, v in (metadata or {}).items()],
+    }
     for name in PRIMITIVES:
         e[name] = list(primitives.get(name, ()))
     return e
 
 
 def box(x, y, heading, length, width, height, c) -> dict[str, Any]:
-    return {"pose": pose(x, y, 0.5 * height, heading), "size": {"x": length, "y": width, "z": height}, "color": color(c)}
+    return {
+        "pose": pose(x, y, 0.5 * height, heading),
+        "size": {"x": length, "y": width, "z": height},
+        "color": color(c),
+    }
 
 
 def ball(x, y, z, diameter, c) -> dict[str, Any]:
@@ -149,9 +238,16 @@ def ball(x, y, z, diameter, c) -> dict[str, Any]:
 
 
 def line(points, thickness: float, c, loop: bool = False) -> dict[str, Any]:
-    return {"type": 1 if loop else 0, "pose": pose(0.0, 0.0), "thickness": thickness, "scale_invariant": False,
-            "points": [{"x": float(x), "y": float(y), "z": 0.0} for x, y in points], "color": color(c),
-            "colors": [], "indices": []}
+    return {
+        "type": 1 if loop else 0,
+        "pose": pose(0.0, 0.0),
+        "thickness": thickness,
+        "scale_invariant": False,
+        "points": [{"x": float(x), "y": float(y), "z": 0.0} for x, y in points],
+        "color": color(c),
+        "colors": [],
+        "indices": [],
+    }
 
 
 def scene_update(entities: list[dict[str, Any]], deletions: list[dict[str, Any]] = ()) -> bytes:
@@ -180,12 +276,22 @@ class SceneWriter:
             eid, c, height = "ego", EGO_COLOR, VEHICLE_HEIGHT
         else:
             eid, (c, height) = "actor/" + user_id, _user_style(kind, risk)
-        e = entity(0.0, eid, {"kind": kind}, cubes=[{"pose": None, "size": {"x": length, "y": width, "z": height},
-                                                     "color": color(c)}])
+        e = entity(
+            0.0,
+            eid,
+            {"kind": kind},
+            cubes=[{"pose": None, "size": {"x": length, "y": width, "z": height}, "color": color(c)}],
+        )
         del e["timestamp"]
         head, tail = orjson.dumps(e).decode().replace("%", "%%").split('"pose":null', 1)
-        template = ('{"timestamp":%s,' + head[1:] + '"pose":{"position":{"x":%.3f,"y":%.3f,"z":' + f"{0.5 * height}"
-                    + '},"orientation":{"x":0.0,"y":0.0,"z":%.5f,"w":%.5f}}' + tail)
+        template = (
+            '{"timestamp":%s,'
+            + head[1:]
+            + '"pose":{"position":{"x":%.3f,"y":%.3f,"z":'
+            + f"{0.5 * height}"
+            + '},"orientation":{"x":0.0,"y":0.0,"z":%.5f,"w":%.5f}}'
+            + tail
+        )
         if len(self._parts) > 4096:  # road users come and go over a long session
             self._parts.clear()
         self._parts[key] = template
@@ -218,8 +324,14 @@ class SceneWriter:
         for lt in frame.get("lights", ()):
             eid = "light/" + lt["id"]
             lights_now.add(eid)
-            lights.append(entity(t, eid, {"state": lt["state"]}, spheres=[
-                ball(lt["x"], lt["y"], 3.0, 1.0, LIGHT_COLOR.get(lt["state"], (0.5, 0.5, 0.5, 1.0)))]))
+            lights.append(
+                entity(
+                    t,
+                    eid,
+                    {"state": lt["state"]},
+                    spheres=[ball(lt["x"], lt["y"], 3.0, 1.0, LIGHT_COLOR.get(lt["state"], (0.5, 0.5, 0.5, 1.0)))],
+                )
+            )
         if lights:
             parts.append(orjson.dumps(lights).decode()[1:-1])
         gone = sorted(["actor/" + i for i in self.shown_users - users] + list(self.shown_lights - lights_now))
@@ -235,11 +347,15 @@ def map_scene(road_map: dict[str, Any]) -> bytes:
     for lane in road_map.get("lanes", ()):
         if len(lane["shape"]) >= 2:
             kind = lane.get("kind", "driving")
-            by_kind.setdefault(kind, []).append(line(lane["shape"], lane["width"],
-                                                     LANE_COLOR.get(kind, LANE_COLOR["driving"])))
+            by_kind.setdefault(kind, []).append(
+                line(lane["shape"], lane["width"], LANE_COLOR.get(kind, LANE_COLOR["driving"]))
+            )
     entities = [entity(0.0, f"map/lanes/{kind}", lines=lines) for kind, lines in sorted(by_kind.items())]
-    areas = [line(a["shape"], 0.3, (0.7, 0.7, 0.7, 1.0), loop=True) for a in road_map.get("areas", ())
-             if len(a["shape"]) >= 3]
+    areas = [
+        line(a["shape"], 0.3, (0.7, 0.7, 0.7, 1.0), loop=True)
+        for a in road_map.get("areas", ())
+        if len(a["shape"]) >= 3
+    ]
     if areas:
         entities.append(entity(0.0, "map/areas", lines=areas))
     stops = [line((s["a"], s["b"]), 0.5, (1.0, 1.0, 1.0, 1.0)) for s in road_map.get("stop_lines", ())]
@@ -266,12 +382,27 @@ def frame_transform(frame: dict[str, Any], t: float) -> bytes:
     """map -> ego for one frame (its JSON dict)."""
     ego = frame["ego"]
     p = pose(ego["x"], ego["y"], 0.0, ego["heading"])
-    return orjson.dumps({"timestamp": stamp(t), "parent_frame_id": MAP_FRAME, "child_frame_id": EGO_FRAME,
-                         "translation": p["position"], "rotation": p["orientation"]})
+    return orjson.dumps(
+        {
+            "timestamp": stamp(t),
+            "parent_frame_id": MAP_FRAME,
+            "child_frame_id": EGO_FRAME,
+            "translation": p["position"],
+            "rotation": p["orientation"],
+        }
+    )
 
 
 def log_message(t: float, event: dict[str, Any]) -> bytes:
     kind = str(event.get("kind", "event"))
     text = kind + "".join(f" {k}={event[k]}" for k in ("detail", "actor_id") if event.get(k))
-    return orjson.dumps({"timestamp": stamp(t), "level": EVENT_LEVEL.get(kind, INFO), "message": text,
-                         "name": "gtr2l", "file": "", "line": 0})
+    return orjson.dumps(
+        {
+            "timestamp": stamp(t),
+            "level": EVENT_LEVEL.get(kind, INFO),
+            "message": text,
+            "name": "gtr2l",
+            "file": "",
+            "line": 0,
+        }
+    )

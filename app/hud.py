@@ -3,6 +3,7 @@ kinematic TTC beside it, f / ĉ / σ̂ / m* / b, the shadow agent's
 suggestion), the scrolling f time series with events marked (paper Fig. 7), the replay timeline, banners and
 the help overlay. Each takes the `hud` dict a Session (or the replay player) builds and the latest Risk.
 """
+
 from __future__ import annotations
 
 import math
@@ -74,8 +75,9 @@ def risk_lines(risk) -> list[tuple[str, str]]:
         what = f"P(crash ≤ {risk.horizon_s:g} s)"
     else:
         what = "path risk (uncalibrated)"
-    lines = [(f"model: {what} {risk.p_collision:.2f} (alarm {risk.alarm_threshold:.2f})",
-              "danger" if risk.alarm else "dim")]
+    lines = [
+        (f"model: {what} {risk.p_collision:.2f} (alarm {risk.alarm_threshold:.2f})", "danger" if risk.alarm else "dim")
+    ]
     if risk.lead_s is not None:
         lines.append((f"model: risk in ~{risk.lead_s:.1f} s", "danger" if risk.alarm else "warn"))
     if risk.ttc_s is not None:
@@ -121,9 +123,14 @@ def lane_text(hud: dict) -> str:
 
 def driver_label(hud: dict) -> str:
     name = hud.get("driver", "")
-    return {"agent": "GTR2L agent", "idm": "IDM (rule-based)", "reference": "reference driver (ground truth)",
-            "keyboard": "keyboard", "wheel": "steering wheel",
-            "can": "CAN wheel rig"}.get(name, name)
+    return {
+        "agent": "GTR2L agent",
+        "idm": "IDM (rule-based)",
+        "reference": "reference driver (ground truth)",
+        "keyboard": "keyboard",
+        "wheel": "steering wheel",
+        "can": "CAN wheel rig",
+    }.get(name, name)
 
 
 class Panels:
@@ -173,8 +180,14 @@ class Panels:
         if light is not None:
             col = theme.LIGHT.get(light["state"], theme.TEXT_DIM)
             pygame.draw.circle(screen, col, (x + 6, y + 9), 6)
-            screen.blit(t(f"next light {theme.LIGHT_NAME.get(light['state'], light['state'])} in {light['distance']:.0f} m",
-                          14, theme.TEXT), (x + 18, y))
+            screen.blit(
+                t(
+                    f"next light {theme.LIGHT_NAME.get(light['state'], light['state'])} in {light['distance']:.0f} m",
+                    14,
+                    theme.TEXT,
+                ),
+                (x + 18, y),
+            )
             y += 20
         else:
             screen.blit(t("no traffic light ahead", 14, theme.TEXT_DIM), (x, y))
@@ -289,8 +302,14 @@ class Panels:
         rect = pygame.Rect(w - MARGIN - CARD_W, MARGIN, CARD_W, (336 if human else 250) + extra)
         if risk is None:
             rect.h = 74
-        key = (None if risk is None else (id(risk), risk.time, risk.f, risk.p_collision), human, hud.get("risk_available"),
-               hud.get("a_max"), hud.get("decision_interval"), hud.get("f0"))
+        key = (
+            None if risk is None else (id(risk), risk.time, risk.f, risk.p_collision),
+            human,
+            hud.get("risk_available"),
+            hud.get("a_max"),
+            hud.get("decision_interval"),
+            hud.get("f0"),
+        )
         self._layer("risk", key, rect, screen, lambda surf: self._risk_card(surf, hud, risk, rect))
 
     def _risk_card(self, screen: pygame.Surface, hud: dict, risk, rect: pygame.Rect) -> None:
@@ -304,8 +323,13 @@ class Panels:
             screen.blit(t(msg, 14, theme.TEXT_DIM), (x, rect.y + 44))
             return
         value, label = shown_risk(risk)
-        self._gauge(screen, (rect.x + 84, rect.y + 112), value, label,
-                    risk_threshold(hud) if risk.p_collision is None else risk.alarm_threshold)
+        self._gauge(
+            screen,
+            (rect.x + 84, rect.y + 112),
+            value,
+            label,
+            risk_threshold(hud) if risk.p_collision is None else risk.alarm_threshold,
+        )
         gx = rect.x + 164
         rows = [
             *([("f(s^m, a^m)", f"{risk.f:.2f}", risk.f)] if risk.p_collision is not None else []),
@@ -320,8 +344,9 @@ class Panels:
             screen.blit(v, (rect.right - 16 - v.get_width(), y))
             bar = pygame.Rect(gx, y + 18, rect.right - 16 - gx, 4)
             pygame.draw.rect(screen, theme.PANEL_EDGE, bar, border_radius=2)
-            pygame.draw.rect(screen, theme.risk_colour(frac), (bar.x, bar.y, int(bar.w * min(max(frac, 0), 1)), 4),
-                             border_radius=2)
+            pygame.draw.rect(
+                screen, theme.risk_colour(frac), (bar.x, bar.y, int(bar.w * min(max(frac, 0), 1)), 4), border_radius=2
+            )
             y += 30 if len(rows) < 4 else 24
         steps = "step" if risk.m_star == 1 else "steps"
         screen.blit(t(f"m*  {risk.m_star} {steps}", 13, theme.TEXT_DIM), (gx, y))
@@ -330,8 +355,9 @@ class Panels:
         for text, level in risk_lines(risk):
             screen.blit(t(text, 13, colours[level], level != "dim"), (x, y))
             y += 20
-        screen.blit(t(f"variance: aleatoric {risk.aleatoric:.2f} · epistemic {risk.epistemic:.2f}", 13, theme.TEXT_DIM),
-                    (x, y))
+        screen.blit(
+            t(f"variance: aleatoric {risk.aleatoric:.2f} · epistemic {risk.epistemic:.2f}", 13, theme.TEXT_DIM), (x, y)
+        )
         y += 20
         horizon = risk.m_star * hud.get("decision_interval", 0.5)
         screen.blit(t(f"path: predicted {horizon:.1f} s ahead, band ±1σ", 13, theme.TEXT_DIM), (x, y))
@@ -354,8 +380,13 @@ class Panels:
         if frac > 0.005:
             pygame.draw.polygon(screen, theme.risk_colour(frac), _ring(centre, r_in, r_out, 0.0, frac))
         a, c = math.pi * (1 - min(max(mark, 0.0), 1.0)), centre
-        pygame.draw.line(screen, theme.TEXT_DIM, (c[0] + (r_in - 4) * math.cos(a), c[1] - (r_in - 4) * math.sin(a)),
-                         (c[0] + (r_out + 2) * math.cos(a), c[1] - (r_out + 2) * math.sin(a)), 2)
+        pygame.draw.line(
+            screen,
+            theme.TEXT_DIM,
+            (c[0] + (r_in - 4) * math.cos(a), c[1] - (r_in - 4) * math.sin(a)),
+            (c[0] + (r_out + 2) * math.cos(a), c[1] - (r_out + 2) * math.sin(a)),
+            2,
+        )
         val = self.fonts.text(f"{f:.2f}", 26, theme.TEXT, True)
         screen.blit(val, val.get_rect(midbottom=(centre[0], centre[1] + 2)))
         lab = self.fonts.text(label, 13, theme.TEXT_DIM)
@@ -379,7 +410,11 @@ class Panels:
             pygame.draw.rect(screen, theme.PANEL_EDGE, bar, border_radius=4)
             frac = max(-1.0, min(1.0, act[0]))
             w = int(abs(frac) * bar.w / 2)
-            fill = pygame.Rect(bar.centerx, bar.y, w, bar.h) if frac >= 0 else pygame.Rect(bar.centerx - w, bar.y, w, bar.h)
+            fill = (
+                pygame.Rect(bar.centerx, bar.y, w, bar.h)
+                if frac >= 0
+                else pygame.Rect(bar.centerx - w, bar.y, w, bar.h)
+            )
             pygame.draw.rect(screen, theme.OK if frac >= 0 else theme.DANGER, fill, border_radius=4)
             pygame.draw.line(screen, theme.TEXT_DIM, (bar.centerx, bar.y - 2), (bar.centerx, bar.bottom + 1))
             lane = ""
@@ -457,7 +492,9 @@ class Panels:
             dx, dy = -rect.x, -rect.y
             for v in (0.0, 0.5, 1.0):
                 surf.blit(t(f"{v:.1f}", 11, theme.TEXT_DIM), (14, sy(v) - 7 + dy))
-            pygame.draw.line(surf, theme.PANEL_EDGE, (plot.x + dx, plot.bottom + dy), (plot.right + dx, plot.bottom + dy))
+            pygame.draw.line(
+                surf, theme.PANEL_EDGE, (plot.x + dx, plot.bottom + dy), (plot.right + dx, plot.bottom + dy)
+            )
             y0 = sy(f0) + dy
             for xx in range(plot.x, plot.right, 12):
                 pygame.draw.line(surf, theme.TEXT_DIM, (xx + dx, y0), (min(xx + 6, plot.right) + dx, y0))
@@ -486,7 +523,9 @@ class Panels:
         pygame.draw.rect(screen, theme.ACCENT, (bar.x, bar.y, int(bar.w * frac), bar.h), border_radius=3)
         for tt, kind in timeline.get("events", ()):
             xx = bar.x + bar.w * min(max(tt / dur, 0.0), 1.0)
-            pygame.draw.line(screen, theme.EVENT_COLOUR.get(kind, theme.TEXT_DIM), (xx, bar.y - 7), (xx, bar.bottom + 6), 2)
+            pygame.draw.line(
+                screen, theme.EVENT_COLOUR.get(kind, theme.TEXT_DIM), (xx, bar.y - 7), (xx, bar.bottom + 6), 2
+            )
         pygame.draw.circle(screen, theme.TEXT, (bar.x + bar.w * frac, bar.centery), 8)
         self.timeline_rect = bar.inflate(0, 24)
 

@@ -9,6 +9,7 @@ borders, dashed between its lanes. Things that change (light states, vehicles) a
 Pixel convention: a world point (x, y) in metres sits at global pixel (x * ppm, -y * ppm) of a zoom level
 with `ppm` pixels per metre; tile (i, j) covers global pixels [i T, (i+1) T) x [j T, (j+1) T).
 """
+
 from __future__ import annotations
 
 import math
@@ -88,7 +89,7 @@ def _edge_and_index(lane_id: str) -> tuple[str, int | None]:
         return head, int(tail)
     stem = lane_id.rstrip("0123456789")
     if stem and stem != lane_id:
-        return stem, int(lane_id[len(stem):])
+        return stem, int(lane_id[len(stem) :])
     return lane_id, None
 
 
@@ -192,8 +193,14 @@ def _zebra(shape, width: float):
         while s + 0.5 <= L:
             ax, ay = x0 + ux * s, y0 + uy * s
             bx, by = ax + ux * 0.5, ay + uy * 0.5
-            stripes.append([(ax + nx * h, ay + ny * h), (bx + nx * h, by + ny * h),
-                            (bx - nx * h, by - ny * h), (ax - nx * h, ay - ny * h)])
+            stripes.append(
+                [
+                    (ax + nx * h, ay + ny * h),
+                    (bx + nx * h, by + ny * h),
+                    (bx - nx * h, by - ny * h),
+                    (ax - nx * h, ay - ny * h),
+                ]
+            )
             s += 1.0
     return stripes
 

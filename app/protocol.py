@@ -5,6 +5,7 @@ Its own module, below both the runner (app/trials.py) and the report (app/trial_
 Participants are pseudonyms: `check_pseudonym` refuses anything that looks like an e-mail address or a name
 ("First Last"), since recordings are shared with others.
 """
+
 from __future__ import annotations
 
 import re
@@ -30,11 +31,13 @@ _NAME_FIX = "use a code such as P07 (letters, digits, - and _, no spaces)"
 def check_pseudonym(text: str) -> str:
     """The pseudonym itself, or a UserError when it is empty, an e-mail address or looks like a real name."""
     if _EMAIL.search(text):
-        raise UserError(f"participant {text!r} looks like an e-mail address; recordings must never name a person: "
-                        f"{_NAME_FIX}")
+        raise UserError(
+            f"participant {text!r} looks like an e-mail address; recordings must never name a person: {_NAME_FIX}"
+        )
     if _NAME.fullmatch(text.strip()) or len(text.split()) > 1:
-        raise UserError(f"participant {text!r} looks like a real name; recordings must never name a person: "
-                        f"{_NAME_FIX}")
+        raise UserError(
+            f"participant {text!r} looks like a real name; recordings must never name a person: {_NAME_FIX}"
+        )
     if not _PSEUDONYM.fullmatch(text):
         raise UserError(f"participant {text!r} is not a valid pseudonym; {_NAME_FIX}")
     return text
@@ -48,8 +51,10 @@ def participant_index(pseudonym: str, given: int | None) -> int:
         return given
     digits = re.findall(r"\d+", pseudonym)
     if not digits:
-        raise UserError(f"participant {pseudonym!r} has no number to counterbalance by; pass --index N "
-                        "(0, 1, 2, ... in the order participants are enrolled) or use a pseudonym such as P07")
+        raise UserError(
+            f"participant {pseudonym!r} has no number to counterbalance by; pass --index N "
+            "(0, 1, 2, ... in the order participants are enrolled) or use a pseudonym such as P07"
+        )
     return int(digits[-1])
 
 
@@ -152,13 +157,29 @@ def load_protocol(text: str | Path) -> Protocol:
             raise bad(f"block {i}: seeds must be a non-empty list of non-negative integers (practice_seeds too)")
         if len(set(seeds)) != len(seeds) or set(seeds) & set(practice):
             raise bad(f"block {i}: a seed is repeated or is both a practice and a measured seed; make them distinct")
-        blocks.append(Block(name=str(b.get("name", spec.name)), scenario=spec.name, flow=str(flow),
-                            seeds=tuple(seeds), practice_seeds=tuple(practice),
-                            show_overlay=bool(b.get("show_overlay", False)), show_shadow=bool(b.get("show_shadow", False)),
-                            instructions=str(b.get("instructions", "")).strip()))
-    return Protocol(name=name, title=str(data.get("title", name)), path=path.resolve(), blocks=tuple(blocks),
-                    device=device, counterbalance=counterbalance, countdown=int(data.get("countdown", 3)),
-                    break_seconds=float(data.get("break_seconds", 0.0)), intro=str(data.get("intro", "")).strip())
+        blocks.append(
+            Block(
+                name=str(b.get("name", spec.name)),
+                scenario=spec.name,
+                flow=str(flow),
+                seeds=tuple(seeds),
+                practice_seeds=tuple(practice),
+                show_overlay=bool(b.get("show_overlay", False)),
+                show_shadow=bool(b.get("show_shadow", False)),
+                instructions=str(b.get("instructions", "")).strip(),
+            )
+        )
+    return Protocol(
+        name=name,
+        title=str(data.get("title", name)),
+        path=path.resolve(),
+        blocks=tuple(blocks),
+        device=device,
+        counterbalance=counterbalance,
+        countdown=int(data.get("countdown", 3)),
+        break_seconds=float(data.get("break_seconds", 0.0)),
+        intro=str(data.get("intro", "")).strip(),
+    )
 
 
 def latin_square(n: int) -> list[list[int]]:

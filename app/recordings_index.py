@@ -12,6 +12,7 @@ hands it to `index_in_background`, so the next listing usually has nothing to re
 A file that cannot be read (not MCAP, damaged before its first frame) is listed with outcome "unreadable" and
 the reason; every other file is unaffected. Nothing here ever writes to or deletes a recording.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -33,12 +34,31 @@ SCHEMA_VERSION = 1
 UNREADABLE = "unreadable"
 OUTCOMES = ("collision", "goal", "time limit", "unfinished", UNREADABLE)
 COLUMNS = (  # name, SQL type; the order of `rows()` dicts and of the CSV export
-    ("path", "TEXT PRIMARY KEY"), ("size", "INTEGER"), ("mtime_ns", "INTEGER"), ("readable", "INTEGER"),
-    ("problem", "TEXT"), ("started_at", "TEXT"), ("scenario", "TEXT"), ("flow", "TEXT"), ("seed", "TEXT"),
-    ("driver", "TEXT"), ("participant", "TEXT"), ("duration", "REAL"), ("outcome", "TEXT"), ("min_ttc", "REAL"),
-    ("peak_f", "REAL"), ("reaction_time", "REAL"), ("emergency", "TEXT"), ("complete", "INTEGER"),
-    ("protocol", "TEXT"), ("block", "TEXT"), ("drive", "INTEGER"), ("phase", "TEXT"),
-    ("record", "TEXT"), ("moments", "TEXT"), ("metadata", "TEXT"),
+    ("path", "TEXT PRIMARY KEY"),
+    ("size", "INTEGER"),
+    ("mtime_ns", "INTEGER"),
+    ("readable", "INTEGER"),
+    ("problem", "TEXT"),
+    ("started_at", "TEXT"),
+    ("scenario", "TEXT"),
+    ("flow", "TEXT"),
+    ("seed", "TEXT"),
+    ("driver", "TEXT"),
+    ("participant", "TEXT"),
+    ("duration", "REAL"),
+    ("outcome", "TEXT"),
+    ("min_ttc", "REAL"),
+    ("peak_f", "REAL"),
+    ("reaction_time", "REAL"),
+    ("emergency", "TEXT"),
+    ("complete", "INTEGER"),
+    ("protocol", "TEXT"),
+    ("block", "TEXT"),
+    ("drive", "INTEGER"),
+    ("phase", "TEXT"),
+    ("record", "TEXT"),
+    ("moments", "TEXT"),
+    ("metadata", "TEXT"),
 )
 NAMES = tuple(name for name, _ in COLUMNS)
 HEAVY = ("record", "moments", "metadata")  # JSON columns only the trial report reads (`rows(full=True)`)
@@ -62,8 +82,14 @@ def summarize(path: Path, root: Path) -> dict:
 
     st = path.stat()
     row = dict.fromkeys(NAMES)
-    row.update(path=path.relative_to(root).as_posix(), size=st.st_size, mtime_ns=st.st_mtime_ns, readable=0,
-               outcome=UNREADABLE, metadata="{}")
+    row.update(
+        path=path.relative_to(root).as_posix(),
+        size=st.st_size,
+        mtime_ns=st.st_mtime_ns,
+        readable=0,
+        outcome=UNREADABLE,
+        metadata="{}",
+    )
     try:
         rec = load_recording(path)
         score = score_recording(rec)
@@ -75,15 +101,28 @@ def summarize(path: Path, root: Path) -> dict:
         return row
     md = rec.metadata
     row.update(
-        readable=1, problem=rec.problem, started_at=md.get("started_at", ""), scenario=md.get("scenario", ""),
-        flow=md.get("flow", ""), seed=md.get("seed", ""), driver=md.get("driver", ""),
-        participant=md.get("participant", ""), duration=rec.duration, outcome=score.outcome,
-        min_ttc=None if math.isinf(score.min_ttc) else score.min_ttc, peak_f=score.peak_f,
-        reaction_time=score.reaction_time, emergency=score.emergency, complete=int(rec.complete),
-        protocol=md.get("trial_protocol", ""), block=md.get("trial_block", ""),
+        readable=1,
+        problem=rec.problem,
+        started_at=md.get("started_at", ""),
+        scenario=md.get("scenario", ""),
+        flow=md.get("flow", ""),
+        seed=md.get("seed", ""),
+        driver=md.get("driver", ""),
+        participant=md.get("participant", ""),
+        duration=rec.duration,
+        outcome=score.outcome,
+        min_ttc=None if math.isinf(score.min_ttc) else score.min_ttc,
+        peak_f=score.peak_f,
+        reaction_time=score.reaction_time,
+        emergency=score.emergency,
+        complete=int(rec.complete),
+        protocol=md.get("trial_protocol", ""),
+        block=md.get("trial_block", ""),
         drive=int(md["trial_drive"]) if md.get("trial_drive", "").isdigit() else None,
-        phase=md.get("trial_phase", ""), record=None if score.record is None else json.dumps(asdict(score.record)),
-        moments=json.dumps(score.moments), metadata=json.dumps(md),
+        phase=md.get("trial_phase", ""),
+        record=None if score.record is None else json.dumps(asdict(score.record)),
+        moments=json.dumps(score.moments),
+        metadata=json.dumps(md),
     )
     return row
 
@@ -172,8 +211,10 @@ class RecordingsIndex:
 
     @staticmethod
     def _put(db: sqlite3.Connection, row: dict) -> None:
-        db.execute(f"INSERT OR REPLACE INTO recordings ({', '.join(NAMES)}) VALUES ({', '.join('?' * len(NAMES))})",
-                   [row[n] for n in NAMES])
+        db.execute(
+            f"INSERT OR REPLACE INTO recordings ({', '.join(NAMES)}) VALUES ({', '.join('?' * len(NAMES))})",
+            [row[n] for n in NAMES],
+        )
 
     # -- queries ----------------------------------------------------------------------------------------
     def rows(self, refresh: bool = True, full: bool = False, **where: str | None) -> list[dict]:
@@ -186,13 +227,16 @@ class RecordingsIndex:
             if k not in NAMES:
                 raise ValueError(f"no column {k!r}")
         names = NAMES if full else tuple(n for n in NAMES if n not in HEAVY)
-        sql = f"SELECT {', '.join(names)} FROM recordings" + (" WHERE " + " AND ".join(f"{k} = ?" for k, _ in clauses) if clauses else "")
+        sql = f"SELECT {', '.join(names)} FROM recordings" + (
+            " WHERE " + " AND ".join(f"{k} = ?" for k, _ in clauses) if clauses else ""
+        )
         with self._lock:
             db = self._connect()
             try:
                 db.row_factory = sqlite3.Row
-                found = [dict(r) for r in db.execute(sql + " ORDER BY started_at DESC, path DESC",
-                                                     [v for _, v in clauses])]
+                found = [
+                    dict(r) for r in db.execute(sql + " ORDER BY started_at DESC, path DESC", [v for _, v in clauses])
+                ]
             finally:
                 db.close()
         return found
@@ -201,6 +245,7 @@ class RecordingsIndex:
 def index_in_background(path: str | Path) -> None:
     """Index a finished recording on a daemon thread (Recorder.close calls this); a failure only means the next
     listing reads the file itself."""
+
     def work() -> None:
         try:
             RecordingsIndex(index_root(path)).add(path)
@@ -211,15 +256,33 @@ def index_in_background(path: str | Path) -> None:
 
 
 # -- main.py recordings -------------------------------------------------------------------------------------
-LIST_COLUMNS = (("date", 19), ("scenario", 13), ("seed", 8), ("driver", 17), ("participant", 11),
-                ("duration", 8), ("outcome", 10), ("min TTC", 7), ("peak f", 6))
+LIST_COLUMNS = (
+    ("date", 19),
+    ("scenario", 13),
+    ("seed", 8),
+    ("driver", 17),
+    ("participant", 11),
+    ("duration", 8),
+    ("outcome", 10),
+    ("min TTC", 7),
+    ("peak f", 6),
+)
 
 
 def _cells(row: dict) -> list[str]:
     date = (row["started_at"] or "")[:19].replace("T", " ")
     num = lambda v, fmt: "-" if v is None else format(v, fmt)  # noqa: E731
-    return [date, row["scenario"] or "-", row["seed"] or "-", row["driver"] or "-", row["participant"] or "-",
-            num(row["duration"], ".1f"), row["outcome"] or "-", num(row["min_ttc"], ".2f"), num(row["peak_f"], ".2f")]
+    return [
+        date,
+        row["scenario"] or "-",
+        row["seed"] or "-",
+        row["driver"] or "-",
+        row["participant"] or "-",
+        num(row["duration"], ".1f"),
+        row["outcome"] or "-",
+        num(row["min_ttc"], ".2f"),
+        num(row["peak_f"], ".2f"),
+    ]
 
 
 def format_table(rows: Iterable[dict]) -> str:
@@ -234,9 +297,27 @@ def format_table(rows: Iterable[dict]) -> str:
     return "\n".join(lines)
 
 
-CSV_FIELDS = ("path", "started_at", "scenario", "flow", "seed", "driver", "participant", "duration", "outcome",
-              "min_ttc", "peak_f", "reaction_time", "emergency", "protocol", "block", "drive", "phase", "complete",
-              "problem")
+CSV_FIELDS = (
+    "path",
+    "started_at",
+    "scenario",
+    "flow",
+    "seed",
+    "driver",
+    "participant",
+    "duration",
+    "outcome",
+    "min_ttc",
+    "peak_f",
+    "reaction_time",
+    "emergency",
+    "protocol",
+    "block",
+    "drive",
+    "phase",
+    "complete",
+    "problem",
+)
 
 
 def write_csv(rows: Iterable[dict], out) -> None:
@@ -255,8 +336,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--protocol", default=None, help="only drives of this trial protocol")
     parser.add_argument("--csv", type=Path, default=None, metavar="FILE", help="write the list as CSV ('-' = stdout)")
     parser.add_argument("--rebuild", action="store_true", help="throw the index away and re-read every file")
-    parser.add_argument("--web", action="store_true", help="serve the library in the browser: open any recording "
-                                                           "there and replay it")
+    parser.add_argument(
+        "--web", action="store_true", help="serve the library in the browser: open any recording there and replay it"
+    )
     parser.add_argument("--host", default="127.0.0.1", help="--web: address to bind (0.0.0.0 exposes it on purpose)")
     parser.add_argument("--port", type=int, default=8080, help="--web: port (the next free one if taken)")
 
@@ -272,8 +354,13 @@ def run(args: argparse.Namespace) -> int:
     index = RecordingsIndex(args.dir)
     if args.rebuild:
         index.path.unlink(missing_ok=True)
-    where = dict(participant=args.participant, scenario=scenario, driver=args.driver, outcome=args.outcome,
-                 protocol=args.protocol)
+    where = dict(
+        participant=args.participant,
+        scenario=scenario,
+        driver=args.driver,
+        outcome=args.outcome,
+        protocol=args.protocol,
+    )
     if args.web:
         from app.replay import play_library
         from app.web import WebView
@@ -299,6 +386,5 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(format_table(rows))
     unreadable = sum(r["outcome"] == UNREADABLE for r in rows)
-    print(f"\n{len(rows)} recordings" + (f", {unreadable} unreadable" if unreadable else "")
-          + f" (index {index.path})")
+    print(f"\n{len(rows)} recordings" + (f", {unreadable} unreadable" if unreadable else "") + f" (index {index.path})")
     return 0

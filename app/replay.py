@@ -13,6 +13,7 @@ one or two decodes, and loading does not pay for decoding every frame.
 N / B jump to the next / previous key moment (collision, emergency onset, near miss, risk peak), a click on
 the timeline seeks; the desktop view draws the recorded risk as it did live.
 """
+
 from __future__ import annotations
 
 import bisect
@@ -32,8 +33,12 @@ SPEEDS = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
 SEEK_STEP = 5.0  # seconds per Left/Right
 NEXT_MOMENT, PREVIOUS_MOMENT = "moment:next", "moment:previous"  # jump between key moments (N / B)
 MOMENT_LEAD = 1.0  # a jump lands this many seconds before the moment, to see it happen
-MOMENT_LABEL = {"collision": "collision", "emergency": "emergency onset", "near_miss": "near miss (TTC < 1.5 s)",
-                "risk_peak": "risk peak"}
+MOMENT_LABEL = {
+    "collision": "collision",
+    "emergency": "emergency onset",
+    "near_miss": "near miss (TTC < 1.5 s)",
+    "risk_peak": "risk peak",
+}
 OUTCOMES = {COLLISION: "collision", GOAL: "goal"}
 
 
@@ -181,9 +186,19 @@ def load_recording(path: str | Path) -> Recording:
         road_map = RoadMap(name=metadata.get("scenario", "unknown"))
     for items in lists.values():
         items.sort(key=lambda item: item[0])
-    return Recording(path=path, metadata=metadata, road_map=road_map, frames=FrameSequence(payloads), times=times,
-                     risks=lists["/risk"], actions=lists["/action"], inputs=lists["/input"],
-                     events=lists["/events"], complete=complete and not problem, problem=problem)
+    return Recording(
+        path=path,
+        metadata=metadata,
+        road_map=road_map,
+        frames=FrameSequence(payloads),
+        times=times,
+        risks=lists["/risk"],
+        actions=lists["/action"],
+        inputs=lists["/input"],
+        events=lists["/events"],
+        complete=complete and not problem,
+        problem=problem,
+    )
 
 
 class ReplayPlayer:
@@ -355,8 +370,13 @@ class ReplayPlayer:
             "risk_history": self._f_series[: bisect.bisect_right(self._risk_times, self.t + 1e-9)],
             "event_marks": [(float(ev.get("time", t)), kind) for (t, kind), ev in zip(self._marks[:k_ev], events)],
             "decision_interval": spec.decision_interval if spec else 0.5,
-            "timeline": {"time": self.t - rec.start, "duration": rec.duration, "playing": self.playing,
-                         "speed": self.speed, "events": [(t - rec.start, kind) for t, kind in self._marks]},
+            "timeline": {
+                "time": self.t - rec.start,
+                "duration": rec.duration,
+                "playing": self.playing,
+                "speed": self.speed,
+                "events": [(t - rec.start, kind) for t, kind in self._marks],
+            },
             "participant": md.get("participant", ""),
         }
 
@@ -383,8 +403,16 @@ def play(player: ReplayPlayer, view, seconds: float | None = None, fps: float = 
             time.sleep(spare)
 
 
-def play_library(index, view, seconds: float | None = None, fps: float = 30.0, refresh_every: float = 5.0,
-                 on_frame=None, where: dict | None = None, stop=None) -> None:
+def play_library(
+    index,
+    view,
+    seconds: float | None = None,
+    fps: float = 30.0,
+    refresh_every: float = 5.0,
+    on_frame=None,
+    where: dict | None = None,
+    stop=None,
+) -> None:
     """The browser's recordings library (app/recordings_index.py): the list, and any recording opened from it
     replayed in the same page. A file that cannot be opened is said so under the list; nothing else changes.
     Runs until Ctrl+C, `seconds` of wall time, or `stop` (a threading.Event) is set."""
@@ -397,7 +425,7 @@ def play_library(index, view, seconds: float | None = None, fps: float = 30.0, r
     while (seconds is None or time.perf_counter() - began < seconds) and not (stop is not None and stop.is_set()):
         for item in view.handle_events():
             if isinstance(item, str) and item.startswith(OPEN):
-                rel = item[len(OPEN):]
+                rel = item[len(OPEN) :]
                 try:
                     if not rel:
                         raise UserError("no recording picked")
@@ -428,12 +456,18 @@ def play_library(index, view, seconds: float | None = None, fps: float = 30.0, r
 
 def describe(rec: Recording) -> str:
     md = rec.metadata
-    lines = [f"{rec.path}: {len(rec.frames)} frames, {rec.duration:.1f} s"
-             + ("" if rec.complete else f" (truncated: {rec.problem or 'no footer'})"),
-             "  " + ", ".join(f"{k}={md[k]}" for k in ("scenario", "flow", "seed", "driver", "participant",
-                                                        "software_version") if md.get(k)),
-             f"  risk steps {len(rec.risks)}, actions {len(rec.actions)}, events {len(rec.events)}: "
-             + (", ".join(sorted({ev.get('kind', '?') for _, ev in rec.events})) or "none")]
+    lines = [
+        f"{rec.path}: {len(rec.frames)} frames, {rec.duration:.1f} s"
+        + ("" if rec.complete else f" (truncated: {rec.problem or 'no footer'})"),
+        "  "
+        + ", ".join(
+            f"{k}={md[k]}"
+            for k in ("scenario", "flow", "seed", "driver", "participant", "software_version")
+            if md.get(k)
+        ),
+        f"  risk steps {len(rec.risks)}, actions {len(rec.actions)}, events {len(rec.events)}: "
+        + (", ".join(sorted({ev.get("kind", "?") for _, ev in rec.events})) or "none"),
+    ]
     if md.get("checkpoint_sha256"):
         lines.append(f"  checkpoint sha256 {md['checkpoint_sha256']}")
     return "\n".join(lines)
@@ -447,7 +481,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--info", action="store_true", help="print what the recording holds and exit (no window)")
     parser.add_argument("--screenshot", type=Path, help="draw the frame at --start into this PNG and exit")
     parser.add_argument("--size", default="1280x720", help="window size WxH")
-    parser.add_argument("--web", action="store_true", help="replay in the browser view (app/web.py) instead of a window")
+    parser.add_argument(
+        "--web", action="store_true", help="replay in the browser view (app/web.py) instead of a window"
+    )
     parser.add_argument("--host", default="127.0.0.1", help="--web: address to bind (0.0.0.0 exposes it deliberately)")
     parser.add_argument("--port", type=int, default=8080, help="--web: port (the next free one if taken)")
 
@@ -465,8 +501,11 @@ def run(args) -> int:
 
     rec = load_recording(args.file)
     if rec.truncated:
-        print(f"warning: {rec.path} is truncated ({rec.problem or 'no footer'}); replaying its first "
-              f"{rec.duration:.1f} s", file=sys.stderr)
+        print(
+            f"warning: {rec.path} is truncated ({rec.problem or 'no footer'}); replaying its first "
+            f"{rec.duration:.1f} s",
+            file=sys.stderr,
+        )
     if args.info:
         print(describe(rec))
         return 0
@@ -493,8 +532,10 @@ def run(args) -> int:
             view.close()
         return 0
     if not has_display():
-        raise UserError("no display for the replay window; use --web (browser), --info or --screenshot PNG, "
-                        "run under Xvfb, or open the file in Foxglove")
+        raise UserError(
+            "no display for the replay window; use --web (browser), --info or --screenshot PNG, "
+            "run under Xvfb, or open the file in Foxglove"
+        )
     view = DesktopView(_size(args.size), title=f"GTR2L replay - {rec.path.name}")
     try:
         play(player, view)

@@ -31,6 +31,7 @@ What is shown (issue 14):
 - Shadow suggestion: the agent's deterministic action with the same path probability; when that exceeds the
   agent's shield threshold, the shielded action (and its risk) as the agent would drive it.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -43,10 +44,10 @@ from typing import Any
 
 import numpy as np
 
-from gtr2l.scenarios.ttc import inverse_ttc
 from gtr2l.scenarios.frame import Frame
 from gtr2l.scenarios.observation import EMPTY_SECTOR, FEATURES_PER_USER, ObservationLayout, sector_users
 from gtr2l.scenarios.spec import ScenarioSpec
+from gtr2l.scenarios.ttc import inverse_ttc
 
 PATH_SUBSTEPS = 4  # points drawn per decision step of the predicted path
 
@@ -109,8 +110,7 @@ def _floats(x) -> np.ndarray:
 class RiskMonitor:
     """Scores the driver's (and the shadow agent's) action with a GTR2L agent's world model and barrier."""
 
-    def __init__(self, checkpoint_path: str | Path | None, spec: ScenarioSpec, *, agent: Any = None,
-                 fast: bool = True):
+    def __init__(self, checkpoint_path: str | Path | None, spec: ScenarioSpec, *, agent: Any = None, fast: bool = True):
         """Load the agent from `checkpoint_path` (or use `agent`, already loaded); it must carry a world model.
 
         `fast`: roll the paths out with the numpy copy of the lookahead (gtr2l.models.lookahead_fast, a snapshot
@@ -123,7 +123,9 @@ class RiskMonitor:
         if getattr(agent, "world_model", None) is None:
             from gtr2l.errors import UserError
 
-            raise UserError(f"{checkpoint_path}: this checkpoint has no world model; the risk overlay needs a GTR2L checkpoint")
+            raise UserError(
+                f"{checkpoint_path}: this checkpoint has no world model; the risk overlay needs a GTR2L checkpoint"
+            )
         self.agent = agent
         self.model = agent.world_model
         self.spec = spec

@@ -16,6 +16,7 @@ Modes: "agent" (an agent drives; the RiskMonitor scores its action) and "human" 
 RiskMonitor also asks the agent for its own suggestion -- the shadow -- and scores both). Replay of a recording
 runs through the same views from app/replay.py.
 """
+
 from __future__ import annotations
 
 import time
@@ -273,7 +274,9 @@ class Session:
             self.event_marks.append((new.time, ev.kind))
             self.event_log.append((new.time, ev))
             if rec is not None:
-                rec.write_event(new.time, {"kind": ev.kind, "detail": ev.detail, "actor_id": ev.actor_id, "time": new.time})
+                rec.write_event(
+                    new.time, {"kind": ev.kind, "detail": ev.detail, "actor_id": ev.actor_id, "time": new.time}
+                )
         self._interval_events.extend(new.events)
         ends = new.collided or new.reached_goal or new.time >= self.spec.time_limit - 1e-9
         if new.step % self.steps_per_decision == 0 or ends:
@@ -326,13 +329,13 @@ class Session:
         elif item == NEXT_SEED:
             self.restart(next_seed=True)
         elif item.startswith(SCENARIO) and self.setup is not None:
-            spec = self.setup.resolve_scenario(item[len(SCENARIO):])
+            spec = self.setup.resolve_scenario(item[len(SCENARIO) :])
             if spec.name != self.spec.name:
                 self.switch_scenario(spec, self.flow)
         elif item.startswith(DRIVER):
-            self.switch_driver(item[len(DRIVER):])
-        elif item.startswith(SEED) and item[len(SEED):].isdigit():
-            self.reset(int(item[len(SEED):]))
+            self.switch_driver(item[len(DRIVER) :])
+        elif item.startswith(SEED) and item[len(SEED) :].isdigit():
+            self.reset(int(item[len(SEED) :]))
 
     def run_headless(self, seconds: float) -> None:
         """Step as fast as possible for `seconds` of simulated time, starting the next seed after each episode."""
@@ -438,7 +441,8 @@ class Session:
             "event_marks": self.event_marks,
             "recent_events": [
                 {"time": t, "kind": e.kind, "detail": e.detail, "actor_id": e.actor_id}
-                for t, e in self.event_log if f.time - t <= RECENT_EVENT_SECONDS
+                for t, e in self.event_log
+                if f.time - t <= RECENT_EVENT_SECONDS
             ],
             "decision_interval": spec.decision_interval,
         }

@@ -5,6 +5,7 @@ A module of its own so that no front end imports another for it (app/cli.py hand
 when there is no display): the options they share, `AppSetup` (drivers, RiskMonitor, recorder and on-screen
 notices as scenario or driver change), `build_session`, and the `--seconds` check and "recorded ..." lines.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -19,13 +20,23 @@ DRIVER_CYCLE = ("agent", "keyboard", "wheel", "idm", "reference")  # Tab order i
 
 def add_session_arguments(parser: argparse.ArgumentParser, switch_hint: str) -> None:
     """The options every front end of a live session shares (window, headless, browser)."""
-    parser.add_argument("-s", "--scenario", default="left-turn", help="scenario name or gymnasium id (default: left-turn)")
+    parser.add_argument(
+        "-s", "--scenario", default="left-turn", help="scenario name or gymnasium id (default: left-turn)"
+    )
     parser.add_argument("--flow", default=None, help="traffic flow option of the scenario (default: its first)")
     parser.add_argument("--seed", type=int, default=0, help="episode seed; N / restart moves to the next (default: 0)")
-    parser.add_argument("--driver", default="agent", choices=("agent", "keyboard", "wheel", "can", "idm", "reference"),
-                        help=f"who drives first (default: agent); {switch_hint}")
-    parser.add_argument("--checkpoint", type=Path, default=None,
-                        help="agent checkpoint for the first scenario (default: gtr2l/pretrained/<scenario>.pt)")
+    parser.add_argument(
+        "--driver",
+        default="agent",
+        choices=("agent", "keyboard", "wheel", "can", "idm", "reference"),
+        help=f"who drives first (default: agent); {switch_hint}",
+    )
+    parser.add_argument(
+        "--checkpoint",
+        type=Path,
+        default=None,
+        help="agent checkpoint for the first scenario (default: gtr2l/pretrained/<scenario>.pt)",
+    )
     parser.add_argument("--no-record", action="store_true", help="do not write recordings/*.mcap")
     parser.add_argument("--participant", default="", help="participant pseudonym stored in the recording's metadata")
 
@@ -44,8 +55,10 @@ class AppSetup:
     def checkpoint(self, spec) -> Path | None:
         if self.args.checkpoint is not None and spec.name == self.first_scenario:
             if not self.args.checkpoint.is_file():
-                raise UserError(f"checkpoint {self.args.checkpoint} does not exist; train one with `main.py train` "
-                                f"or leave out --checkpoint to use the shipped agent")
+                raise UserError(
+                    f"checkpoint {self.args.checkpoint} does not exist; train one with `main.py train` "
+                    f"or leave out --checkpoint to use the shipped agent"
+                )
             return self.args.checkpoint
         path = PRETRAINED / f"{spec.name}.pt"
         return path if path.is_file() else None
@@ -97,8 +110,10 @@ class AppSetup:
 
         trained_on = read_checkpoint(path).get("scenario_version") or 1
         if trained_on < spec.version:
-            return (f"agent trained on an earlier version of {spec.name} (v{trained_on}, now v{spec.version}): "
-                    "expect mistakes")
+            return (
+                f"agent trained on an earlier version of {spec.name} (v{trained_on}, now v{spec.version}): "
+                "expect mistakes"
+            )
         steps = self.training_steps(path)
         if steps is not None and steps < BRIEF_TRAINING_STEPS:
             return f"agent only briefly trained ({steps:,} env steps): expect mistakes"
@@ -140,8 +155,19 @@ def build_session(spec, flow, args, setup, views, auto_next):
 
     driver = setup.make_driver(args.driver, spec)
     monitor = setup.make_risk_monitor(spec)
-    session = Session(spec, flow, args.seed, driver, views, setup.recorder, monitor, setup=setup,
-                      auto_next=auto_next, notice=setup.notice(spec, driver), fps=args.fps)
+    session = Session(
+        spec,
+        flow,
+        args.seed,
+        driver,
+        views,
+        setup.recorder,
+        monitor,
+        setup=setup,
+        auto_next=auto_next,
+        notice=setup.notice(spec, driver),
+        fps=args.fps,
+    )
     session.driver_choice = args.driver  # the agent may have fallen back to IDM; switching scenario retries it
     return session
 

@@ -11,6 +11,7 @@ simulation step as a person's pedal does.
 
 Noise comes from a generator seeded by the drive's seed and the participant, so a synthetic run repeats.
 """
+
 from __future__ import annotations
 
 import zlib
@@ -38,8 +39,15 @@ class SyntheticParticipant:
     human = True
     road_map = None  # the session hands it over before each reset (the careful policy is built at the first frame)
 
-    def __init__(self, spec: ScenarioSpec, kind: str = "careful", seed: int = 0, reaction_delay: float = 0.8,
-                 noise: float = 0.05, dt: float = 0.1) -> None:
+    def __init__(
+        self,
+        spec: ScenarioSpec,
+        kind: str = "careful",
+        seed: int = 0,
+        reaction_delay: float = 0.8,
+        noise: float = 0.05,
+        dt: float = 0.1,
+    ) -> None:
         if kind not in KINDS:
             from gtr2l.errors import UserError
 

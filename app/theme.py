@@ -1,4 +1,5 @@
 """Colours, fonts and the text cache shared by the desktop view's map, scene and panels (one dark theme)."""
+
 from __future__ import annotations
 
 import pygame

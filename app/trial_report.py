@@ -17,6 +17,7 @@ Statistics, each human group (one participant, and all pooled) against each agen
   correlation as effect size (pooled humans: the participants' mean on each seed);
 - rates (success, collision; per-drive 0/1): Welch's t-test (DESIGN.md §6), effect size Cohen's h.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -35,8 +36,13 @@ from gtr2l.training.metrics import ETA, EpisodeRecord, markdown_table, summarize
 ALPHA = 0.05
 MAX_PEOPLE_BOXES = 6  # up to this many participants, the plots show each beside the pooled humans
 POOLED = "humans (pooled)"
-PAIRED = (("DS", "driving score", +1), ("speed", "mean speed", 0), ("abs_acc", "mean |acc|", -1),
-          ("min_ttc", "min TTC", +1), ("reaction_time", "reaction time", -1))
+PAIRED = (
+    ("DS", "driving score", +1),
+    ("speed", "mean speed", 0),
+    ("abs_acc", "mean |acc|", -1),
+    ("min_ttc", "min TTC", +1),
+    ("reaction_time", "reaction time", -1),
+)
 RATES = (("success", "success rate", +1), ("collision", "collision rate", -1))
 
 
@@ -56,23 +62,35 @@ class DriveValues:
         from app.drive_scoring import TTC_HORIZON
 
         r = self.record
-        return {"DS": ETA * r.success + (1 - ETA) * min(r.mean_speed / v_max, 1.0), "speed": r.mean_speed,
-                "abs_acc": r.mean_abs_acc, "min_ttc": min(self.min_ttc, TTC_HORIZON),
-                "reaction_time": self.reaction_time, "success": float(r.success),
-                "collision": float(r.collision)}[metric]
+        return {
+            "DS": ETA * r.success + (1 - ETA) * min(r.mean_speed / v_max, 1.0),
+            "speed": r.mean_speed,
+            "abs_acc": r.mean_abs_acc,
+            "min_ttc": min(self.min_ttc, TTC_HORIZON),
+            "reaction_time": self.reaction_time,
+            "success": float(r.success),
+            "collision": float(r.collision),
+        }[metric]
 
 
 def _values(row: dict, group: str) -> DriveValues:
     rec = EpisodeRecord(**json.loads(row["record"]))
-    return DriveValues(group, row["scenario"], int(row["seed"]), rec,
-                       math.inf if row["min_ttc"] is None else row["min_ttc"], row["reaction_time"], row["path"])
+    return DriveValues(
+        group,
+        row["scenario"],
+        int(row["seed"]),
+        rec,
+        math.inf if row["min_ttc"] is None else row["min_ttc"],
+        row["reaction_time"],
+        row["path"],
+    )
 
 
 # -- which drives --------------------------------------------------------------------------------------------
 def human_drives(target: str, recordings: Path) -> tuple[str, Path, list[DriveValues]]:
     """(protocol name, recordings root, measured drives) from a protocol file or a folder of trial recordings."""
-    from app.recordings_index import RecordingsIndex, index_root
     from app.protocol import FINISHED, MEASURED, load_protocol
+    from app.recordings_index import RecordingsIndex, index_root
     from gtr2l.scenarios.registry import get_spec
 
     path = Path(target)
@@ -82,35 +100,53 @@ def human_drives(target: str, recordings: Path) -> tuple[str, Path, list[DriveVa
         rows = [r for r in RecordingsIndex(root).rows(full=True) if r["path"].startswith(under) and r["protocol"]]
         names = sorted({r["protocol"] for r in rows})
         if len(names) != 1:
-            raise UserError(f"{path} holds drives of {len(names)} protocols ({', '.join(names) or 'none'}); "
-                            "pass one protocol's folder (recordings/trials/<protocol>) or its TOML file")
+            raise UserError(
+                f"{path} holds drives of {len(names)} protocols ({', '.join(names) or 'none'}); "
+                "pass one protocol's folder (recordings/trials/<protocol>) or its TOML file"
+            )
         name = names[0]
     else:
         name, root = load_protocol(target).name, recordings.resolve()
         rows = RecordingsIndex(root).rows(full=True, protocol=name)
     measured = [r for r in rows if r["phase"] == MEASURED and r["outcome"] in FINISHED and r["record"]]
-    stale = sorted({f"{r['scenario']} v{_version(json.loads(r['metadata']))}" for r in measured
-                    if _version(json.loads(r["metadata"])) != str(get_spec(r["scenario"]).version)})
+    stale = sorted(
+        {
+            f"{r['scenario']} v{_version(json.loads(r['metadata']))}"
+            for r in measured
+            if _version(json.loads(r["metadata"])) != str(get_spec(r["scenario"]).version)
+        }
+    )
     if stale:
-        raise UserError(f"drives of protocol {name} were recorded on older scenario versions ({', '.join(stale)}) "
-                        "than the agents would drive now; report them with the software they were recorded with, "
-                        "or run the protocol again under a new name")
+        raise UserError(
+            f"drives of protocol {name} were recorded on older scenario versions ({', '.join(stale)}) "
+            "than the agents would drive now; report them with the software they were recorded with, "
+            "or run the protocol again under a new name"
+        )
     latest: dict[tuple, dict] = {}
     for r in sorted(measured, key=lambda r: r["path"]):  # a drive redone after an interruption: its finished one
         latest.setdefault((r["participant"], r["drive"]), r)
     if not latest:
-        raise UserError(f"no finished measured drives of protocol {name} under {root}; run "
-                        f"`main.py trial run {target} --participant P01` first")
+        raise UserError(
+            f"no finished measured drives of protocol {name} under {root}; run "
+            f"`main.py trial run {target} --participant P01` first"
+        )
     return name, root, [_values(r, r["participant"]) for r in latest.values()]
 
 
 AGENTS = ("gtr2l", "sac", "idm", "reference")
 
 
-def agent_drives(protocol: str, root: Path, seeds: dict[str, list[int]], sac: dict[str, Path],
-                 agents: tuple[str, ...] = AGENTS, log=print) -> tuple[list[DriveValues], list[str]]:
+def agent_drives(
+    protocol: str,
+    root: Path,
+    seeds: dict[str, list[int]],
+    sac: dict[str, Path],
+    agents: tuple[str, ...] = AGENTS,
+    log=print,
+) -> tuple[list[DriveValues], list[str]]:
     """Every agent on every (scenario, seed) the people drove, recorded once and reused; and notes on skipped ones."""
     from app.recordings_index import RecordingsIndex
+
     index = RecordingsIndex(root)
     notes: list[str] = []
     out: list[DriveValues] = []
@@ -169,10 +205,19 @@ def _drive_agent(protocol: str, root: Path, scenario: str, seed: int, method: st
     folder = root / "trials" / protocol / "agents" / method
 
     def factory(spec, flow, seed, driver_name, road_map):
-        md = {"scenario": spec.name, "scenario_version": str(spec.version), "flow": str(flow), "seed": str(seed),
-              "driver": method, "participant": "",
-              "software_version": gtr2l.__version__, "checkpoint": str(checkpoint or ""),
-              "checkpoint_sha256": checkpoint_sha256(checkpoint), "trial_protocol": protocol, "trial_phase": "agent"}
+        md = {
+            "scenario": spec.name,
+            "scenario_version": str(spec.version),
+            "flow": str(flow),
+            "seed": str(seed),
+            "driver": method,
+            "participant": "",
+            "software_version": gtr2l.__version__,
+            "checkpoint": str(checkpoint or ""),
+            "checkpoint_sha256": checkpoint_sha256(checkpoint),
+            "trial_protocol": protocol,
+            "trial_phase": "agent",
+        }
         return Recorder(recording_path(spec.name, method, seed, folder).resolve(), road_map, md)
 
     session = Session(spec, None, seed, driver, (), factory)
@@ -255,8 +300,22 @@ def compare(humans: list[DriveValues], agents: list[DriveValues], v_max: dict[st
                     a = [float(np.mean(per_seed[k])) for k in keys]
                     b = [float(ags[k].value(metric, v_max[k[0]])) for k in keys]
                     p, r = wilcoxon(a, b)
-                    out.append(Comparison(group, agent, scope, metric, "Wilcoxon", len(keys), float(np.mean(a)),
-                                          float(np.mean(b)), p, r, "r", sign))
+                    out.append(
+                        Comparison(
+                            group,
+                            agent,
+                            scope,
+                            metric,
+                            "Wilcoxon",
+                            len(keys),
+                            float(np.mean(a)),
+                            float(np.mean(b)),
+                            p,
+                            r,
+                            "r",
+                            sign,
+                        )
+                    )
                 for metric, _, sign in RATES:
                     a = [d.value(metric, 1.0) for d in hs]
                     b = [d.value(metric, 1.0) for d in ags.values()]
@@ -266,8 +325,22 @@ def compare(humans: list[DriveValues], agents: list[DriveValues], v_max: dict[st
                     ma, mb = float(np.mean(a)), float(np.mean(b))
                     if ma == mb:
                         p = 1.0
-                    out.append(Comparison(group, agent, scope, metric, "Welch", len(a) + len(b), ma, mb, p,
-                                          cohens_h(ma, mb), "h", sign))
+                    out.append(
+                        Comparison(
+                            group,
+                            agent,
+                            scope,
+                            metric,
+                            "Welch",
+                            len(a) + len(b),
+                            ma,
+                            mb,
+                            p,
+                            cohens_h(ma, mb),
+                            "h",
+                            sign,
+                        )
+                    )
     return out
 
 
@@ -302,8 +375,9 @@ def plot(out: Path, humans: list[DriveValues], agents: list[DriveValues], v_max:
         return g
 
     def draw(rows, name: str) -> Path:
-        fig, axes = plt.subplots(len(rows), len(scenarios), figsize=(4.2 * len(scenarios), 3.0 * len(rows)),
-                                 squeeze=False)
+        fig, axes = plt.subplots(
+            len(rows), len(scenarios), figsize=(4.2 * len(scenarios), 3.0 * len(rows)), squeeze=False
+        )
         letters = iter("abcdefghijkl")
         for i, (metric, title) in enumerate(rows):
             for j, scenario in enumerate(scenarios):
@@ -332,9 +406,13 @@ def plot(out: Path, humans: list[DriveValues], agents: list[DriveValues], v_max:
         plt.close(fig)
         return path
 
-    return [draw([("success", "success rate"), ("speed", "mean speed (m/s)"), ("abs_acc", "mean |acc| (m/s²)")],
-                 "fig_8_9.png"),
-            draw([("min_ttc", "min TTC (s, capped)"), ("reaction_time", "reaction time (s)")], "fig_safety.png")]
+    return [
+        draw(
+            [("success", "success rate"), ("speed", "mean speed (m/s)"), ("abs_acc", "mean |acc| (m/s²)")],
+            "fig_8_9.png",
+        ),
+        draw([("min_ttc", "min TTC (s, capped)"), ("reaction_time", "reaction time (s)")], "fig_safety.png"),
+    ]
 
 
 # -- the report ------------------------------------------------------------------------------------------------
@@ -360,53 +438,93 @@ def scenario_table(scenario: str, humans: list[DriveValues], agents: list[DriveV
         summaries.insert(len(people), summarize(POOLED, scenario, by_person, v_max))
         rows.insert(len(people), (POOLED, list(humans)))
     table = markdown_table(summaries)
-    extra = ["", "| group | drives | min TTC median (s) | near misses (TTC < 1.5 s) | reaction time median (s) |",
-             "|---|---|---|---|---|"]
+    extra = [
+        "",
+        "| group | drives | min TTC median (s) | near misses (TTC < 1.5 s) | reaction time median (s) |",
+        "|---|---|---|---|---|",
+    ]
     for name, drives in rows:
         ttc = [d.min_ttc for d in drives]
         rts = [d.reaction_time for d in drives if d.reaction_time is not None]
-        extra.append(f"| {name} | {len(drives)} | {_fmt(float(np.median(ttc)))} | "
-                     f"{sum(t < NEAR_MISS_TTC for t in ttc)} / {len(drives)} | "
-                     f"{_fmt(float(np.median(rts))) if rts else '-'} |")
+        extra.append(
+            f"| {name} | {len(drives)} | {_fmt(float(np.median(ttc)))} | "
+            f"{sum(t < NEAR_MISS_TTC for t in ttc)} / {len(drives)} | "
+            f"{_fmt(float(np.median(rts))) if rts else '-'} |"
+        )
     return table + "\n" + "\n".join(extra)
 
 
-def write_report(out: Path, protocol: str, humans: list[DriveValues], agents: list[DriveValues],
-                 comparisons: list[Comparison], figures: list[Path], notes: list[str]) -> Path:
+def write_report(
+    out: Path,
+    protocol: str,
+    humans: list[DriveValues],
+    agents: list[DriveValues],
+    comparisons: list[Comparison],
+    figures: list[Path],
+    notes: list[str],
+) -> Path:
     from gtr2l.scenarios.registry import SCENARIOS
 
     names = {m: t.replace("|", "\\|") for m, t, _ in (*PAIRED, *RATES)}  # Markdown tables: \| is a literal bar
     people = sorted({d.group for d in humans})
-    lines = [f"# Trial report: {protocol}", "",
-             f"{len(people)} participant(s) ({', '.join(people)}), {len(humans)} measured drives; agents on the same "
-             f"seeds: {', '.join(sorted({d.group for d in agents})) or 'none'}.", "",
-             "Every drive is scored from its recording with the metric code agents are evaluated with "
-             "(gtr2l/training/metrics.py; DS, SR, CR, VR over windows of 10 drives; speed and |acc| per drive). "
-             "Min TTC: constant-velocity box-to-box time-to-collision, capped at 10 s. Reaction time (S6): "
-             "emergency onset to the first braking command.", ""]
+    lines = [
+        f"# Trial report: {protocol}",
+        "",
+        f"{len(people)} participant(s) ({', '.join(people)}), {len(humans)} measured drives; agents on the same "
+        f"seeds: {', '.join(sorted({d.group for d in agents})) or 'none'}.",
+        "",
+        "Every drive is scored from its recording with the metric code agents are evaluated with "
+        "(gtr2l/training/metrics.py; DS, SR, CR, VR over windows of 10 drives; speed and |acc| per drive). "
+        "Min TTC: constant-velocity box-to-box time-to-collision, capped at 10 s. Reaction time (S6): "
+        "emergency onset to the first braking command.",
+        "",
+    ]
     for n in notes:
         lines.append(f"- note: {n}")
     scenarios = sorted({d.scenario for d in humans}, key=lambda s: SCENARIOS[s].paper_index)
     for s in scenarios:
         spec = SCENARIOS[s]
-        lines += ["", f"## S{spec.paper_index} {s}", "",
-                  scenario_table(s, [d for d in humans if d.scenario == s], [d for d in agents if d.scenario == s],
-                                 spec.v_max)]
-    lines += ["", "## Statistics", "",
-              f"Paired by seed: Wilcoxon signed-rank (effect: matched-pairs rank-biserial r); rates: Welch's t-test "
-              f"(effect: Cohen's h). Verdict at p < {ALPHA} in the direction that is safer / better for the person.",
-              "", "| group | vs | scope | metric | test | n | group value | agent value | p | effect | verdict |",
-              "|---|---|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            f"## S{spec.paper_index} {s}",
+            "",
+            scenario_table(
+                s, [d for d in humans if d.scenario == s], [d for d in agents if d.scenario == s], spec.v_max
+            ),
+        ]
+    lines += [
+        "",
+        "## Statistics",
+        "",
+        f"Paired by seed: Wilcoxon signed-rank (effect: matched-pairs rank-biserial r); rates: Welch's t-test "
+        f"(effect: Cohen's h). Verdict at p < {ALPHA} in the direction that is safer / better for the person.",
+        "",
+        "| group | vs | scope | metric | test | n | group value | agent value | p | effect | verdict |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for c in comparisons:
-        lines.append(f"| {c.group} | {c.agent} | {c.scenario} | {names[c.metric]} | {c.test} | {c.n} | "
-                     f"{_fmt(c.human, 3)} | {_fmt(c.other, 3)} | {c.p:.2g} | {c.effect_name} = {c.effect:+.2f} | "
-                     f"{c.verdict} |")
+        lines.append(
+            f"| {c.group} | {c.agent} | {c.scenario} | {names[c.metric]} | {c.test} | {c.n} | "
+            f"{_fmt(c.human, 3)} | {_fmt(c.other, 3)} | {c.p:.2g} | {c.effect_name} = {c.effect:+.2f} | "
+            f"{c.verdict} |"
+        )
     lines += ["", "## In short", ""]
     for group in [*people, POOLED] if len(people) > 1 else people:
-        worse = sorted({f"{c.agent} ({names[c.metric]}, {c.scenario})" for c in comparisons
-                        if c.group == group and c.verdict == "worse"})
-        lines.append(f"- **{group}**: " + ("significantly worse than " + "; ".join(worse) if worse
-                                           else "not significantly worse than any agent on any metric"))
+        worse = sorted(
+            {
+                f"{c.agent} ({names[c.metric]}, {c.scenario})"
+                for c in comparisons
+                if c.group == group and c.verdict == "worse"
+            }
+        )
+        lines.append(
+            f"- **{group}**: "
+            + (
+                "significantly worse than " + "; ".join(worse)
+                if worse
+                else "not significantly worse than any agent on any metric"
+            )
+        )
     lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
@@ -416,23 +534,56 @@ def write_report(out: Path, protocol: str, humans: list[DriveValues], agents: li
 def write_drives_csv(out: Path, drives: list[DriveValues]) -> None:
     with open(out / "drives.csv", "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["group", "scenario", "seed", "success", "collision", "violation", "mean_speed", "mean_abs_acc",
-                    "min_ttc", "reaction_time", "recording"])
+        w.writerow(
+            [
+                "group",
+                "scenario",
+                "seed",
+                "success",
+                "collision",
+                "violation",
+                "mean_speed",
+                "mean_abs_acc",
+                "min_ttc",
+                "reaction_time",
+                "recording",
+            ]
+        )
         for d in drives:
             r = d.record
-            w.writerow([d.group, d.scenario, d.seed, int(r.success), int(r.collision), int(r.violation),
-                        f"{r.mean_speed:.4f}", f"{r.mean_abs_acc:.4f}", _fmt(d.min_ttc, 3), _fmt(d.reaction_time, 2),
-                        d.path])
+            w.writerow(
+                [
+                    d.group,
+                    d.scenario,
+                    d.seed,
+                    int(r.success),
+                    int(r.collision),
+                    int(r.violation),
+                    f"{r.mean_speed:.4f}",
+                    f"{r.mean_abs_acc:.4f}",
+                    _fmt(d.min_ttc, 3),
+                    _fmt(d.reaction_time, 2),
+                    d.path,
+                ]
+            )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("target", help="protocol TOML (or its name) or a folder of its recordings")
     parser.add_argument("--recordings", type=Path, default=Path("recordings"), help="recordings folder (with a TOML)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default runs/trials/<protocol>/report)")
-    parser.add_argument("--sac", action="append", default=[], metavar="SCENARIO=CHECKPOINT",
-                        help="also compare a SAC checkpoint on that scenario (repeat per scenario)")
-    parser.add_argument("--agents", default=",".join(AGENTS),
-                        help=f"agents to compare, comma-separated (default: {','.join(AGENTS)}; sac needs --sac)")
+    parser.add_argument(
+        "--sac",
+        action="append",
+        default=[],
+        metavar="SCENARIO=CHECKPOINT",
+        help="also compare a SAC checkpoint on that scenario (repeat per scenario)",
+    )
+    parser.add_argument(
+        "--agents",
+        default=",".join(AGENTS),
+        help=f"agents to compare, comma-separated (default: {','.join(AGENTS)}; sac needs --sac)",
+    )
     parser.add_argument("--no-agents", action="store_true", help="only the people's tables, no agent comparison")
 
 
@@ -443,8 +594,10 @@ def run(args: argparse.Namespace) -> int:
     for item in args.sac:
         scenario, _, ckpt = item.partition("=")
         if not ckpt or not Path(ckpt).is_file():
-            raise UserError(f"--sac {item!r}: write SCENARIO=CHECKPOINT with an existing file "
-                            "(e.g. highway=runs/sac-highway/seed-0-.../final.pt)")
+            raise UserError(
+                f"--sac {item!r}: write SCENARIO=CHECKPOINT with an existing file "
+                "(e.g. highway=runs/sac-highway/seed-0-.../final.pt)"
+            )
         sac[get_spec(scenario).name] = Path(ckpt)
     agents_wanted = tuple(a.strip() for a in args.agents.split(",") if a.strip())
     if unknown := sorted(set(agents_wanted) - set(AGENTS)):

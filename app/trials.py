@@ -18,6 +18,7 @@ done; the interrupted drive's partial recording stays on disk (listed as "unfini
 Participants are pseudonyms: `check_pseudonym` refuses anything that looks like an e-mail address or a name
 ("First Last"), since recordings are shared with others.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -26,8 +27,18 @@ import zlib
 from pathlib import Path
 from typing import Callable
 
-from app.protocol import (FINISHED, PRACTICE, PRETRAINED, Block, Drive, Protocol, check_pseudonym,
-                          load_protocol, participant_index, plan)
+from app.protocol import (
+    FINISHED,
+    PRACTICE,
+    PRETRAINED,
+    Block,
+    Drive,
+    Protocol,
+    check_pseudonym,
+    load_protocol,
+    participant_index,
+    plan,
+)
 from gtr2l.errors import UserError
 
 
@@ -89,8 +100,14 @@ DriverFactory = Callable[..., object]
 class TrialRunner:
     """One participant's way through one protocol: which drives are done, and a Session for the next one."""
 
-    def __init__(self, protocol: Protocol, participant: str, index: int, make_driver: DriverFactory,
-                 root: str | Path = "recordings") -> None:
+    def __init__(
+        self,
+        protocol: Protocol,
+        participant: str,
+        index: int,
+        make_driver: DriverFactory,
+        root: str | Path = "recordings",
+    ) -> None:
         from app.recordings_index import RecordingsIndex
 
         self.protocol = protocol
@@ -116,8 +133,10 @@ class TrialRunner:
         except OSError:
             self._lock.close()
             self._lock = None
-            raise UserError(f"{self.participant} is already driving {self.protocol.name} in another window or process;"
-                            " finish or close that one first") from None
+            raise UserError(
+                f"{self.participant} is already driving {self.protocol.name} in another window or process;"
+                " finish or close that one first"
+            ) from None
 
     def done(self) -> dict[int, dict]:
         """Finished drives by index (their index rows); a recording that does not fit the plan is a UserError."""
@@ -128,10 +147,16 @@ class TrialRunner:
                 continue
             i = row["drive"]
             drive = self.drives[i] if i < len(self.drives) else None
-            if drive is None or (drive.block.scenario, str(drive.seed), drive.phase) != (row["scenario"], row["seed"], row["phase"]):
-                raise UserError(f"{row['path']} (drive {i}) does not match protocol {self.protocol.path.name} for "
-                                f"{self.participant} (changed protocol or --index?); run the changed protocol under a "
-                                "new name, or use the --index this participant started with")
+            if drive is None or (drive.block.scenario, str(drive.seed), drive.phase) != (
+                row["scenario"],
+                row["seed"],
+                row["phase"],
+            ):
+                raise UserError(
+                    f"{row['path']} (drive {i}) does not match protocol {self.protocol.path.name} for "
+                    f"{self.participant} (changed protocol or --index?); run the changed protocol under a "
+                    "new name, or use the --index this participant started with"
+                )
             found.setdefault(i, row)
         return found
 
@@ -163,8 +188,9 @@ class TrialRunner:
         spec = get_spec(drive.block.scenario)
         driver = self.make_driver(spec, drive)
         monitor = self.monitor(spec, drive.block)
-        return Session(spec, drive.block.flow, drive.seed, driver, views, self._recorder(drive, monitor), monitor,
-                       notice="")
+        return Session(
+            spec, drive.block.flow, drive.seed, driver, views, self._recorder(drive, monitor), monitor, notice=""
+        )
 
     def _recorder(self, drive: Drive, monitor):
         import gtr2l
@@ -174,13 +200,21 @@ class TrialRunner:
 
         def factory(spec, flow, seed, driver_name, road_map):
             metadata = {
-                "scenario": spec.name, "scenario_version": str(spec.version), "flow": str(flow), "seed": str(seed),
+                "scenario": spec.name,
+                "scenario_version": str(spec.version),
+                "flow": str(flow),
+                "seed": str(seed),
                 "driver": driver_name,
-                "participant": self.participant, "software_version": gtr2l.__version__,
-                "checkpoint": checkpoint, "checkpoint_sha256": checkpoint_sha256(checkpoint or None),
-                "trial_protocol": self.protocol.name, "trial_protocol_file": self.protocol.path.name,
-                "trial_block": drive.block.name, "trial_block_position": str(drive.block_position),
-                "trial_drive": str(drive.index), "trial_phase": drive.phase,
+                "participant": self.participant,
+                "software_version": gtr2l.__version__,
+                "checkpoint": checkpoint,
+                "checkpoint_sha256": checkpoint_sha256(checkpoint or None),
+                "trial_protocol": self.protocol.name,
+                "trial_protocol_file": self.protocol.path.name,
+                "trial_block": drive.block.name,
+                "trial_block_position": str(drive.block_position),
+                "trial_drive": str(drive.index),
+                "trial_phase": drive.phase,
                 "trial_participant_index": str(self.index),
                 "trial_overlay": "shown" if drive.block.show_overlay else "hidden",
                 "trial_shadow": "shown" if drive.block.show_overlay and drive.block.show_shadow else "hidden",
@@ -217,8 +251,10 @@ def run_headless(runner: TrialRunner, log=print) -> int:
                 session.step()
         finally:
             session.close()
-        log(f"drive {drive.index + 1}/{len(runner.drives)} {describe(drive)}, seed {drive.seed}: "
-            f"{session.episode.outcome} after {session.frame.time:.1f} s")
+        log(
+            f"drive {drive.index + 1}/{len(runner.drives)} {describe(drive)}, seed {drive.seed}: "
+            f"{session.episode.outcome} after {session.frame.time:.1f} s"
+        )
     return len(remaining)
 
 
@@ -264,8 +300,16 @@ class TrialScreens:
             y += b.get_height() + 8
         screen.blit(foot, foot.get_rect(midtop=(r.centerx, y + 14)))
 
-    def wait(self, name: str, title: str, lines: list[str], footer: str = "Press Space when you are ready",
-             colour=None, min_seconds: float = 0.0, background=None) -> bool:
+    def wait(
+        self,
+        name: str,
+        title: str,
+        lines: list[str],
+        footer: str = "Press Space when you are ready",
+        colour=None,
+        min_seconds: float = 0.0,
+        background=None,
+    ) -> bool:
         """Show a card until Space / Enter (after `min_seconds`); False when the participant quits (Esc / Q)."""
         import pygame
 
@@ -307,7 +351,9 @@ class TrialScreens:
                     pygame.display.flip()
                 self.save("countdown")
                 for ev in pygame.event.get():
-                    if ev.type == pygame.QUIT or (ev.type == pygame.KEYDOWN and ev.key in (pygame.K_ESCAPE, pygame.K_q)):
+                    if ev.type == pygame.QUIT or (
+                        ev.type == pygame.KEYDOWN and ev.key in (pygame.K_ESCAPE, pygame.K_q)
+                    ):
                         return False
                 time.sleep(1 / 30)
         return True
@@ -339,8 +385,16 @@ class WebTrialScreens:
     def save(self, name: str) -> None:
         pass
 
-    def wait(self, name: str, title: str, lines: list[str], footer: str = "Press Ready when you are ready",
-             colour=None, min_seconds: float = 0.0, background=None) -> bool:
+    def wait(
+        self,
+        name: str,
+        title: str,
+        lines: list[str],
+        footer: str = "Press Ready when you are ready",
+        colour=None,
+        min_seconds: float = 0.0,
+        background=None,
+    ) -> bool:
         began = time.monotonic()
         self.ready.visible = True
         while True:
@@ -365,8 +419,14 @@ class WebTrialScreens:
         return True
 
 
-def run_window(runner: TrialRunner, view, auto_advance: float | None = None,
-               screenshot_dir: Path | None = None, drive_shot_at: float = 5.0, screens=None) -> int:
+def run_window(
+    runner: TrialRunner,
+    view,
+    auto_advance: float | None = None,
+    screenshot_dir: Path | None = None,
+    drive_shot_at: float = 5.0,
+    screens=None,
+) -> int:
     """Walk the participant through every remaining drive in the desktop window (or, with WebTrialScreens, the
     browser view); returns the drives finished.
 
@@ -382,20 +442,29 @@ def run_window(runner: TrialRunner, view, auto_advance: float | None = None,
         return 0
     intro = [s for s in protocol.intro.splitlines() if s.strip()]
     if len(remaining) < len(runner.drives):
-        intro = [f"Welcome back: {len(runner.drives) - len(remaining)} of {len(runner.drives)} drives are done.",
-                 "We carry on where you stopped."]
+        intro = [
+            f"Welcome back: {len(runner.drives) - len(remaining)} of {len(runner.drives)} drives are done.",
+            "We carry on where you stopped.",
+        ]
     if not screens.wait("welcome", protocol.title, intro):
         return 0
     finished, last_block = 0, remaining[0].block_position
     for drive in remaining:
         if drive.block_position != last_block and protocol.break_seconds > 0:
-            if not screens.wait("break", "Time for a break", ["Stretch, relax, and continue when you are ready."],
-                                min_seconds=protocol.break_seconds):
+            if not screens.wait(
+                "break",
+                "Time for a break",
+                ["Stretch, relax, and continue when you are ready."],
+                min_seconds=protocol.break_seconds,
+            ):
                 return finished
         last_block = drive.block_position
         lines = [s for s in drive.block.instructions.splitlines() if s.strip()]
-        lines += ["", "This is a practice drive: it is not scored." if drive.phase == PRACTICE
-                  else "This drive is scored.", "You can stop at any time (Esc) and continue later."]
+        lines += [
+            "",
+            "This is a practice drive: it is not scored." if drive.phase == PRACTICE else "This drive is scored.",
+            "You can stop at any time (Esc) and continue later.",
+        ]
         if not screens.wait("instructions", describe(drive), lines):
             return finished
         shown = TrialView(view, drive.block.show_overlay)
@@ -425,11 +494,17 @@ def run_window(runner: TrialRunner, view, auto_advance: float | None = None,
 
         colour = {"goal": theme.OK, "collision": theme.DANGER}.get(outcome, theme.WARN)
         left = len(runner.drives) - drive.index - 1
-        if not screens.wait("outcome", OUTCOME_TEXT.get(outcome, outcome),
-                            [f"{describe(drive)}: {outcome} after {frame.time:.0f} s",
-                             f"{left} drive(s) to go." if left else "That was the last drive. Thank you!"],
-                            "Press Space for the next drive" if left else "Press Space to finish", colour,
-                            background=background if hasattr(view, "render") else None):
+        if not screens.wait(
+            "outcome",
+            OUTCOME_TEXT.get(outcome, outcome),
+            [
+                f"{describe(drive)}: {outcome} after {frame.time:.0f} s",
+                f"{left} drive(s) to go." if left else "That was the last drive. Thank you!",
+            ],
+            "Press Space for the next drive" if left else "Press Space to finish",
+            colour,
+            background=background if hasattr(view, "render") else None,
+        ):
             return finished
     return finished
 
@@ -440,19 +515,34 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     r = sub.add_parser("run", help="walk one participant through a protocol (resumes where they stopped)")
     r.add_argument("protocol", help="protocol TOML (e.g. trials/s5-s6-study.toml, or its name)")
     r.add_argument("--participant", required=True, help="pseudonym such as P07 (never a real name or e-mail)")
-    r.add_argument("--index", type=int, default=None, help="participant index for counterbalancing (default: the "
-                                                          "number in the pseudonym)")
-    r.add_argument("--synthetic", choices=("careful", "reckless"), default=None,
-                   help="a scripted participant drives instead of a person (tests, demos)")
+    r.add_argument(
+        "--index",
+        type=int,
+        default=None,
+        help="participant index for counterbalancing (default: the number in the pseudonym)",
+    )
+    r.add_argument(
+        "--synthetic",
+        choices=("careful", "reckless"),
+        default=None,
+        help="a scripted participant drives instead of a person (tests, demos)",
+    )
     r.add_argument("--headless", action="store_true", help="no window, drives back to back (needs --synthetic)")
     r.add_argument("--web", action="store_true", help="in the browser view instead of the window (--host, --port)")
     r.add_argument("--host", default="127.0.0.1", help="--web: address to bind (0.0.0.0 exposes it on purpose)")
     r.add_argument("--port", type=int, default=8080, help="--web: port (the next free one if taken)")
-    r.add_argument("--recordings", type=Path, default=Path("recordings"), help="recordings folder (default: recordings)")
+    r.add_argument(
+        "--recordings", type=Path, default=Path("recordings"), help="recordings folder (default: recordings)"
+    )
     r.add_argument("--size", default="1280x720", help="window size WIDTHxHEIGHT")
     r.add_argument("--fps", type=float, default=60.0, help="display frame rate cap")
-    r.add_argument("--auto-advance", type=float, default=None, metavar="S",
-                   help="screens continue by themselves after S seconds (default: 1.5 with --synthetic, else never)")
+    r.add_argument(
+        "--auto-advance",
+        type=float,
+        default=None,
+        metavar="S",
+        help="screens continue by themselves after S seconds (default: 1.5 with --synthetic, else never)",
+    )
     r.add_argument("--screenshot-dir", type=Path, default=None, help="save each kind of screen once as PNG here")
     r.add_argument("--wheel-calibration", type=Path, default=None, help="device wheel: calibration TOML")
     r.add_argument("--can-interface", default=None, help="device can: python-can interface")
@@ -465,6 +555,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def driver_factory(args, protocol: Protocol, participant: str) -> DriverFactory:
     """The drive's driver: the protocol's device, or the scripted participant."""
+
     def make(spec, drive: Drive):
         if args.synthetic:
             from app.synthetic_participants import SyntheticParticipant
@@ -472,8 +563,10 @@ def driver_factory(args, protocol: Protocol, participant: str) -> DriverFactory:
             return SyntheticParticipant(spec, args.synthetic, seed=zlib.crc32(f"{participant}-{drive.seed}".encode()))
         from drivers import make_driver
 
-        options = {"wheel": {"calibration": args.wheel_calibration},
-                   "can": {"interface": args.can_interface, "channel": args.can_channel, "dbc": args.dbc}}
+        options = {
+            "wheel": {"calibration": args.wheel_calibration},
+            "can": {"interface": args.can_interface, "channel": args.can_channel, "dbc": args.dbc},
+        }
         return make_driver(protocol.device, spec, **options.get(protocol.device, {}))
 
     return make
@@ -493,8 +586,10 @@ def run(args: argparse.Namespace) -> int:
         from app.desktop import has_display
 
         if not has_display():
-            raise UserError("no display for the trial window; run it on the lab's desktop session (or under "
-                            "xvfb-run), --web for the browser view, or --headless --synthetic for a scripted participant")
+            raise UserError(
+                "no display for the trial window; run it on the lab's desktop session (or under "
+                "xvfb-run), --web for the browser view, or --headless --synthetic for a scripted participant"
+            )
     runner = TrialRunner(protocol, participant, index, driver_factory(args, protocol, participant), args.recordings)
     try:
         runner.lock()
@@ -526,6 +621,9 @@ def run(args: argparse.Namespace) -> int:
         left = len(runner.remaining())
     finally:
         runner.close()
-    print(f"{participant}: {len(runner.drives) - left} of {len(runner.drives)} drives done"
-          + ("; run the same command to continue" if left else "") + f" ({runner.folder})")
+    print(
+        f"{participant}: {len(runner.drives) - left} of {len(runner.drives)} drives done"
+        + ("; run the same command to continue" if left else "")
+        + f" ({runner.folder})"
+    )
     return 0

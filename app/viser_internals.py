@@ -4,6 +4,7 @@ viser 1.1 has no public call that runs a script in every page, also in pages tha
 message type, queued on the scene's broadcast buffer, does. A newer viser may rename either: then
 tests/app/test_viser_internals.py fails naming what moved, instead of the browser view silently losing its keys.
 """
+
 from __future__ import annotations
 
 import viser

@@ -19,6 +19,7 @@ Design rules, each for a reason:
   the held keys through a per-client text field). Single-key commands use viser's hotkeys.
 - Bound to 127.0.0.1 unless `host` says otherwise (`main.py web --host 0.0.0.0` exposes it deliberately).
 """
+
 from __future__ import annotations
 
 import ipaddress
@@ -71,7 +72,17 @@ LIGHT_HEIGHT = 4.0
 
 # z layers (metres) so flat road parts never z-fight
 Z_GROUND, Z_AREA, Z_LANE, Z_SIDEWALK, Z_CROSSING, Z_MARK, Z_ROUTE, Z_STOP, Z_BAND, Z_PATH = (
-    -0.2, 0.0, 0.03, 0.06, 0.09, 0.12, 0.15, 0.18, 0.21, 0.24)
+    -0.2,
+    0.0,
+    0.03,
+    0.06,
+    0.09,
+    0.12,
+    0.15,
+    0.18,
+    0.21,
+    0.24,
+)
 PIECE = 5.0  # metres: the longest piece of road mesh or line sent (see web_geometry.densify)
 CAMERA_NEAR, CAMERA_FAR = 0.5, 5000.0  # a near plane well off zero keeps the depth precision the layers need
 
@@ -114,8 +125,9 @@ class WebView:
         warnings.filterwarnings("ignore", message=r"Queued a \w+ on a closed connection", category=UserWarning)
         self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
         self.host, self.port = host, self.server.get_port()
-        self.server.gui.configure_theme(dark_mode=True, control_width="large", show_share_button=False,
-                                        brand_color=theme.ACCENT)
+        self.server.gui.configure_theme(
+            dark_mode=True, control_width="large", show_share_button=False, brand_color=theme.ACCENT
+        )
         self.server.scene.set_up_direction("+z")
         self.server.initial_camera.near, self.server.initial_camera.far = CAMERA_NEAR, CAMERA_FAR
         # Plain lights instead of viser's HDR environment map: a software-rendered page (no GPU) needs many
@@ -174,14 +186,20 @@ class WebView:
             self.risk_text = gui.add_markdown("waiting for the world model…")
             self.plot = gui.add_uplot(
                 data=(np.array([-PLOT_WINDOW, 0.0]), np.zeros(2), np.full(2, hud_panels.F0)),
-                series=(uplot.Series(label="s ago"),
-                        uplot.Series(label="f", stroke=_hex(theme.DANGER), width=2),
-                        uplot.Series(label="f0", stroke=_hex(theme.TEXT_DIM), dash=(4.0, 4.0), width=1)),
+                series=(
+                    uplot.Series(label="s ago"),
+                    uplot.Series(label="f", stroke=_hex(theme.DANGER), width=2),
+                    uplot.Series(label="f0", stroke=_hex(theme.TEXT_DIM), dash=(4.0, 4.0), width=1),
+                ),
                 # a fixed window of seconds before now (x = t - now): viser keeps an auto x scale at its
                 # first range, so the series scrolls through a fixed axis instead
-                scales={"x": uplot.Scale(time=False, auto=False, range=(-PLOT_WINDOW, 0.0)),
-                        "y": uplot.Scale(auto=False, range=(0.0, 1.0))},
-                legend=uplot.Legend(show=False), aspect=2.2)
+                scales={
+                    "x": uplot.Scale(time=False, auto=False, range=(-PLOT_WINDOW, 0.0)),
+                    "y": uplot.Scale(auto=False, range=(0.0, 1.0)),
+                },
+                legend=uplot.Legend(show=False),
+                aspect=2.2,
+            )
         with gui.add_folder("HUD", order=4):
             self.hud_text = gui.add_markdown("")
         with gui.add_folder("View", order=5):
@@ -190,23 +208,36 @@ class WebView:
             gui.add_markdown(
                 "Drive (keyboard driver): **↑/W** accelerate · **↓/S** brake · **←/A →/D** lane change. "
                 "**P** pause · **R** restart · **N** next seed · **K** keyboard takes over · **G** agent · "
-                "**Tab** next driver · **C** camera · **Quit** ends the drive.")
+                "**Tab** next driver · **C** camera · **Quit** ends the drive."
+            )
 
         self.scenario.on_update(self._from_client(lambda v: cmd.SCENARIO + v))
         self.seed.on_update(self._from_client(lambda v: f"{cmd.SEED}{int(v)}"))
         self.driver.on_update(self._from_client(lambda v: cmd.DRIVER + v))
-        self.timeline.on_update(self._from_client(
-            lambda v: f"{SEEK_FRACTION}{float(v) / max(self.timeline.max, 1e-9):.5f}"))
+        self.timeline.on_update(
+            self._from_client(lambda v: f"{SEEK_FRACTION}{float(v) / max(self.timeline.max, 1e-9):.5f}")
+        )
         self.speed.on_update(self._from_client(lambda v: SPEED + v))
-        buttons = ((self.pause, cmd.PAUSE), (self.restart, cmd.RESTART), (self.next_seed, cmd.NEXT_SEED),
-                   (self.prev_moment, PREVIOUS_MOMENT), (self.next_moment, NEXT_MOMENT), (self.quit_button, cmd.QUIT))
+        buttons = (
+            (self.pause, cmd.PAUSE),
+            (self.restart, cmd.RESTART),
+            (self.next_seed, cmd.NEXT_SEED),
+            (self.prev_moment, PREVIOUS_MOMENT),
+            (self.next_moment, NEXT_MOMENT),
+            (self.quit_button, cmd.QUIT),
+        )
         for button, command in buttons:
             button.on_click(lambda _event, c=command: self._commands.put(c))
         self.camera.on_update(lambda event: self._set_view(camera=event.target.value))
         self.overlay.on_update(lambda event: self._set_view(overlay=event.target.value))
-        hotkeys = (("Pause / resume", "P", cmd.PAUSE), ("Restart (same seed)", "R", cmd.RESTART),
-                   ("Next seed", "N", cmd.NEXT_SEED), ("Keyboard takes over", "K", cmd.DRIVER + "keyboard"),
-                   ("GTR2L agent drives", "G", cmd.DRIVER + "agent"), ("Next driver", "tab", cmd.DRIVER + "next"))
+        hotkeys = (
+            ("Pause / resume", "P", cmd.PAUSE),
+            ("Restart (same seed)", "R", cmd.RESTART),
+            ("Next seed", "N", cmd.NEXT_SEED),
+            ("Keyboard takes over", "K", cmd.DRIVER + "keyboard"),
+            ("GTR2L agent drives", "G", cmd.DRIVER + "agent"),
+            ("Next driver", "tab", cmd.DRIVER + "next"),
+        )
         for label, key, command in hotkeys:
             gui.add_command(label, hotkey=key).on_trigger(lambda _event, c=command: self._commands.put(c))
         gui.add_command("Next camera", hotkey="C").on_trigger(lambda _event: self._set_view(camera="next"))
@@ -224,25 +255,40 @@ class WebView:
                 self.library_open = gui.add_button("Open", icon=viser.Icon.FOLDER_OPEN)
                 self.library_note = gui.add_markdown("")
                 self.library_table = gui.add_markdown("")
-            self.library_open.on_click(lambda _event: self._commands.put(
-                OPEN + self._library_paths.get(self.library_pick.value, "")))
+            self.library_open.on_click(
+                lambda _event: self._commands.put(OPEN + self._library_paths.get(self.library_pick.value, ""))
+            )
         self._library_paths: dict[str, str] = {}
         for r in rows:
-            label = " · ".join(str(v) for v in ((r["started_at"] or "")[:16].replace("T", " "), r["scenario"],
-                                                 f"seed {r['seed']}", r["driver"], r["participant"], r["outcome"]) if v)
+            label = " · ".join(
+                str(v)
+                for v in (
+                    (r["started_at"] or "")[:16].replace("T", " "),
+                    r["scenario"],
+                    f"seed {r['seed']}",
+                    r["driver"],
+                    r["participant"],
+                    r["outcome"],
+                )
+                if v
+            )
             self._library_paths[label if label not in self._library_paths else f"{label} ({r['path']})"] = r["path"]
         options = tuple(self._library_paths) or ("-",)
         if tuple(self.library_pick.options) != options:
             self.library_pick.options = options
-        head = "| date | scenario | seed | driver | who | s | outcome | TTC | f |\n|---|---|---|---|---|---|---|---|---|"
+        head = (
+            "| date | scenario | seed | driver | who | s | outcome | TTC | f |\n|---|---|---|---|---|---|---|---|---|"
+        )
         lines = [head]
         for r in rows[:LIBRARY_ROWS]:
             num = lambda v: "-" if v is None else f"{v:.1f}"  # noqa: E731
             outcome = r["outcome"] if r["readable"] else f"**{r['outcome']}**"  # bold: the file cannot be read
-            lines.append(f"| {(r['started_at'] or '')[5:16].replace('T', '&nbsp;')} | {r['scenario'] or '-'} | "
-                         f"{r['seed'] or '-'} | {(r['driver'] or '-').replace('synthetic-', 'syn-')} | "
-                         f"{r['participant'] or '-'} | {num(r['duration'])} | {outcome} | {num(r['min_ttc'])} | "
-                         f"{num(r['peak_f'])} |")
+            lines.append(
+                f"| {(r['started_at'] or '')[5:16].replace('T', '&nbsp;')} | {r['scenario'] or '-'} | "
+                f"{r['seed'] or '-'} | {(r['driver'] or '-').replace('synthetic-', 'syn-')} | "
+                f"{r['participant'] or '-'} | {num(r['duration'])} | {outcome} | {num(r['min_ttc'])} | "
+                f"{num(r['peak_f'])} |"
+            )
         more = f"\n\n{len(rows) - LIBRARY_ROWS} more in the menu above" if len(rows) > LIBRARY_ROWS else ""
         self.library_table.content = "\n".join(lines) + more
 
@@ -257,9 +303,11 @@ class WebView:
         The view itself sets these inputs to mirror the session (the scenario after a switch, the replay
         time); viser runs callbacks for those too, with no client, and they must not echo back as commands.
         """
+
         def callback(event) -> None:
             if event.client is not None:
                 self._commands.put(make_command(event.target.value))
+
         return callback
 
     def _set_view(self, camera: str | None = None, overlay: bool | None = None) -> None:
@@ -317,7 +365,9 @@ class WebView:
         if self.road_map is road_map or (self.road_map is not None and self.road_map == road_map):
             return
         with self.server.atomic():
-            for handle in self._static + [h for hs in self._stop_lines.values() for h in hs] + list(self._lights.values()):
+            for handle in (
+                self._static + [h for hs in self._stop_lines.values() for h in hs] + list(self._lights.values())
+            ):
                 handle.remove()
             for handle in self._actors.values():
                 handle.remove()
@@ -371,45 +421,98 @@ class WebView:
         x0, y0, x1, y1 = rm.bounds
         m = 60.0
         ground = grid((x0 - m, y0 - m, x1 + m, y1 + m), 25.0, Z_GROUND)
-        self._add(scene.add_mesh_simple("/map/ground", *ground, color=theme.GRASS, flat_shading=True,
-                                        cast_shadow=False, receive_shadow=False))
+        self._add(
+            scene.add_mesh_simple(
+                "/map/ground", *ground, color=theme.GRASS, flat_shading=True, cast_shadow=False, receive_shadow=False
+            )
+        )
         by_kind: dict[str, list] = {}
         for lane in rm.lanes:
             by_kind.setdefault(lane.kind, []).append(lane)
-        layers = (("driving", Z_LANE, theme.ASPHALT), ("internal", Z_LANE, theme.ASPHALT),
-                  ("sidewalk", Z_SIDEWALK, theme.SIDEWALK), ("walkingarea", Z_SIDEWALK, theme.SIDEWALK),
-                  ("crossing", Z_SIDEWALK, theme.ASPHALT))
+        layers = (
+            ("driving", Z_LANE, theme.ASPHALT),
+            ("internal", Z_LANE, theme.ASPHALT),
+            ("sidewalk", Z_SIDEWALK, theme.SIDEWALK),
+            ("walkingarea", Z_SIDEWALK, theme.SIDEWALK),
+            ("crossing", Z_SIDEWALK, theme.ASPHALT),
+        )
         for kind, z, colour in layers:
             mesh = merge([ribbon(densify(lane.shape, PIECE), lane.width, z) for lane in by_kind.get(kind, ())])
             if len(mesh[1]):
-                self._add(scene.add_mesh_simple(f"/map/{kind}", *mesh, color=colour, side="double",
-                                                flat_shading=True, cast_shadow=False, receive_shadow=False))
+                self._add(
+                    scene.add_mesh_simple(
+                        f"/map/{kind}",
+                        *mesh,
+                        color=colour,
+                        side="double",
+                        flat_shading=True,
+                        cast_shadow=False,
+                        receive_shadow=False,
+                    )
+                )
         for area in rm.areas:
-            colour = theme.SIDEWALK if area.kind == "walkingarea" else (
-                theme.GRASS if area.kind == "roundabout" else theme.JUNCTION)
+            colour = (
+                theme.SIDEWALK
+                if area.kind == "walkingarea"
+                else (theme.GRASS if area.kind == "roundabout" else theme.JUNCTION)
+            )
             z = Z_AREA + (0.045 if area.kind != "junction" else 0.0)
             mesh = polygon(area.shape, z)
             if len(mesh[1]):
-                self._add(scene.add_mesh_simple(f"/map/area_{len(self._static)}", *mesh, color=colour,
-                                                side="double", flat_shading=True, cast_shadow=False,
-                                                receive_shadow=False))
-        zebra = merge([ribbon(piece, lane.width, Z_CROSSING) for lane in by_kind.get("crossing", ())
-                       for piece in dashes(lane.shape, 0.5, 0.5)])
+                self._add(
+                    scene.add_mesh_simple(
+                        f"/map/area_{len(self._static)}",
+                        *mesh,
+                        color=colour,
+                        side="double",
+                        flat_shading=True,
+                        cast_shadow=False,
+                        receive_shadow=False,
+                    )
+                )
+        zebra = merge(
+            [
+                ribbon(piece, lane.width, Z_CROSSING)
+                for lane in by_kind.get("crossing", ())
+                for piece in dashes(lane.shape, 0.5, 0.5)
+            ]
+        )
         if len(zebra[1]):
-            self._add(scene.add_mesh_simple("/map/zebra", *zebra, color=theme.MARKING, side="double",
-                                            flat_shading=True, cast_shadow=False, receive_shadow=False))
-        marks = [segments(densify(edge, PIECE), Z_MARK) for lane in by_kind.get("driving", ())
-                 for edge in lane_borders(lane.shape, lane.width)]
+            self._add(
+                scene.add_mesh_simple(
+                    "/map/zebra",
+                    *zebra,
+                    color=theme.MARKING,
+                    side="double",
+                    flat_shading=True,
+                    cast_shadow=False,
+                    receive_shadow=False,
+                )
+            )
+        marks = [
+            segments(densify(edge, PIECE), Z_MARK)
+            for lane in by_kind.get("driving", ())
+            for edge in lane_borders(lane.shape, lane.width)
+        ]
         marks = [m_ for m_ in marks if len(m_)]
         if marks:
-            self._add(scene.add_line_segments("/map/markings", np.concatenate(marks), theme.MARKING_DIM,
-                                              thickness=0.12))
+            self._add(
+                scene.add_line_segments("/map/markings", np.concatenate(marks), theme.MARKING_DIM, thickness=0.12)
+            )
         route = segments(densify(rm.route, PIECE), Z_ROUTE)
         if len(route):
             self._add(scene.add_line_segments("/map/route", route, theme.ROUTE, thickness=0.4))
         if rm.goal is not None:
-            self._add(scene.add_cylinder("/map/goal", radius=1.5, height=0.2, color=theme.OK,
-                                         position=(rm.goal[0], rm.goal[1], 0.1), wxyz=(1.0, 0.0, 0.0, 0.0)))
+            self._add(
+                scene.add_cylinder(
+                    "/map/goal",
+                    radius=1.5,
+                    height=0.2,
+                    color=theme.OK,
+                    position=(rm.goal[0], rm.goal[1], 0.1),
+                    wxyz=(1.0, 0.0, 0.0, 0.0),
+                )
+            )
         for k, sl in enumerate(rm.stop_lines):
             pts = np.array([[[sl.a[0], sl.a[1], Z_STOP], [sl.b[0], sl.b[1], Z_STOP]]], dtype=np.float32)
             handle = scene.add_line_segments(f"/map/stop_{k}", pts, theme.STOP_LINE, thickness=0.5)
@@ -418,8 +521,9 @@ class WebView:
     # -- moving things --------------------------------------------------------------------------------------
     def _box(self, prefix: str, colour, dims):
         self._names += 1
-        return self.server.scene.add_box(f"/{prefix}/{self._names}", color=colour, dimensions=dims,
-                                         cast_shadow=False, receive_shadow=False)
+        return self.server.scene.add_box(
+            f"/{prefix}/{self._names}", color=colour, dimensions=dims, cast_shadow=False, receive_shadow=False
+        )
 
     def _draw_ego(self, frame: Frame, pose) -> None:
         e = frame.ego
@@ -460,8 +564,13 @@ class WebView:
             handle = self._lights.get(lt.id)
             if handle is None:
                 handle = self._lights[lt.id] = self.server.scene.add_box(
-                    f"/lights/{len(self._lights)}", color=colour, dimensions=(0.6, 0.6, 1.2),
-                    position=(lt.x, lt.y, LIGHT_HEIGHT), cast_shadow=False, receive_shadow=False)
+                    f"/lights/{len(self._lights)}",
+                    color=colour,
+                    dimensions=(0.6, 0.6, 1.2),
+                    position=(lt.x, lt.y, LIGHT_HEIGHT),
+                    cast_shadow=False,
+                    receive_shadow=False,
+                )
             handle.visible = True
             if self._light_state.get(lt.id) != lt.state:
                 self._light_state[lt.id] = lt.state
@@ -496,8 +605,14 @@ class WebView:
             if self._path_line is None:
                 self._path_line = self.server.scene.add_line_segments("/risk/path", line, colour, thickness=0.35)
                 self._path_band = self.server.scene.add_mesh_simple(
-                    "/risk/band", *band, color=colour, opacity=0.3, side="double", cast_shadow=False,
-                    receive_shadow=False)
+                    "/risk/band",
+                    *band,
+                    color=colour,
+                    opacity=0.3,
+                    side="double",
+                    cast_shadow=False,
+                    receive_shadow=False,
+                )
             else:
                 self._path_line.points, self._path_line.colors = line, np.asarray(colour, dtype=np.uint8)
                 self._path_band.vertices, self._path_band.faces, self._path_band.color = band[0], band[1], colour
@@ -595,17 +710,23 @@ def _hud_markdown(hud: dict) -> str:
     """The desktop HUD's rows as Markdown (same wording: app/hud.py)."""
     idx = hud.get("paper_index")
     title = f"S{idx} · {hud.get('scenario', '')}" if idx else str(hud.get("scenario") or "-")
-    rows = [f"**{title}** — {hud.get('mode', '')}, driver **{hud_panels.driver_label(hud) or '-'}**",
-            f"speed **{hud.get('speed', 0.0) * 3.6:.0f} km/h** · accel {hud.get('accel', 0.0):+.1f} m/s²",
-            hud_panels.lane_text(hud)]
+    rows = [
+        f"**{title}** — {hud.get('mode', '')}, driver **{hud_panels.driver_label(hud) or '-'}**",
+        f"speed **{hud.get('speed', 0.0) * 3.6:.0f} km/h** · accel {hud.get('accel', 0.0):+.1f} m/s²",
+        hud_panels.lane_text(hud),
+    ]
     gd = hud.get("goal_distance")
     if gd is not None and math.isfinite(gd):
         rows.append(f"goal in {gd:.0f} m")
     light = hud.get("light")
     if light:
-        rows.append(f"next light **{theme.LIGHT_NAME.get(light['state'], light['state'])}** in {light['distance']:.0f} m")
-    rows.append(f"seed {hud.get('seed', '-')} · flow {hud.get('flow', '-')} · "
-                f"t {hud.get('time', 0.0):.1f} / {hud.get('time_limit', 0.0):.0f} s")
+        rows.append(
+            f"next light **{theme.LIGHT_NAME.get(light['state'], light['state'])}** in {light['distance']:.0f} m"
+        )
+    rows.append(
+        f"seed {hud.get('seed', '-')} · flow {hud.get('flow', '-')} · "
+        f"t {hud.get('time', 0.0):.1f} / {hud.get('time_limit', 0.0):.0f} s"
+    )
     rows.append("● recording" if hud.get("recording") else "not recording")
     if hud.get("outcome"):
         rows.append(f"**{hud['outcome']}** · return {hud.get('return', 0.0):+.1f} · cost {hud.get('cost', 0.0):.0f}")
@@ -623,9 +744,11 @@ def _risk_markdown(risk, hud: dict) -> str:
         return "waiting for the world model…" if hud.get("risk_available", True) else "no world model loaded"
     # the warning lines first, worded as on the desktop card (app/hud.py risk_lines); alarms in bold
     rows = [f"**{text}**" if level != "dim" else text for text, level in hud_panels.risk_lines(risk)]
-    rows += [f"f(s^m, a^m) **{risk.f:.2f}** (f0 {hud_panels.risk_threshold(hud):g}) · ĉ {risk.cost:.2f} · σ̂ {risk.sigma:.2f} "
-             f"(al {risk.aleatoric:.2f}, ep {risk.epistemic:.2f})",
-             f"m* {risk.m_star} · b {risk.barrier:.2f}"]
+    rows += [
+        f"f(s^m, a^m) **{risk.f:.2f}** (f0 {hud_panels.risk_threshold(hud):g}) · ĉ {risk.cost:.2f} · σ̂ {risk.sigma:.2f} "
+        f"(al {risk.aleatoric:.2f}, ep {risk.epistemic:.2f})",
+        f"m* {risk.m_star} · b {risk.barrier:.2f}",
+    ]
     if risk.shadow_action is not None:
         acts = ", ".join(f"{a:+.2f}" for a in risk.shadow_action)
         shadow_f = "" if risk.shadow_f is None else f" (risk {risk.shadow_f:.2f})"

@@ -3,6 +3,7 @@
 Kept apart from the viser code so it can be tested without a server. Coordinates are the map frame of
 gtr2l/scenarios/frame.py (metres, x east, y north, z up); headings are radians counter-clockwise from +x.
 """
+
 from __future__ import annotations
 
 import math
@@ -156,9 +157,9 @@ def polygon(shape: Sequence[Sequence[float]], z: float) -> Mesh:
     while len(order) > 3 and guard < 10 * len(p):
         guard += 1
         for k in range(len(order)):
-            i, j, l = order[k - 1], order[k], order[(k + 1) % len(order)]
-            if _is_ear(p, order, i, j, l):
-                faces.append((i, j, l))
+            i, j, n = order[k - 1], order[k], order[(k + 1) % len(order)]
+            if _is_ear(p, order, i, j, n):
+                faces.append((i, j, n))
                 order.pop(k)
                 break
         else:  # no ear (self-touching or degenerate input): close the rest as a fan
@@ -172,12 +173,12 @@ def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
 
 
-def _is_ear(p: np.ndarray, order: list[int], i: int, j: int, l: int) -> bool:
-    a, b, c = p[i], p[j], p[l]
+def _is_ear(p: np.ndarray, order: list[int], i: int, j: int, n: int) -> bool:
+    a, b, c = p[i], p[j], p[n]
     if _cross(a, b, c) <= 1e-12:  # reflex or flat corner
         return False
     for m in order:
-        if m in (i, j, l):
+        if m in (i, j, n):
             continue
         q = p[m]
         if _cross(a, b, q) >= 0 and _cross(b, c, q) >= 0 and _cross(c, a, q) >= 0:

@@ -14,6 +14,7 @@ turns successive values into the pygame KEYDOWN/KEYUP events drivers/keyboard.py
 drives through the same KeyboardDriver as the desktop window. A window blur, a closed tab or a lost
 connection releases every key: the car never keeps accelerating on its own.
 """
+
 from __future__ import annotations
 
 import json

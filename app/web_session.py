@@ -3,6 +3,7 @@
 A module of its own, above the view: the view draws sessions and replays (the recordings library opens it too),
 while this command builds a session (app/session_setup.py), and with it a recorder.
 """
+
 from __future__ import annotations
 
 from app.session import AUTO_NEXT_AFTER
@@ -15,11 +16,15 @@ from gtr2l.scenarios.registry import SCENARIOS, check_flow, get_spec
 def add_arguments(parser) -> None:
     add_session_arguments(parser, "the page's driver menu / K / G switch")
     parser.add_argument("--seconds", type=float, default=None, help="stop after this many simulated seconds")
-    parser.add_argument("--host", default=DEFAULT_HOST,
-                        help="address to bind (default 127.0.0.1, this machine only; 0.0.0.0 exposes the page "
-                             "to the network on purpose)")
-    parser.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"port (default {DEFAULT_PORT}; the next "
-                                                                        "free one if taken)")
+    parser.add_argument(
+        "--host",
+        default=DEFAULT_HOST,
+        help="address to bind (default 127.0.0.1, this machine only; 0.0.0.0 exposes the page "
+        "to the network on purpose)",
+    )
+    parser.add_argument(
+        "--port", type=int, default=DEFAULT_PORT, help=f"port (default {DEFAULT_PORT}; the next free one if taken)"
+    )
     parser.add_argument("--fps", type=float, default=30.0, help="scene updates per second sent to the page")
     # the device options of `main.py app` (a wheel or CAN rig plugged into this machine), at their defaults
     parser.set_defaults(wheel_calibration=None, can_interface=None, can_channel=None, dbc=None)
@@ -37,12 +42,21 @@ def run(args) -> int:
 def run_session(spec, flow, args, setup, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT) -> int:
     """A live session (app/session_setup.py: drivers, RiskMonitor, recorder) shown in the browser until Ctrl+C."""
     try:
-        view = WebView(host=host, port=port, scenarios=list(SCENARIOS), drivers=list(setup.driver_names),
-                       max_fps=getattr(args, "fps", 30.0))
+        view = WebView(
+            host=host,
+            port=port,
+            scenarios=list(SCENARIOS),
+            drivers=list(setup.driver_names),
+            max_fps=getattr(args, "fps", 30.0),
+        )
     except OSError as err:
         raise UserError(f"cannot serve the browser view on {host}:{port} ({err}); pick another --host/--port") from None
-    print(f"browser view: open {view.url}" + (" (listening on all interfaces)" if listens_everywhere(host) else "")
-          + " - Ctrl+C stops the session", flush=True)
+    print(
+        f"browser view: open {view.url}"
+        + (" (listening on all interfaces)" if listens_everywhere(host) else "")
+        + " - Ctrl+C stops the session",
+        flush=True,
+    )
     session = build_session(spec, flow, args, setup, views=[view], auto_next=AUTO_NEXT_AFTER)
     try:
         session.run(seconds=args.seconds)

@@ -16,6 +16,7 @@ measured side by side in one run (the recorder's overhead on a step has its own 
 The RiskMonitor uses the shipped GTR2L checkpoint for the scenario when there is one, otherwise an untrained
 GTR2L agent of the same architecture (same cost per call; the table says which).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -40,8 +41,8 @@ def pct(xs, q) -> float:
 
 
 def make_monitor(spec):
-    from app.session_setup import PRETRAINED
     from app.risk_monitor import RiskMonitor
+    from app.session_setup import PRETRAINED
     from gtr2l.agents import make_agent
 
     path = PRETRAINED / f"{spec.name}.pt"
@@ -144,15 +145,20 @@ def main() -> int:
 
     med_on, med_off = pct(on.wall, 50), pct(off.wall, 50)
     frames = [a + b for a, b in zip(on.wall, flip.wall)]
-    print(f"## App frame benchmark: {spec.name}, {len(snaps)} simulation steps, {len(on.wall)} frames per variant, "
-          f"1280x720")
-    print(f"RiskMonitor model: {source}; torch threads 1; SDL video driver {video_driver}; "
-          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs\n")
+    print(
+        f"## App frame benchmark: {spec.name}, {len(snaps)} simulation steps, {len(on.wall)} frames per variant, "
+        f"1280x720"
+    )
+    print(
+        f"RiskMonitor model: {source}; torch threads 1; SDL video driver {video_driver}; "
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs\n"
+    )
     print("| measurement | median ms | p99 ms | median CPU ms | p99 CPU ms | target |")
     print("|---|---:|---:|---:|---:|---|")
     row = lambda name, tm, target="": print(  # noqa: E731
         f"| {name} | {pct(tm.wall, 50):.2f} | {pct(tm.wall, 99):.2f} | {pct(tm.cpu, 50):.2f} | {pct(tm.cpu, 99):.2f} "
-        f"| {target} |")
+        f"| {target} |"
+    )
     row("render, full overlay", on, "p99 <= 16.7")
     row("render, overlay off", off)
     row("render, full overlay, RiskMonitor worker busy", live, "p99 <= 16.7")

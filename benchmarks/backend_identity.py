@@ -12,6 +12,7 @@ same layouts, and compare:
 
 PYTHONPATH picks the tree it runs (e.g. a `git worktree` of the commit before the change).
 """
+
 from __future__ import annotations
 
 import argparse

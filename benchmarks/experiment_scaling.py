@@ -9,6 +9,7 @@ before each measurement is printed too: on a shared machine other jobs take core
 
     nice -n 10 .venv/bin/python benchmarks/experiment_scaling.py [--runs 4] [--episodes 10] [--workers 1 2]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -27,8 +28,10 @@ RESULTS = Path(__file__).resolve().parent / "results" / "experiment_scaling.md"
 
 
 def grid_text(runs: int, episodes: int, scenario: str) -> str:
-    return (f'name = "scaling"\nseeds = {list(range(runs))}\nepisodes = {episodes}\nvalidation_episodes = 2\n'
-            f'test_episodes = 2\n[[group]]\nmethods = ["sac"]\nscenarios = ["{scenario}"]\n')
+    return (
+        f'name = "scaling"\nseeds = {list(range(runs))}\nepisodes = {episodes}\nvalidation_episodes = 2\n'
+        f'test_episodes = 2\n[[group]]\nmethods = ["sac"]\nscenarios = ["{scenario}"]\n'
+    )
 
 
 def measure(workers: int, args: argparse.Namespace) -> dict:
@@ -47,8 +50,13 @@ def measure(workers: int, args: argparse.Namespace) -> dict:
         if outcome.failed:
             raise SystemExit(f"{len(outcome.failed)} runs failed: {list(outcome.failed.values())}")
         per_run = [json.loads((Path(tmp) / "out" / r.rel_dir / RESULT_NAME).read_text())["wall_s"] for r in grid.runs]
-    return {"workers": workers, "wall": wall, "runs_per_hour": 3600.0 * len(per_run) / wall,
-            "mean_run_s": sum(per_run) / len(per_run), "load": load}
+    return {
+        "workers": workers,
+        "wall": wall,
+        "runs_per_hour": 3600.0 * len(per_run) / wall,
+        "mean_run_s": sum(per_run) / len(per_run),
+        "load": load,
+    }
 
 
 def main() -> int:
@@ -63,28 +71,40 @@ def main() -> int:
     for w in args.workers:
         rows.append(measure(w, args))
         r = rows[-1]
-        print(f"{w} worker(s): {r['wall']:.1f} s for {args.runs} runs = {r['runs_per_hour']:.0f} runs/h "
-              f"(mean run {r['mean_run_s']:.1f} s in its worker, load average before {r['load']:.2f})", flush=True)
+        print(
+            f"{w} worker(s): {r['wall']:.1f} s for {args.runs} runs = {r['runs_per_hour']:.0f} runs/h "
+            f"(mean run {r['mean_run_s']:.1f} s in its worker, load average before {r['load']:.2f})",
+            flush=True,
+        )
     base = rows[0]["runs_per_hour"]
-    lines = ["# Experiment throughput: runs per hour with 1 and 2 Ray workers", "",
-             f"`nice -n 10 .venv/bin/python benchmarks/experiment_scaling.py --runs {args.runs} --episodes "
-             f"{args.episodes} --scenario {args.scenario} --workers {' '.join(map(str, args.workers))}`, "
-             f"measured {time.strftime('%Y-%m-%d %H:%M')} on this machine ({os.cpu_count()} cores, shared with other "
-             "jobs while measured). Each run: SAC, default config, training episodes then 2 validation and 2 test "
-             "episodes, in its own Ray worker process. Wall time from submitting the grid to its last result (Ray "
-             "start-up excluded).", "",
-             "| workers | wall (s) | runs per hour | speed-up | mean run in its worker (s) | load average before |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        "# Experiment throughput: runs per hour with 1 and 2 Ray workers",
+        "",
+        f"`nice -n 10 .venv/bin/python benchmarks/experiment_scaling.py --runs {args.runs} --episodes "
+        f"{args.episodes} --scenario {args.scenario} --workers {' '.join(map(str, args.workers))}`, "
+        f"measured {time.strftime('%Y-%m-%d %H:%M')} on this machine ({os.cpu_count()} cores, shared with other "
+        "jobs while measured). Each run: SAC, default config, training episodes then 2 validation and 2 test "
+        "episodes, in its own Ray worker process. Wall time from submitting the grid to its last result (Ray "
+        "start-up excluded).",
+        "",
+        "| workers | wall (s) | runs per hour | speed-up | mean run in its worker (s) | load average before |",
+        "|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| {r['workers']} | {r['wall']:.1f} | {r['runs_per_hour']:.0f} | {r['runs_per_hour'] / base:.2f}× | "
-                     f"{r['mean_run_s']:.1f} | {r['load']:.2f} |")
+        lines.append(
+            f"| {r['workers']} | {r['wall']:.1f} | {r['runs_per_hour']:.0f} | {r['runs_per_hour'] / base:.2f}× | "
+            f"{r['mean_run_s']:.1f} | {r['load']:.2f} |"
+        )
     if max(r["load"] for r in rows) >= os.cpu_count():
-        lines += ["", f"The load average was at or above the {os.cpu_count()} cores before a measurement: other jobs "
-                  "held the cores, so more workers mostly share the same CPU time (compare the mean run time in its "
-                  "worker); the speed-up on an idle machine is not measured here."]
+        lines += [
+            "",
+            f"The load average was at or above the {os.cpu_count()} cores before a measurement: other jobs "
+            "held the cores, so more workers mostly share the same CPU time (compare the mean run time in its "
+            "worker); the speed-up on an idle machine is not measured here.",
+        ]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(lines) + "\n")
-    print("\n".join(lines[-len(rows) - 2:]))
+    print("\n".join(lines[-len(rows) - 2 :]))
     print(f"wrote {args.out}")
     return 0
 

@@ -12,6 +12,7 @@ kind. Two optional comparisons on the same seeds:
 
     .venv/bin/python benchmarks/highway_idm_by_emergency.py --episodes 100 [--drivers idm attentive] [--control]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -93,8 +94,10 @@ def main() -> None:
                 summaries.append(summarize(driver, f"highway, {label}: all", {args.seed: records}, SPEC.v_max))
         env.close()
     table = markdown_table(summaries)
-    head = (f"Scenario 6, episode seeds {seeds[0]}..{seeds[-1]} (main.py evaluate run seed {args.seed}); "
-            "SR/CR mean (std) over windows of 10 episodes; speed and |acc| mean (std) over episodes.\n")
+    head = (
+        f"Scenario 6, episode seeds {seeds[0]}..{seeds[-1]} (main.py evaluate run seed {args.seed}); "
+        "SR/CR mean (std) over windows of 10 episodes; speed and |acc| mean (std) over episodes.\n"
+    )
     print(head)
     print(table)
     if args.out is not None:

@@ -8,6 +8,7 @@ human driving at 10-20 Hz needs (the app steps the backend once per simulation s
 
     .venv/bin/python benchmarks/highway_step.py [--steps 300] [--rounds 5]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -31,10 +32,16 @@ def make_gtr2l():
 def make_highway_fast():
     import highway_env  # noqa: F401  (registers the ids)
 
-    return gym.make("highway-fast-v0", config={
-        "vehicles_count": VEHICLES, "lanes_count": LANES, "simulation_frequency": SIM_HZ,
-        "policy_frequency": POLICY_HZ, "duration": 120,
-    }).unwrapped
+    return gym.make(
+        "highway-fast-v0",
+        config={
+            "vehicles_count": VEHICLES,
+            "lanes_count": LANES,
+            "simulation_frequency": SIM_HZ,
+            "policy_frequency": POLICY_HZ,
+            "duration": 120,
+        },
+    ).unwrapped
 
 
 def decision_rate(env, steps: int, seed: int) -> float:
@@ -77,16 +84,20 @@ def main() -> None:
             rates[name].append(decision_rate(env, args.steps, seed=1000 * r))
     sim = statistics.median(backend_rate(args.steps * 5, seed=1000 * r) for r in range(args.rounds))
     ours, theirs = (statistics.median(rates[n]) for n in envs)
-    print(f"{VEHICLES} surrounding vehicles, {LANES} lanes, simulation {SIM_HZ} Hz, decisions {POLICY_HZ} Hz, "
-          f"{args.rounds} rounds x {args.steps} decision steps (median round)\n")
+    print(
+        f"{VEHICLES} surrounding vehicles, {LANES} lanes, simulation {SIM_HZ} Hz, decisions {POLICY_HZ} Hz, "
+        f"{args.rounds} rounds x {args.steps} decision steps (median round)\n"
+    )
     print("| environment | decision steps/s | simulation steps/s | real-time factor at 10 Hz |")
     print("|---|---|---|---|")
     for name in envs:
         rate = statistics.median(rates[name])
         print(f"| {name} | {rate:.1f} | {rate * SIM_HZ / POLICY_HZ:.0f} | {rate / POLICY_HZ:.1f}x |")
     print(f"| HighwayBackend.step alone (app path) | - | {sim:.0f} | {sim / SIM_HZ:.1f}x |")
-    print(f"\nratio HighwayEmergency-v0 / highway-fast-v0 = {ours / theirs:.2f} "
-          f"(highway-fast-v0 is {theirs / ours:.2f}x the rate; target <= 1.5x)")
+    print(
+        f"\nratio HighwayEmergency-v0 / highway-fast-v0 = {ours / theirs:.2f} "
+        f"(highway-fast-v0 is {theirs / ours:.2f}x the rate; target <= 1.5x)"
+    )
     spread = {n: (min(v), max(v)) for n, v in rates.items()}
     print("round min/max: " + "; ".join(f"{n} {lo:.1f}-{hi:.1f}" for n, (lo, hi) in spread.items()))
     for env in envs.values():

@@ -31,6 +31,7 @@
    then a ReplayPlayer seeks to `--seeks` random times; each seek = seek + the two frames and the Risk to
    draw + the HUD dict. Target: <= 100 ms.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -108,9 +109,9 @@ class EncodeOnly:
 
 
 def make_session(spec, config: str):
-    from app.session_setup import PRETRAINED
     from app.risk_monitor import RiskMonitor
     from app.session import Session
+    from app.session_setup import PRETRAINED
     from drivers import make_driver
 
     ckpt = PRETRAINED / f"{spec.name}.pt"
@@ -156,8 +157,9 @@ def drive(session, seed: int, steps: int, factory, keep: dict | None = None, pac
                 idle_s += time.perf_counter() - t1
             time.sleep(PACE_SLEEP)
         if keep is not None:
-            keep["steps"].append((session.frame, None if session.risk is None else session.risk.to_dict(),
-                                  session.last_action.tolist()))
+            keep["steps"].append(
+                (session.frame, None if session.risk is None else session.risk.to_dict(), session.last_action.tolist())
+            )
     inside = close = 0.0
     if rec is not None:
         inside = getattr(rec, "seconds", 0.0)
@@ -185,16 +187,37 @@ def recording_process_cpu() -> float:
 
 def spread(xs) -> dict:
     xs = np.asarray(xs)
-    return {"median": float(np.median(xs)), "q25": float(np.percentile(xs, 25)),
-            "q75": float(np.percentile(xs, 75)), "min": float(xs.min()), "max": float(xs.max())}
+    return {
+        "median": float(np.median(xs)),
+        "q25": float(np.percentile(xs, 25)),
+        "q75": float(np.percentile(xs, 75)),
+        "min": float(xs.min()),
+        "max": float(xs.max()),
+    }
 
 
-ARMS = ("off", "headless", "floor", "off, paced", "real-time", "off, desktop", "desktop", "headless, in-process",
-        "real-time, in-process", "desktop, in-process")
+ARMS = (
+    "off",
+    "headless",
+    "floor",
+    "off, paced",
+    "real-time",
+    "off, desktop",
+    "desktop",
+    "headless, in-process",
+    "real-time, in-process",
+    "desktop, in-process",
+)
 VIEW_ARMS = {"off, desktop", "desktop", "desktop, in-process"}
-PAIRS = (("headless", "off"), ("floor", "off"), ("real-time", "off, paced"), ("desktop", "off, desktop"),
-         ("headless, in-process", "off"), ("real-time, in-process", "off, paced"),
-         ("desktop, in-process", "off, desktop"))  # (recording arm, its arm without recording)
+PAIRS = (
+    ("headless", "off"),
+    ("floor", "off"),
+    ("real-time", "off, paced"),
+    ("desktop", "off, desktop"),
+    ("headless, in-process", "off"),
+    ("real-time, in-process", "off, paced"),
+    ("desktop, in-process", "off, desktop"),
+)  # (recording arm, its arm without recording)
 PACE_SLEEP = 0.001  # s the paced arms sleep after each step (the real-time loop sleeps ~99 % of its time)
 
 
@@ -223,9 +246,18 @@ def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep:
     def in_process(*args):
         return plain(*args, background=False)
 
-    factories = {"off": None, "headless": plain, "floor": lambda *args: EncodeOnly(), "off, paced": None,
-                 "real-time": plain, "off, desktop": None, "desktop": plain, "headless, in-process": in_process,
-                 "real-time, in-process": in_process, "desktop, in-process": in_process}
+    factories = {
+        "off": None,
+        "headless": plain,
+        "floor": lambda *args: EncodeOnly(),
+        "off, paced": None,
+        "real-time": plain,
+        "off, desktop": None,
+        "desktop": plain,
+        "headless, in-process": in_process,
+        "real-time, in-process": in_process,
+        "desktop, in-process": in_process,
+    }
     paced = {"off, paced", "real-time", "off, desktop", "desktop", "real-time, in-process", "desktop, in-process"}
     reps = {arm: [] for arm, _ in PAIRS} | {"episode": [], "episode, in-process": []}
     view = desktop_view()
@@ -234,16 +266,23 @@ def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep:
     try:
         for seed in seeds[:2]:  # warm-up: imports, the recording process, first model calls
             for arm in ARMS:
-                drive(session, seed, steps, factories[arm], paced=arm in paced,
-                      view=view if arm in VIEW_ARMS else None)
+                drive(session, seed, steps, factories[arm], paced=arm in paced, view=view if arm in VIEW_ARMS else None)
         cpu0 = recording_process_cpu()
         for r in range(rounds):
             for i, seed in enumerate(seeds):
                 k = (r + i) % len(ARMS)
-                got = {arm: drive(session, seed, steps, factories[arm], paced=arm in paced,
-                                  view=view if arm in VIEW_ARMS else None,
-                                  keep=keep if (keep is not None and arm == "headless" and not keep["steps"]) else None)
-                       for arm in ARMS[k:] + ARMS[:k]}
+                got = {
+                    arm: drive(
+                        session,
+                        seed,
+                        steps,
+                        factories[arm],
+                        paced=arm in paced,
+                        view=view if arm in VIEW_ARMS else None,
+                        keep=keep if (keep is not None and arm == "headless" and not keep["steps"]) else None,
+                    )
+                    for arm in ARMS[k:] + ARMS[:k]
+                }
                 for arm, base in PAIRS:
                     off = np.mean(got[base][0])
                     reps[arm].append(100.0 * (np.mean(got[arm][0]) - off) / off)
@@ -262,13 +301,19 @@ def overhead(spec, config: str, steps: int, rounds: int, seeds, tmp: Path, keep:
         session.close()
         view.close()
     off_s = float(np.mean(step_ms["off"]))
-    return {"config": label, "reps": len(reps["headless"]), "steps": len(step_ms["off"]),
-            "episode_steps": len(step_ms["off"]) / len(reps["headless"]),
-            **{f"{arm}_ms": float(np.mean(v)) * 1e3 for arm, v in step_ms.items()},
-            **{arm: spread(v) for arm, v in reps.items()},
-            "inside_us": inside / n_inside * 1e6, "inside_pct": 100.0 * inside / n_inside / off_s,
-            "idle_us": idle_s / len(step_ms["real-time"]) * 1e6, "close_ms": float(np.mean(closes)) * 1e3,
-            "child_us": child_cpu / (3 * len(step_ms["off"])) * 1e6}
+    return {
+        "config": label,
+        "reps": len(reps["headless"]),
+        "steps": len(step_ms["off"]),
+        "episode_steps": len(step_ms["off"]) / len(reps["headless"]),
+        **{f"{arm}_ms": float(np.mean(v)) * 1e3 for arm, v in step_ms.items()},
+        **{arm: spread(v) for arm, v in reps.items()},
+        "inside_us": inside / n_inside * 1e6,
+        "inside_pct": 100.0 * inside / n_inside / off_s,
+        "idle_us": idle_s / len(step_ms["real-time"]) * 1e6,
+        "close_ms": float(np.mean(closes)) * 1e3,
+        "child_us": child_cpu / (3 * len(step_ms["off"])) * 1e6,
+    }
 
 
 def seek_benchmark(spec, sample: dict, minutes: float, n_seeks: int, tmp: Path):
@@ -308,9 +353,16 @@ def seek_benchmark(spec, sample: dict, minutes: float, n_seeks: int, tmp: Path):
         player.hud()
         times.append(time.perf_counter() - t0)
     ms = np.asarray(times) * 1e3
-    return {"frames": len(loaded.frames), "size_mb": path.stat().st_size / 1e6, "write_s": write_s,
-            "load_s": load_s, "median_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99)),
-            "max_ms": float(ms.max()), "actors": float(np.mean([len(f.actors) for f, _, _ in episode]))}
+    return {
+        "frames": len(loaded.frames),
+        "size_mb": path.stat().st_size / 1e6,
+        "write_s": write_s,
+        "load_s": load_s,
+        "median_ms": float(np.median(ms)),
+        "p99_ms": float(np.percentile(ms, 99)),
+        "max_ms": float(ms.max()),
+        "actors": float(np.mean([len(f.actors) for f, _, _ in episode])),
+    }
 
 
 NAMES = ("(a) bare simulation step", "(b) app decision step")
@@ -333,64 +385,90 @@ def main() -> int:
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        rows = [overhead(spec, "bare", args.steps, args.rounds, args.seeds, tmp),
-                overhead(spec, "app", args.steps, args.rounds, args.seeds, tmp, sample)]
+        rows = [
+            overhead(spec, "bare", args.steps, args.rounds, args.seeds, tmp),
+            overhead(spec, "app", args.steps, args.rounds, args.seeds, tmp, sample),
+        ]
         seek = seek_benchmark(spec, sample, args.minutes, args.seeks, tmp)
-    print(f"\n## Recording overhead on Session.step, {spec.name} ({len(args.seeds)} seeds x {args.rounds} rounds, "
-          f"paired; load average {load:.2f} at the start on {os.cpu_count()} CPUs)\n")
+    print(
+        f"\n## Recording overhead on Session.step, {spec.name} ({len(args.seeds)} seeds x {args.rounds} rounds, "
+        f"paired; load average {load:.2f} at the start on {os.cpu_count()} CPUs)\n"
+    )
 
     def cell(d: dict) -> str:
         return f"**{d['median']:+.1f} %** | {d['q25']:+.1f} .. {d['q75']:+.1f}"
 
-    print("| step time | repetitions | ms per step: off / headless // paced: off / real-time // desktop: off / "
-          "recording | headless: overhead, median | IQR % | real-time loop: overhead, median | IQR % | real-time "
-          "loop with the desktop view: overhead, median | IQR % | floor (encode only), median | IQR % | episode end "
-          "to end (headless), median | IQR % |")
+    print(
+        "| step time | repetitions | ms per step: off / headless // paced: off / real-time // desktop: off / "
+        "recording | headless: overhead, median | IQR % | real-time loop: overhead, median | IQR % | real-time "
+        "loop with the desktop view: overhead, median | IQR % | floor (encode only), median | IQR % | episode end "
+        "to end (headless), median | IQR % |"
+    )
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for name, r in zip(NAMES, rows):
-        print(f"| {name}: {r['config']} | {r['reps']} | {r['off_ms']:.3f} / {r['headless_ms']:.3f} // "
-              f"{r['off, paced_ms']:.3f} / {r['real-time_ms']:.3f} // {r['off, desktop_ms']:.3f} / "
-              f"{r['desktop_ms']:.3f} | {cell(r['headless'])} | {cell(r['real-time'])} | {cell(r['desktop'])} | "
-              f"{cell(r['floor'])} | {cell(r['episode'])} |")
-    print("\n| step time | steps per episode | in Recorder calls µs/step (share of step) | real-time loop: idle() "
-          "µs/step (share of step) | close ms/episode | recording process CPU µs/step |")
+        print(
+            f"| {name}: {r['config']} | {r['reps']} | {r['off_ms']:.3f} / {r['headless_ms']:.3f} // "
+            f"{r['off, paced_ms']:.3f} / {r['real-time_ms']:.3f} // {r['off, desktop_ms']:.3f} / "
+            f"{r['desktop_ms']:.3f} | {cell(r['headless'])} | {cell(r['real-time'])} | {cell(r['desktop'])} | "
+            f"{cell(r['floor'])} | {cell(r['episode'])} |"
+        )
+    print(
+        "\n| step time | steps per episode | in Recorder calls µs/step (share of step) | real-time loop: idle() "
+        "µs/step (share of step) | close ms/episode | recording process CPU µs/step |"
+    )
     print("|---|---:|---:|---:|---:|---:|")
     for name, r in zip(NAMES, rows):
-        print(f"| {name} | {r['episode_steps']:.0f} | {r['inside_us']:.1f} ({r['inside_pct']:.1f} %) | "
-              f"{r['idle_us']:.1f} ({r['idle_us'] / 10 / r['off_ms']:.1f} %) | {r['close_ms']:.1f} | "
-              f"{r['child_us']:.0f} |")
-    print("\noverhead = (mean step recording - mean step not) / mean step not, per repetition (one seed's episode in "
-          "each arm). headless: the Recorder as `main.py --headless` runs it, steps back to back, the messages "
-          "encoded and handed over every SEND_INTERVAL wall seconds (or SEND_BATCH messages) inside a step. "
-          "real-time loop: the Recorder as Session.run drives it, each step followed by the recorder's idle() (the "
-          "loop's spare time before it sleeps, timed on its own in the second table), which encodes what the step "
-          f"queued and hands it over when due, then a {PACE_SLEEP * 1e3:g} ms sleep; against the same paced loop "
-          "without recording (a step after a sleep is slower than one back to back: caches and the CPU cool down). "
-          "Real-time loop with the desktop view: the same, the loop also drawing the frame (1280x720, HUD and risk "
-          "overlay) before idle(), as Session.run does; against the same loop without recording. floor: "
-          "EncodeOnly, orjson-encoding each message when written, nothing sent. Episode end to end = reset .. file "
-          "closed. In Recorder calls = the session thread's time inside write_* (separate pass, headless). "
-          "Recording process CPU = what the other process (SCHED_IDLE) spent per recorded step: Foxglove scene, "
-          "compression, writes. Target: overhead <= 5 %.")
+        print(
+            f"| {name} | {r['episode_steps']:.0f} | {r['inside_us']:.1f} ({r['inside_pct']:.1f} %) | "
+            f"{r['idle_us']:.1f} ({r['idle_us'] / 10 / r['off_ms']:.1f} %) | {r['close_ms']:.1f} | "
+            f"{r['child_us']:.0f} |"
+        )
+    print(
+        "\noverhead = (mean step recording - mean step not) / mean step not, per repetition (one seed's episode in "
+        "each arm). headless: the Recorder as `main.py --headless` runs it, steps back to back, the messages "
+        "encoded and handed over every SEND_INTERVAL wall seconds (or SEND_BATCH messages) inside a step. "
+        "real-time loop: the Recorder as Session.run drives it, each step followed by the recorder's idle() (the "
+        "loop's spare time before it sleeps, timed on its own in the second table), which encodes what the step "
+        f"queued and hands it over when due, then a {PACE_SLEEP * 1e3:g} ms sleep; against the same paced loop "
+        "without recording (a step after a sleep is slower than one back to back: caches and the CPU cool down). "
+        "Real-time loop with the desktop view: the same, the loop also drawing the frame (1280x720, HUD and risk "
+        "overlay) before idle(), as Session.run does; against the same loop without recording. floor: "
+        "EncodeOnly, orjson-encoding each message when written, nothing sent. Episode end to end = reset .. file "
+        "closed. In Recorder calls = the session thread's time inside write_* (separate pass, headless). "
+        "Recording process CPU = what the other process (SCHED_IDLE) spent per recorded step: Foxglove scene, "
+        "compression, writes. Target: overhead <= 5 %."
+    )
     print("\n### The default: the recording process or in-process writing (Recorder(..., background=False))\n")
-    print("| step time | loop | ms per step: off / recording process / in-process | recording process: overhead, "
-          "median | IQR % | in-process: overhead, median | IQR % |")
+    print(
+        "| step time | loop | ms per step: off / recording process / in-process | recording process: overhead, "
+        "median | IQR % | in-process: overhead, median | IQR % |"
+    )
     print("|---|---|---:|---:|---:|---:|---:|")
     for name, r in zip(NAMES, rows):
-        for loop, arm, base in (("headless", "headless", "off"), ("real-time", "real-time", "off, paced"),
-                                ("real-time + desktop view", "desktop", "off, desktop")):
-            print(f"| {name} | {loop} | {r[base + '_ms']:.3f} / {r[arm + '_ms']:.3f} / "
-                  f"{r[arm + ', in-process_ms']:.3f} | {cell(r[arm])} | {cell(r[arm + ', in-process'])} |")
-        print(f"| {name} | episode end to end (headless) | | {cell(r['episode'])} | "
-              f"{cell(r['episode, in-process'])} |")
-    print(f"\n## Replay seek, {args.minutes:g}-minute recording ({seek['frames']} frames, "
-          f"{seek['actors']:.1f} road users per frame on average, {seek['size_mb']:.1f} MB)\n")
+        for loop, arm, base in (
+            ("headless", "headless", "off"),
+            ("real-time", "real-time", "off, paced"),
+            ("real-time + desktop view", "desktop", "off, desktop"),
+        ):
+            print(
+                f"| {name} | {loop} | {r[base + '_ms']:.3f} / {r[arm + '_ms']:.3f} / "
+                f"{r[arm + ', in-process_ms']:.3f} | {cell(r[arm])} | {cell(r[arm + ', in-process'])} |"
+            )
+        print(f"| {name} | episode end to end (headless) | | {cell(r['episode'])} | {cell(r['episode, in-process'])} |")
+    print(
+        f"\n## Replay seek, {args.minutes:g}-minute recording ({seek['frames']} frames, "
+        f"{seek['actors']:.1f} road users per frame on average, {seek['size_mb']:.1f} MB)\n"
+    )
     print("| write s | load s | seek median ms | seek p99 ms | seek max ms |")
     print("|---|---|---|---|---|")
-    print(f"| {seek['write_s']:.2f} | {seek['load_s']:.2f} | {seek['median_ms']:.3f} | {seek['p99_ms']:.3f} | "
-          f"{seek['max_ms']:.3f} |")
-    print(f"\nseek = ReplayPlayer.seek + view_state (two frames + Risk) + hud, {args.seeks} random times "
-          f"(target <= 100 ms)")
+    print(
+        f"| {seek['write_s']:.2f} | {seek['load_s']:.2f} | {seek['median_ms']:.3f} | {seek['p99_ms']:.3f} | "
+        f"{seek['max_ms']:.3f} |"
+    )
+    print(
+        f"\nseek = ReplayPlayer.seek + view_state (two frames + Risk) + hud, {args.seeks} random times "
+        f"(target <= 100 ms)"
+    )
     return 0
 
 

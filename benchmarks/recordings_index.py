@@ -13,6 +13,7 @@ side in one run:
 3. after 10 files are added, 10 deleted and 10 truncated behind the index's back: the listing's time, and whether
    its rows equal those of an index built from nothing (correctness, not just speed).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -31,22 +32,34 @@ from app.recorder import Recorder  # noqa: E402
 from app.recordings_index import INDEX_NAME, RecordingsIndex  # noqa: E402
 from gtr2l.scenarios.frame import COLLISION, EgoState, Event, Frame, Lane, RoadMap, RoadUser  # noqa: E402
 
-ROAD = RoadMap(name="bench", lanes=(Lane("l0", ((0.0, 0.0), (500.0, 0.0)), 3.5),), route=((0.0, 0.0), (500.0, 0.0)),
-               goal=(500.0, 0.0), bounds=(0.0, -20.0, 500.0, 20.0))
+ROAD = RoadMap(
+    name="bench",
+    lanes=(Lane("l0", ((0.0, 0.0), (500.0, 0.0)), 3.5),),
+    route=((0.0, 0.0), (500.0, 0.0)),
+    goal=(500.0, 0.0),
+    bounds=(0.0, -20.0, 500.0, 20.0),
+)
 
 
 def write_drive(path: Path, i: int, steps: int) -> None:
     """One made-up drive: the ego follows three cars; every third drive rear-ends the first at the end."""
     crash = i % 3 == 0
-    md = {"scenario": "highway", "flow": "default", "seed": str(i), "driver": ("keyboard", "wheel", "agent")[i % 3],
-          "participant": f"P{i % 20:02d}"}
+    md = {
+        "scenario": "highway",
+        "flow": "default",
+        "seed": str(i),
+        "driver": ("keyboard", "wheel", "agent")[i % 3],
+        "participant": f"P{i % 20:02d}",
+    }
     with Recorder(path, ROAD, md, background=False) as rec:
         for k in range(steps + 1):
             t = round(0.1 * k, 6)
             ego = EgoState(x=10.0 * t, y=0.0, speed=10.0, accel=0.0, heading=0.0)
             gap = 40.0 - (35.0 * t / (0.1 * steps) if crash else 0.0)
-            cars = tuple(RoadUser(f"v{j}", "vehicle", 10.0 * t + gap + 30.0 * j, 3.5 * (j % 2), 10.0, 0.0, 4.5, 1.8)
-                         for j in range(3))
+            cars = tuple(
+                RoadUser(f"v{j}", "vehicle", 10.0 * t + gap + 30.0 * j, 3.5 * (j % 2), 10.0, 0.0, 4.5, 1.8)
+                for j in range(3)
+            )
             events = (Event(COLLISION, "rear-end", "v0"),) if crash and k == steps else ()
             frame = Frame(time=t, step=k, ego=ego, actors=cars, goal_distance=500.0 - 10.0 * t, events=events)
             rec.write_frame(frame)
@@ -73,10 +86,15 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     root = (args.out or Path(tempfile.mkdtemp(prefix="gtr2l-index-bench-"))) / "recordings"
     root.mkdir(parents=True, exist_ok=True)
-    t_gen = timed(lambda: [write_drive(root / f"s{i // 100:02d}" / f"drive-{i:05d}.mcap", i, args.steps)
-                           for i in range(args.files)])
-    print(f"generated {args.files} recordings of {args.steps} steps in {t_gen:.1f} s "
-          f"({sum(f.stat().st_size for f in root.rglob('*.mcap')) / 1e6:.1f} MB) under {root}")
+    t_gen = timed(
+        lambda: [
+            write_drive(root / f"s{i // 100:02d}" / f"drive-{i:05d}.mcap", i, args.steps) for i in range(args.files)
+        ]
+    )
+    print(
+        f"generated {args.files} recordings of {args.steps} steps in {t_gen:.1f} s "
+        f"({sum(f.stat().st_size for f in root.rglob('*.mcap')) / 1e6:.1f} MB) under {root}"
+    )
 
     for thread in threading.enumerate():  # the Recorder's hook indexes each file as it closes: let it finish,
         if thread.name == "recordings-index":  # then measure a build from nothing
@@ -88,10 +106,12 @@ def main(argv=None) -> int:
     listing = [timed(index.rows) for _ in range(args.rounds)]
     query = [timed(lambda: index.rows(refresh=False)) for _ in range(args.rounds)]
     print(f"build from nothing: {t_build:.2f} s ({len(rows)} rows, {1000 * t_build / len(rows):.1f} ms a file)")
-    print(f"listing, index up to date: median {statistics.median(listing) * 1000:.0f} ms "
-          f"(min {min(listing) * 1000:.0f}, max {max(listing) * 1000:.0f}) over {args.rounds} rounds; "
-          f"query alone {statistics.median(query) * 1000:.0f} ms; target < 500 ms: "
-          f"{'met' if statistics.median(listing) < 0.5 else 'NOT met'}")
+    print(
+        f"listing, index up to date: median {statistics.median(listing) * 1000:.0f} ms "
+        f"(min {min(listing) * 1000:.0f}, max {max(listing) * 1000:.0f}) over {args.rounds} rounds; "
+        f"query alone {statistics.median(query) * 1000:.0f} ms; target < 500 ms: "
+        f"{'met' if statistics.median(listing) < 0.5 else 'NOT met'}"
+    )
 
     files = sorted(root.rglob("*.mcap"))
     for i in range(10):
@@ -107,9 +127,11 @@ def main(argv=None) -> int:
     keys = ("outcome", "seed", "driver", "participant", "duration", "min_ttc", "peak_f", "complete", "readable")
     same = after.keys() == truth.keys() and all(all(after[k][c] == truth[k][c] for c in keys) for k in after)
     truncated = [after[f.relative_to(root).as_posix()] for f in files[1:20:2]]
-    print(f"after 10 added, 10 deleted, 10 truncated: listing {t_changed:.2f} s (20 files re-read); {len(after)} rows; "
-          f"equal to an index built from nothing: {same}; truncated files now "
-          f"{sorted({(r['outcome'], r['complete']) for r in truncated})} (outcome, complete)")
+    print(
+        f"after 10 added, 10 deleted, 10 truncated: listing {t_changed:.2f} s (20 files re-read); {len(after)} rows; "
+        f"equal to an index built from nothing: {same}; truncated files now "
+        f"{sorted({(r['outcome'], r['complete']) for r in truncated})} (outcome, complete)"
+    )
     if args.out is None:
         shutil.rmtree(root.parent, ignore_errors=True)
     return 0 if same else 1

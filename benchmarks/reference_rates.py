@@ -6,6 +6,7 @@ Each (scenario, rate) runs in its own process (libsumo hosts one simulation per 
 0..episodes-1, which the reported tables (docs/results/scenarios.md, evaluation seeds from 10,000,000) never
 use. Writes docs/scenarios/reference_rates.csv and .png.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -28,9 +29,15 @@ def run_one(job: tuple[str, float, int, str]) -> dict:
     finally:
         env.close()
     n = len(records)
-    return {"scenario": scenario, "rate": rate, "episodes": n, "collision_model": collision,
-            "SR": sum(r.success for r in records) / n, "CR": sum(r.collision for r in records) / n,
-            "timeouts": sum(not r.success and not r.collision and not r.violation for r in records) / n}
+    return {
+        "scenario": scenario,
+        "rate": rate,
+        "episodes": n,
+        "collision_model": collision,
+        "SR": sum(r.success for r in records) / n,
+        "CR": sum(r.collision for r in records) / n,
+        "timeouts": sum(not r.success and not r.collision and not r.violation for r in records) / n,
+    }
 
 
 def plot(rows: list[dict], path: Path) -> None:
@@ -42,7 +49,7 @@ def plot(rows: list[dict], path: Path) -> None:
     fig, ax = plt.subplots(figsize=(6, 3.6))
     for scenario in sorted({r["scenario"] for r in rows}):
         pts = sorted((r["rate"], r["SR"], r["CR"]) for r in rows if r["scenario"] == scenario)
-        line, = ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=f"{scenario}: SR")
+        (line,) = ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=f"{scenario}: SR")
         ax.plot([p[0] for p in pts], [p[2] for p in pts], "x--", color=line.get_color(), label=f"{scenario}: CR")
     ax.axhline(0.95, color="grey", lw=0.8, ls=":")
     ax.text(ax.get_xlim()[0], 0.955, " SR 0.95", color="grey", fontsize=8, va="bottom")

@@ -10,6 +10,7 @@ preemption by other processes on a shared machine). `--warning-steps` / `--warni
 warning path instead of the checkpoint's own reading; `--profile` prints where the fast path's time goes.
 Also checks that both paths give the same Risk (largest difference of p_collision and f).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -62,8 +63,10 @@ def main() -> int:
             if terminated or truncated:
                 break
     env.close()
-    monitors = {"fast": RiskMonitor(path, spec, agent=agent, fast=True),
-                "plain": RiskMonitor(path, spec, agent=agent, fast=False)}
+    monitors = {
+        "fast": RiskMonitor(path, spec, agent=agent, fast=True),
+        "plain": RiskMonitor(path, spec, agent=agent, fast=False),
+    }
     times = {(name, shadow): ([], []) for name in monitors for shadow in (False, True)}
     diff = 0.0
     for job in jobs[:5]:  # warm-up
@@ -79,18 +82,24 @@ def main() -> int:
                 out[name] = mon.compute(*job, shadow)
                 times[(name, shadow)][1].append(time.thread_time() - c0)
                 times[(name, shadow)][0].append(time.perf_counter() - w0)
-            diff = max(diff, abs(out["fast"].p_collision - out["plain"].p_collision), abs(out["fast"].f - out["plain"].f))
+            diff = max(
+                diff, abs(out["fast"].p_collision - out["plain"].p_collision), abs(out["fast"].f - out["plain"].f)
+            )
     cfg = agent.world_model.config
     print(f"## RiskMonitor latency: {spec.name}, {len(jobs)} decision steps of {args.episodes} IDM episodes, {path}")
-    print(f"reading: warning_steps {cfg.warning_steps} (None = m* of Eq. 11), rollout {agent.config.warning_rollout}; "
-          f"torch threads 1; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; "
-          f"largest |fast - plain| of p_collision and f: {diff:.1e}\n")
+    print(
+        f"reading: warning_steps {cfg.warning_steps} (None = m* of Eq. 11), rollout {agent.config.warning_rollout}; "
+        f"torch threads 1; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; "
+        f"largest |fast - plain| of p_collision and f: {diff:.1e}\n"
+    )
     print("| path | mode | median ms | p99 ms | median CPU ms | p99 CPU ms |")
     print("|---|---|---:|---:|---:|---:|")
     ms = lambda xs, q: float(np.percentile(np.asarray(xs) * 1e3, q))  # noqa: E731
     for (name, shadow), (wall, cpu) in times.items():
-        print(f"| {name} | {'human + shadow' if shadow else 'agent'} | {ms(wall, 50):.2f} | {ms(wall, 99):.2f} | "
-              f"{ms(cpu, 50):.2f} | {ms(cpu, 99):.2f} |")
+        print(
+            f"| {name} | {'human + shadow' if shadow else 'agent'} | {ms(wall, 50):.2f} | {ms(wall, 99):.2f} | "
+            f"{ms(cpu, 50):.2f} | {ms(cpu, 99):.2f} |"
+        )
     for shadow in (False, True):
         ratio = np.median(times[("plain", shadow)][1]) / np.median(times[("fast", shadow)][1])
         print(f"\nplain / fast, median CPU, {'human + shadow' if shadow else 'agent'} mode: {ratio:.2f}x", end="")

@@ -9,6 +9,7 @@ documented); this file only makes it runnable from benchmarks/ like the other me
 
 Results and the commands that made them: benchmarks/results/risk_quality.md.
 """
+
 from __future__ import annotations
 
 import sys

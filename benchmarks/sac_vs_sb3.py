@@ -10,6 +10,7 @@ updates per second (gradient steps / wall time of the whole training run, enviro
 
 Needs the benchmark-only dependency: pip install -e '.[bench]'.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -49,8 +50,17 @@ def run_ours(seed: int, steps: int) -> tuple[float, float]:
     torch.manual_seed(seed)
     env = gym.make("Pendulum-v1")
     high = env.action_space.high
-    cfg = SACConfig(hidden_sizes=HIDDEN, actor_lr=LR, critic_lr=LR, alpha_lr=LR, gamma=GAMMA, tau=KEEP,
-                    batch_size=BATCH, buffer_size=steps, learning_starts=WARMUP)
+    cfg = SACConfig(
+        hidden_sizes=HIDDEN,
+        actor_lr=LR,
+        critic_lr=LR,
+        alpha_lr=LR,
+        gamma=GAMMA,
+        tau=KEEP,
+        batch_size=BATCH,
+        buffer_size=steps,
+        learning_starts=WARMUP,
+    )
     agent = SACAgent(env.observation_space.shape[0], env.action_space.shape[0], cfg, seed=seed)
     obs, _ = env.reset(seed=seed)
     t0 = time.perf_counter()
@@ -70,9 +80,24 @@ def run_sb3(seed: int, steps: int) -> tuple[float, float]:
     from stable_baselines3 import SAC
 
     env = gym.make("Pendulum-v1")
-    model = SAC("MlpPolicy", env, learning_rate=LR, buffer_size=steps, learning_starts=WARMUP, batch_size=BATCH,
-                tau=1.0 - KEEP, gamma=GAMMA, train_freq=1, gradient_steps=1, ent_coef="auto", target_entropy="auto",
-                policy_kwargs={"net_arch": list(HIDDEN)}, seed=seed, device="cpu", verbose=0)
+    model = SAC(
+        "MlpPolicy",
+        env,
+        learning_rate=LR,
+        buffer_size=steps,
+        learning_starts=WARMUP,
+        batch_size=BATCH,
+        tau=1.0 - KEEP,
+        gamma=GAMMA,
+        train_freq=1,
+        gradient_steps=1,
+        ent_coef="auto",
+        target_entropy="auto",
+        policy_kwargs={"net_arch": list(HIDDEN)},
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps)
     wall = time.perf_counter() - t0
@@ -99,8 +124,10 @@ def main() -> int:
     jobs = [(name, seed) for seed in range(args.seeds) for name in ("ours", "sb3")]
     for name, seed in tqdm(jobs, desc="Pendulum-v1 runs"):
         rows[name].append((run_ours if name == "ours" else run_sb3)(seed, args.steps))
-    print(f"\nPendulum-v1, {args.steps} steps, {args.seeds} seeds, 1 thread; return = mean of {EVAL_EPISODES} "
-          "deterministic episodes after training\n")
+    print(
+        f"\nPendulum-v1, {args.steps} steps, {args.seeds} seeds, 1 thread; return = mean of {EVAL_EPISODES} "
+        "deterministic episodes after training\n"
+    )
     print("| implementation | final return, per seed | mean (std) | updates/s |")
     print("|---|---|---|---|")
     stats = {}
@@ -108,8 +135,10 @@ def main() -> int:
         rets = np.array([r for r, _ in rows[name]])
         ups = np.array([u for _, u in rows[name]])
         stats[name] = (rets.mean(), ups.mean())
-        print(f"| {label} | {', '.join(f'{r:.1f}' for r in rets)} | {rets.mean():.1f} ({rets.std():.1f}) | "
-              f"{ups.mean():.0f} |")
+        print(
+            f"| {label} | {', '.join(f'{r:.1f}' for r in rets)} | {rets.mean():.1f} ({rets.std():.1f}) | "
+            f"{ups.mean():.0f} |"
+        )
     ours, sb3 = stats["ours"], stats["sb3"]
     gap = abs(ours[0] - sb3[0]) / abs(sb3[0])
     print(f"\nreturn gap |ours - sb3| / |sb3| = {gap:.1%} (target <= 10%): {'PASS' if gap <= 0.10 else 'FAIL'}")

@@ -9,6 +9,7 @@ Episodes use the evaluation seeds of `main.py evaluate` (run seed 0: 10,000,000 
 collision model) runs in its own process (libsumo hosts one simulation per process). Results are merged into
 docs/results/scenarios.csv (rows of other runs are kept), and the Markdown is written from the whole CSV.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -67,12 +68,25 @@ def run_job(job: tuple[str, str, str, str, int]) -> dict:
     m = run_metrics(records, env.scenario.v_max)
     n = len(records)
     timeouts = sum(not r.success and not r.collision and not r.violation for r in records) / n
-    return {"scenario": scenario, "flow": env.flow, "collision_model": collision, "driver": driver, "episodes": n,
-            "DS": m["DS"], "SR": m["SR"], "CR": m["CR"], "VR": m["VR"], "timeouts": timeouts,
-            "mean_speed": m["speed"], "mean_abs_acc": m["abs_acc"],
-            "rate": getattr(env.backend, "layout").rate(env.flow) if env.flow in ("1", "2") else "",
-            "collisions_with_a_road_user": len(seen), "hit_user_observed_1_2s_before": sum(seen),
-            "episodes_with_overlap": overlap_episodes, "overlaps_not_counted": missed}
+    return {
+        "scenario": scenario,
+        "flow": env.flow,
+        "collision_model": collision,
+        "driver": driver,
+        "episodes": n,
+        "DS": m["DS"],
+        "SR": m["SR"],
+        "CR": m["CR"],
+        "VR": m["VR"],
+        "timeouts": timeouts,
+        "mean_speed": m["speed"],
+        "mean_abs_acc": m["abs_acc"],
+        "rate": getattr(env.backend, "layout").rate(env.flow) if env.flow in ("1", "2") else "",
+        "collisions_with_a_road_user": len(seen),
+        "hit_user_observed_1_2s_before": sum(seen),
+        "episodes_with_overlap": overlap_episodes,
+        "overlaps_not_counted": missed,
+    }
 
 
 def _observed_before(history, actor_id: str, t: float, choice: str) -> bool:
@@ -103,34 +117,57 @@ def write(rows: list[dict], command: str) -> None:
         w.writeheader()
         w.writerows(rows)
     f2 = lambda r, k: f"{float(r[k]):.2f}"  # noqa: E731
-    lines = ["# The SUMO scenarios: reference driver, IDM and a random policy", "",
-             "Written by `benchmarks/scenarios_table.py` (the commands are listed at the end) on the evaluation seeds",
-             "10,000,000 + i; the reference driver and the flow rates were chosen on tuning seeds 0-99. Physical",
-             "collisions are the default; `paper` is the FNI-RL rule (unregulated junctions, front-bumper distances",
-             "checked once per second). Rate: vehicles per second per approach of the flow option.", "",
-             "| scenario | flow | rate | collision model | driver | episodes | DS | SR | CR | VR | timeouts | "
-             "mean speed (m/s) | mean abs acc (m/s²) |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "# The SUMO scenarios: reference driver, IDM and a random policy",
+        "",
+        "Written by `benchmarks/scenarios_table.py` (the commands are listed at the end) on the evaluation seeds",
+        "10,000,000 + i; the reference driver and the flow rates were chosen on tuning seeds 0-99. Physical",
+        "collisions are the default; `paper` is the FNI-RL rule (unregulated junctions, front-bumper distances",
+        "checked once per second). Rate: vehicles per second per approach of the flow option.",
+        "",
+        "| scenario | flow | rate | collision model | driver | episodes | DS | SR | CR | VR | timeouts | "
+        "mean speed (m/s) | mean abs acc (m/s²) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| {r['scenario']} | {r['flow']} | {r.get('rate', '')} | {r['collision_model']} | {r['driver']} | "
-                     f"{r['episodes']} | "
-                     f"{f2(r, 'DS')} | {f2(r, 'SR')} | {f2(r, 'CR')} | {f2(r, 'VR')} | {f2(r, 'timeouts')} | "
-                     f"{float(r['mean_speed']):.1f} | {f2(r, 'mean_abs_acc')} |")
-    lines += ["", "## Does the observation see what kills?", "",
-              "For each IDM collision with a road user (physical model): was that road user in one of the six sectors",
-              "of the observation in a decision step 1-2 s before the impact?", "",
-              "| scenario | flow | collisions | hit road user observed 1-2 s before |", "|---|---|---|---|"]
+        lines.append(
+            f"| {r['scenario']} | {r['flow']} | {r.get('rate', '')} | {r['collision_model']} | {r['driver']} | "
+            f"{r['episodes']} | "
+            f"{f2(r, 'DS')} | {f2(r, 'SR')} | {f2(r, 'CR')} | {f2(r, 'VR')} | {f2(r, 'timeouts')} | "
+            f"{float(r['mean_speed']):.1f} | {f2(r, 'mean_abs_acc')} |"
+        )
+    lines += [
+        "",
+        "## Does the observation see what kills?",
+        "",
+        "For each IDM collision with a road user (physical model): was that road user in one of the six sectors",
+        "of the observation in a decision step 1-2 s before the impact?",
+        "",
+        "| scenario | flow | collisions | hit road user observed 1-2 s before |",
+        "|---|---|---|---|",
+    ]
     for r in rows:
         if r["driver"] == "idm" and r["collision_model"] == "physical":
-            lines.append(f"| {r['scenario']} | {r['flow']} | {r['collisions_with_a_road_user']} | "
-                         f"{r['hit_user_observed_1_2s_before']} |")
-    lines += ["", "## What the paper's rule does not count", "",
-              "Episodes (paper model) with a physical overlap of the ego and a road user, and of those, episodes where",
-              "the overlap came before any collision the rule counted (or with none at all).", "",
-              "| scenario | flow | driver | episodes with an overlap | overlap not counted |", "|---|---|---|---|---|"]
+            lines.append(
+                f"| {r['scenario']} | {r['flow']} | {r['collisions_with_a_road_user']} | "
+                f"{r['hit_user_observed_1_2s_before']} |"
+            )
+    lines += [
+        "",
+        "## What the paper's rule does not count",
+        "",
+        "Episodes (paper model) with a physical overlap of the ego and a road user, and of those, episodes where",
+        "the overlap came before any collision the rule counted (or with none at all).",
+        "",
+        "| scenario | flow | driver | episodes with an overlap | overlap not counted |",
+        "|---|---|---|---|---|",
+    ]
     for r in rows:
         if r["collision_model"] == "paper":
-            lines.append(f"| {r['scenario']} | {r['flow']} | {r['driver']} | {r['episodes_with_overlap']} | "
-                         f"{r['overlaps_not_counted']} |")
+            lines.append(
+                f"| {r['scenario']} | {r['flow']} | {r['driver']} | {r['episodes_with_overlap']} | "
+                f"{r['overlaps_not_counted']} |"
+            )
     lines += ["", "Commands:", ""] + [f"- `{c}`" for c in dict.fromkeys(r.get("command", "") for r in rows) if c]
     MD.write_text("\n".join(lines) + "\n")
 
@@ -148,11 +185,19 @@ def main() -> None:
     args = p.parse_args()
     from tqdm import tqdm
 
-    jobs = [(s, f, c, d, args.episodes) for s in args.scenarios for f in LAYOUTS[s].flows
-            if args.flows is None or f in args.flows for c in args.collision for d in args.drivers]
+    jobs = [
+        (s, f, c, d, args.episodes)
+        for s in args.scenarios
+        for f in LAYOUTS[s].flows
+        if args.flows is None or f in args.flows
+        for c in args.collision
+        for d in args.drivers
+    ]
     command = "python benchmarks/scenarios_table.py " + " ".join(
-        f"--{k} {' '.join(map(str, v)) if isinstance(v, list) else v}" for k, v in vars(args).items()
-        if k != "workers" and v is not None)
+        f"--{k} {' '.join(map(str, v)) if isinstance(v, list) else v}"
+        for k, v in vars(args).items()
+        if k != "workers" and v is not None
+    )
     with ProcessPoolExecutor(args.workers, max_tasks_per_child=1) as pool:
         futures = [pool.submit(run_job, j) for j in jobs]
         for fut in tqdm(as_completed(futures), total=len(futures), desc="scenario x flow x model x driver", unit="run"):

@@ -21,6 +21,7 @@ short). Ratio = env rate / raw rate, each arm's time the sum over seeds of its f
 from other processes only adds time); the target is >= 0.7 (our overhead at most 30% of raw stepping). The
 pooled ratio (all rounds) and each round's ratio show the spread.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -30,8 +31,8 @@ import numpy as np
 from tqdm import tqdm
 
 from gtr2l.agents.idm import IDMDriver
-from gtr2l.scenarios.registry import check_flow, get_spec, make_env
 from gtr2l.scenarios.observation import SENSOR_RANGE
+from gtr2l.scenarios.registry import check_flow, get_spec, make_env
 from gtr2l.scenarios.sumo.backend import LANE_CHANGE_MODE_NONE, SPEED_MODE_NO_CHECKS
 from gtr2l.scenarios.sumo.binaries import load_libsumo
 from gtr2l.scenarios.sumo.demand import EGO_ID
@@ -166,8 +167,17 @@ def seeds_for(env, driver, decisions: int, seeds: int, min_steps: int) -> dict[i
     return episodes
 
 
-def measure(name: str, flow: str | None, seeds: int, min_steps: int, rounds: int, decisions: int,
-            live_driver: bool, calls: bool, bar) -> dict:
+def measure(
+    name: str,
+    flow: str | None,
+    seeds: int,
+    min_steps: int,
+    rounds: int,
+    decisions: int,
+    live_driver: bool,
+    calls: bool,
+    bar,
+) -> dict:
     """Every arm's CPU seconds per seed and round for this scenario, and the rates and ratios they give."""
     spec = get_spec(name)
     flow = check_flow(spec, flow if flow in spec.flows else None)
@@ -184,8 +194,9 @@ def measure(name: str, flow: str | None, seeds: int, min_steps: int, rounds: int
             for seed, (actions, speeds) in episodes.items():
                 for arm in arms if (r + seed) % 2 else arms[::-1]:
                     if arm == "env":
-                        e, n = (run_env_live(env, driver, seed, decisions) if live_driver
-                                else run_env(env, seed, actions))
+                        e, n = (
+                            run_env_live(env, driver, seed, decisions) if live_driver else run_env(env, seed, actions)
+                        )
                         assert n == len(speeds), "the environment is not deterministic"
                         env_vehicles = set(sumo.vehicle.getIDList())
                     elif arm == "raw":
@@ -204,23 +215,36 @@ def measure(name: str, flow: str | None, seeds: int, min_steps: int, rounds: int
     # ratio show the spread.
     fastest = {arm: sum(min(t) for t in times[arm].values()) for arm in arms}
     pooled = {arm: sum(sum(t) for t in times[arm].values()) for arm in arms}
-    per_round = [sum(t[r] for t in times["raw"].values()) / sum(t[r] for t in times["env"].values())
-                 for r in range(rounds)]
-    return dict(scenario=f"S{spec.paper_index} {name}", flow=flow, seeds=len(episodes), sim_steps=sim_steps,
-                env=sim_steps / per_decision / fastest["env"], raw=sim_steps / per_decision / fastest["raw"],
-                ratio=fastest["raw"] / fastest["env"], pooled=pooled["raw"] / pooled["env"], rounds=per_round,
-                calls=fastest["raw"] / fastest["calls"] if calls else None)
+    per_round = [
+        sum(t[r] for t in times["raw"].values()) / sum(t[r] for t in times["env"].values()) for r in range(rounds)
+    ]
+    return dict(
+        scenario=f"S{spec.paper_index} {name}",
+        flow=flow,
+        seeds=len(episodes),
+        sim_steps=sim_steps,
+        env=sim_steps / per_decision / fastest["env"],
+        raw=sim_steps / per_decision / fastest["raw"],
+        ratio=fastest["raw"] / fastest["env"],
+        pooled=pooled["raw"] / pooled["env"],
+        rounds=per_round,
+        calls=fastest["raw"] / fastest["calls"] if calls else None,
+    )
 
 
 def table(rows: list[dict], per_decision: int) -> str:
     calls = rows[0]["calls"] is not None
-    head = (f"| scenario | flow | seeds | sim steps | env decision steps per CPU-s | raw, per CPU-s ({per_decision} "
-            f"sim steps each) | ratio env/raw | pooled | per round |" + (" bound: libsumo calls only |" if calls else ""))
+    head = (
+        f"| scenario | flow | seeds | sim steps | env decision steps per CPU-s | raw, per CPU-s ({per_decision} "
+        f"sim steps each) | ratio env/raw | pooled | per round |" + (" bound: libsumo calls only |" if calls else "")
+    )
     lines = [head, "|---|---|---|---|---|---|---|---|---|" + ("---|" if calls else "")]
     for r in rows:
-        lines.append(f"| {r['scenario']} | {r['flow']} | {r['seeds']} | {r['sim_steps']} | {r['env']:.0f} | "
-                     f"{r['raw']:.0f} | **{r['ratio']:.2f}** | {r['pooled']:.2f} | "
-                     f"{' '.join(f'{x:.2f}' for x in r['rounds'])} |" + (f" {r['calls']:.2f} |" if calls else ""))
+        lines.append(
+            f"| {r['scenario']} | {r['flow']} | {r['seeds']} | {r['sim_steps']} | {r['env']:.0f} | "
+            f"{r['raw']:.0f} | **{r['ratio']:.2f}** | {r['pooled']:.2f} | "
+            f"{' '.join(f'{x:.2f}' for x in r['rounds'])} |" + (f" {r['calls']:.2f} |" if calls else "")
+        )
     return "\n".join(lines)
 
 
@@ -229,27 +253,47 @@ def main() -> None:
     parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
     parser.add_argument("--flow", default=None, help="flow option where the scenario has it (default: its first)")
     parser.add_argument("--seeds", type=int, default=4, help="at least this many seeds per scenario")
-    parser.add_argument("--min-steps", type=int, default=1500,
-                        help="more seeds until a round holds at least this many simulation steps")
+    parser.add_argument(
+        "--min-steps", type=int, default=1500, help="more seeds until a round holds at least this many simulation steps"
+    )
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--decisions", type=int, default=80, help="decision steps per episode (0.5 s each)")
-    parser.add_argument("--live-driver", action="store_true",
-                        help="run the IDM driver between the env steps instead of replaying its recorded actions")
-    parser.add_argument("--calls", action="store_true",
-                        help="also time a third arm: the raw episode plus only the libsumo calls the environment "
-                             "makes (the bound on the ratio while our own Python costs nothing)")
+    parser.add_argument(
+        "--live-driver",
+        action="store_true",
+        help="run the IDM driver between the env steps instead of replaying its recorded actions",
+    )
+    parser.add_argument(
+        "--calls",
+        action="store_true",
+        help="also time a third arm: the raw episode plus only the libsumo calls the environment "
+        "makes (the bound on the ratio while our own Python costs nothing)",
+    )
     args = parser.parse_args()
     rows = []
     with tqdm(total=len(args.scenarios) * args.seeds * args.rounds, desc="sumo_step") as bar:
         for name in args.scenarios:
-            rows.append(measure(name, args.flow, args.seeds, args.min_steps, args.rounds, args.decisions,
-                                args.live_driver, args.calls, bar))
+            rows.append(
+                measure(
+                    name,
+                    args.flow,
+                    args.seeds,
+                    args.min_steps,
+                    args.rounds,
+                    args.decisions,
+                    args.live_driver,
+                    args.calls,
+                    bar,
+                )
+            )
     per_decision = round(get_spec(args.scenarios[0]).decision_interval / 0.1)
     print()
     print(table(rows, per_decision))
-    print(f"\nratio: fastest of {args.rounds} rounds per seed, each arm (target >= 0.7; lowest "
-          f"{min(r['ratio'] for r in rows):.2f}); pooled: all rounds; up to {args.decisions} decision steps per "
-          f"episode; env arm {'with the live driver' if args.live_driver else 'replaying the recorded actions'}")
+    print(
+        f"\nratio: fastest of {args.rounds} rounds per seed, each arm (target >= 0.7; lowest "
+        f"{min(r['ratio'] for r in rows):.2f}); pooled: all rounds; up to {args.decisions} decision steps per "
+        f"episode; env arm {'with the live driver' if args.live_driver else 'replaying the recorded actions'}"
+    )
 
 
 if __name__ == "__main__":

@@ -13,17 +13,18 @@ machine only ever add time), with the ratio raw / arm.
 
     python benchmarks/sumo_step_parts.py [--scenario ped-left-turn] [--rounds 5]
 """
+
 from __future__ import annotations
 
 import argparse
 import math
 
 import numpy as np
+from sumo_step import run_calls, run_env, run_raw, seeds_for
 from tqdm import tqdm
 
 from gtr2l.agents.idm import IDMDriver
 from gtr2l.scenarios.registry import check_flow, get_spec, make_env
-from sumo_step import run_calls, run_env, run_raw, seeds_for
 
 ARMS = ("raw", "calls", "env, no listing", "env, no observation", "env")
 
@@ -79,8 +80,10 @@ def main() -> None:
         env.close()
     decisions = sum(len(speeds) for _, speeds in episodes.values()) / env._sim_steps_per_decision
     per = {arm: sum(best[arm].values()) / decisions * 1e6 for arm in ARMS}
-    print(f"\nS{spec.paper_index} {args.scenario}: {len(episodes)} seeds, {decisions:.0f} decision steps, fastest of "
-          f"{args.rounds} rounds per seed\n")
+    print(
+        f"\nS{spec.paper_index} {args.scenario}: {len(episodes)} seeds, {decisions:.0f} decision steps, fastest of "
+        f"{args.rounds} rounds per seed\n"
+    )
     print("| arm | CPU µs per decision step | added by this part | ratio raw / arm |")
     print("|---|---|---|---|")
     for k, arm in enumerate(ARMS):

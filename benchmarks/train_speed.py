@@ -9,6 +9,7 @@ measured time per step and the mean episode length.
 
     .venv/bin/python benchmarks/train_speed.py [--scenario left-turn] [--steps 2000] [--methods sac gtr2l]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -41,9 +42,15 @@ def measure(method: str, env, spec, steps: int, run_dir: Path) -> dict:
         episode += 1
     wall = time.perf_counter() - t0
     played = trainer.agent.total_steps - start_steps
-    return {"method": method, "steps": played, "episodes": len(lengths), "wall": wall,
-            "per_1000": 1000.0 * wall / played, "mean_len": float(np.mean(lengths)),
-            "updates": trainer.agent.total_updates}
+    return {
+        "method": method,
+        "steps": played,
+        "episodes": len(lengths),
+        "wall": wall,
+        "per_1000": 1000.0 * wall / played,
+        "mean_len": float(np.mean(lengths)),
+        "updates": trainer.agent.total_updates,
+    }
 
 
 def main() -> int:
@@ -68,15 +75,21 @@ def main() -> int:
     print(f"| method | timed steps | episodes | updates | s per 1000 steps | ratio to {base['method']} |")
     print("|---|---|---|---|---|---|")
     for r in results:
-        print(f"| {r['method']} | {r['steps']} | {r['episodes']} | {r['updates']} | {r['per_1000']:.1f} | "
-              f"{r['per_1000'] / base['per_1000']:.2f}x |")
+        print(
+            f"| {r['method']} | {r['steps']} | {r['episodes']} | {r['updates']} | {r['per_1000']:.1f} | "
+            f"{r['per_1000'] / base['per_1000']:.2f}x |"
+        )
     for r in results:
         if r["method"] == "gtr2l":
-            for label, length in (("measured mean episode length", r["mean_len"]),
-                                  ("time-limit episodes", spec.time_limit / spec.decision_interval)):
+            for label, length in (
+                ("measured mean episode length", r["mean_len"]),
+                ("time-limit episodes", spec.time_limit / spec.decision_interval),
+            ):
                 minutes = 1000 * length * r["per_1000"] / 1000 / 60
-                print(f"\n1000 GTR2L episodes at {length:.0f} steps ({label}): {minutes:.0f} min "
-                      f"({'within' if minutes <= 45 else 'over'} the 45 min target)")
+                print(
+                    f"\n1000 GTR2L episodes at {length:.0f} steps ({label}): {minutes:.0f} min "
+                    f"({'within' if minutes <= 45 else 'over'} the 45 min target)"
+                )
     return 0
 
 

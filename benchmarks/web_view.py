@@ -12,6 +12,7 @@ as the page does); the two variants run back to back in each of `--rounds` round
 compares them under the same machine load. "scene-update calls" counts the messages the view queues for
 the clients per frame. Targets (issue 7): in place >= 5x cheaper than re-creation and <= 5 ms per frame.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -62,21 +63,34 @@ def frames(n_frames: int, n_users: int) -> list[tuple[Frame, Risk]]:
             kind = "pedestrian" if i % 5 == 4 else "vehicle"
             size = (0.5, 0.5) if kind == "pedestrian" else (4.5, 1.8)
             users.append(RoadUser(f"u{i}", kind, r * math.cos(a), r * math.sin(a), r * w, a + math.pi / 2, *size))
-        ego = EgoState(x=10.0 * math.cos(0.2 * t), y=10.0 * math.sin(0.2 * t), speed=2.0, accel=0.0,
-                       heading=0.2 * t + math.pi / 2)
+        ego = EgoState(
+            x=10.0 * math.cos(0.2 * t), y=10.0 * math.sin(0.2 * t), speed=2.0, accel=0.0, heading=0.2 * t + math.pi / 2
+        )
         decision = k // 5
         if k % 5 == 0:  # a new Risk each decision step (0.5 s), as the RiskMonitor delivers them
             shares = {f"u{i}": ((i + decision) % 7) / 7.0 for i in range(0, n_users, 3)}
-            risk = Risk(time=0.5 * decision, f=0.3, cost=0.2, sigma=0.4, aleatoric=0.3, epistemic=0.1, m_star=3,
-                        barrier=0.1, path=[(ego.x + j, ego.y) for j in range(8)],
-                        path_sigma=[0.1 * j for j in range(8)], actor_risk=shares)
+            risk = Risk(
+                time=0.5 * decision,
+                f=0.3,
+                cost=0.2,
+                sigma=0.4,
+                aleatoric=0.3,
+                epistemic=0.1,
+                m_star=3,
+                barrier=0.1,
+                path=[(ego.x + j, ego.y) for j in range(8)],
+                path_sigma=[0.1 * j for j in range(8)],
+                actor_risk=shares,
+            )
         out.append((Frame(time=t, step=k, ego=ego, actors=tuple(users)), risk))
     return out
 
 
 def road_map() -> RoadMap:
-    rings = tuple(Lane(f"ring{i}", tuple((r * math.cos(a), r * math.sin(a)) for a in np.linspace(0, 2 * math.pi, 64)),
-                       3.5) for i, r in enumerate(range(20, 130, 20)))
+    rings = tuple(
+        Lane(f"ring{i}", tuple((r * math.cos(a), r * math.sin(a)) for a in np.linspace(0, 2 * math.pi, 64)), 3.5)
+        for i, r in enumerate(range(20, 130, 20))
+    )
     return RoadMap("rings", lanes=rings, bounds=(-130.0, -130.0, 130.0, 130.0))
 
 
@@ -85,10 +99,22 @@ class DrainingClient:
 
     def __init__(self, port: int):
         self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None)
-        self.ws.send(msgspec.msgpack.encode({
-            "type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [0.0, -30.0, 30.0], "fov": 1.0,
-            "near": 0.5, "far": 5000.0, "image_height": 720, "image_width": 1280, "look_at": [0.0, 0.0, 0.0],
-            "up_direction": [0.0, 0.0, 1.0]}))
+        self.ws.send(
+            msgspec.msgpack.encode(
+                {
+                    "type": "ViewerCameraMessage",
+                    "wxyz": [1.0, 0.0, 0.0, 0.0],
+                    "position": [0.0, -30.0, 30.0],
+                    "fov": 1.0,
+                    "near": 0.5,
+                    "far": 5000.0,
+                    "image_height": 720,
+                    "image_width": 1280,
+                    "look_at": [0.0, 0.0, 0.0],
+                    "up_direction": [0.0, 0.0, 1.0],
+                }
+            )
+        )
         self._stop = False
         self._thread = threading.Thread(target=self._read, daemon=True)
         self._thread.start()
@@ -167,8 +193,10 @@ def main(argv=None) -> int:
                 medians.setdefault((name, with_client), []).append(statistics.median(r["ms"]))
                 msgs.setdefault((name, with_client), []).extend(r["msgs"])
     print(f"\n{args.users} road users + ego, {args.frames - 1} frames per variant and round, {args.rounds} rounds\n")
-    print("| client | variant | scene-update calls / frame | ms / frame (median of rounds) | ms / frame (worst round) "
-          "| re-create / in place (median of the rounds' ratios) |")
+    print(
+        "| client | variant | scene-update calls / frame | ms / frame (median of rounds) | ms / frame (worst round) "
+        "| re-create / in place (median of the rounds' ratios) |"
+    )
     print("|---|---|---:|---:|---:|---:|")
     verdict = []
     for with_client in (False, True):
@@ -176,15 +204,20 @@ def main(argv=None) -> int:
         for name, _ in variants:
             m = medians[(name, with_client)]
             ratio = f"{statistics.median(ratios):.1f}x" if name == "re-create" else "1.0x"
-            print(f"| {'1 page' if with_client else 'none'} | {name} | {statistics.mean(msgs[(name, with_client)]):.1f} "
-                  f"| {statistics.median(m):.2f} | {max(m):.2f} | {ratio} |")
-        verdict.append((with_client, statistics.median(ratios), min(ratios),
-                        statistics.median(medians[("in place", with_client)])))
+            print(
+                f"| {'1 page' if with_client else 'none'} | {name} | {statistics.mean(msgs[(name, with_client)]):.1f} "
+                f"| {statistics.median(m):.2f} | {max(m):.2f} | {ratio} |"
+            )
+        verdict.append(
+            (with_client, statistics.median(ratios), min(ratios), statistics.median(medians[("in place", with_client)]))
+        )
     print()
     for with_client, ratio, worst, base in verdict:
         ok = ratio >= 5.0 and base <= 5.0
-        print(f"{'with one page' if with_client else 'no page'}: in place {base:.2f} ms/frame, re-creation {ratio:.1f}x "
-              f"slower (lowest round {worst:.1f}x) -> targets (>= 5x, <= 5 ms) {'met' if ok else 'NOT met'}")
+        print(
+            f"{'with one page' if with_client else 'no page'}: in place {base:.2f} ms/frame, re-creation {ratio:.1f}x "
+            f"slower (lowest round {worst:.1f}x) -> targets (>= 5x, <= 5 ms) {'met' if ok else 'NOT met'}"
+        )
     return 0
 
 

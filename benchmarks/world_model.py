@@ -21,6 +21,7 @@ compute-bound (see --sweep); --breakdown shows what bounds it at the default siz
     .venv/bin/python benchmarks/world_model.py --breakdown # + where each step's time goes, and the ceilings
     .venv/bin/python benchmarks/world_model.py --cpu-time  # thread CPU time instead of wall clock (loaded box)
 """
+
 from __future__ import annotations
 
 import argparse
@@ -121,8 +122,9 @@ class LoopWorldModel(WorldModel):
     def update_step(self, x, y, c):
         cfg = self.config
         if not self.separate:
-            loss = training_loss(self.levels, self.level_outputs(x, detach=True), y, c, cfg.cost_weight,
-                                 cfg.logvar_bound_weight)
+            loss = training_loss(
+                self.levels, self.level_outputs(x, detach=True), y, c, cfg.cost_weight, cfg.logvar_bound_weight
+            )
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             self.optimizer.step()
@@ -133,8 +135,10 @@ class LoopWorldModel(WorldModel):
             for n, (member, opt) in enumerate(zip(level.members, optims)):
                 inp = x[n] if prev is None else torch.cat([x[n], prev[n]], dim=-1)
                 mean, logvar, logit = member(inp)
-                loss = (member_nll(mean[None], logvar[None], logit[None], y[n][None], c[n][None], cfg.cost_weight).sum()
-                        + cfg.logvar_bound_weight * member.bound_penalty())
+                loss = (
+                    member_nll(mean[None], logvar[None], logit[None], y[n][None], c[n][None], cfg.cost_weight).sum()
+                    + cfg.logvar_bound_weight * member.bound_penalty()
+                )
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
@@ -197,6 +201,7 @@ class Bench:
             j = self.idx[i % len(self.idx)]
             model.update_step(self.x[j], self.y[j], self.c[j])
             return 1
+
         return call
 
     def rollout_call(self, arm: str) -> Callable[[int], int]:
@@ -204,37 +209,63 @@ class Bench:
         return lambda i: model.imagine(self.starts, self.policy, self.barrier).valid.numel()  # all padded rows run
 
 
-def build(members: int, levels: int, batch: int, hidden: tuple[int, ...], obs_dim: int, act_dim: int,
-          train_steps: int) -> Bench:
+def build(
+    members: int, levels: int, batch: int, hidden: tuple[int, ...], obs_dim: int, act_dim: int, train_steps: int
+) -> Bench:
     torch.manual_seed(0)
-    cfg = WorldModelConfig(ensemble_size=members, levels=levels, hidden=hidden, batch_size=batch,
-                           adaptive_horizon=False, stop_on_cost=None)
-    sem = StateSemantics(distance_indices=tuple(range(0, 24, 4)), speed_indices=tuple(range(2, 24, 4)),
-                         ego_speed_index=24, v_max=13.89, sensor_range=200.0)
+    cfg = WorldModelConfig(
+        ensemble_size=members, levels=levels, hidden=hidden, batch_size=batch, adaptive_horizon=False, stop_on_cost=None
+    )
+    sem = StateSemantics(
+        distance_indices=tuple(range(0, 24, 4)),
+        speed_indices=tuple(range(2, 24, 4)),
+        ego_speed_index=24,
+        v_max=13.89,
+        sensor_range=200.0,
+    )
     obs, act, nxt, cost = synthetic_data(4096, obs_dim, act_dim)
-    arms = {"batched": WorldModel(obs_dim, act_dim, sem, cfg),
-            "batched_hand": WorldModel(obs_dim, act_dim, sem, dataclasses.replace(cfg, hand_gradients=True)),
-            "loop": LoopWorldModel(obs_dim, act_dim, sem, cfg, separate=True),
-            "loop_shared": LoopWorldModel(obs_dim, act_dim, sem, cfg, separate=False)}
+    arms = {
+        "batched": WorldModel(obs_dim, act_dim, sem, cfg),
+        "batched_hand": WorldModel(obs_dim, act_dim, sem, dataclasses.replace(cfg, hand_gradients=True)),
+        "loop": LoopWorldModel(obs_dim, act_dim, sem, cfg, separate=True),
+        "loop_shared": LoopWorldModel(obs_dim, act_dim, sem, cfg, separate=False),
+    }
     for model in arms.values():  # fits the normalisers (same data, same statistics)
         model.fit(obs, act, nxt, cost, max_updates=1)
     ref = arms["batched"]
     x = ref.input_norm(torch.cat([obs, act], 1))
     policy = nn.Sequential(nn.Linear(obs_dim, 64), nn.SiLU(), nn.Linear(64, act_dim), nn.Tanh())
-    return Bench(arms=arms, x=x, y=ref.target_norm(nxt - obs), c=cost,
-                 idx=[torch.randint(len(obs), (members, batch)) for _ in range(train_steps)],
-                 policy=policy, barrier=Barrier(obs_dim, sem, cfg), starts=obs[:batch])
+    return Bench(
+        arms=arms,
+        x=x,
+        y=ref.target_norm(nxt - obs),
+        c=cost,
+        idx=[torch.randint(len(obs), (members, batch)) for _ in range(train_steps)],
+        policy=policy,
+        barrier=Barrier(obs_dim, sem, cfg),
+        starts=obs[:batch],
+    )
 
 
 def measure(train_steps: int, rollouts: int, **sizes) -> dict[str, dict[str, float]]:
     """Training steps/s and imagination transitions/s of each arm on the same data, indices and states."""
     bench = build(train_steps=train_steps, **sizes)
     training = interleaved({arm: bench.train_call(arm) for arm in bench.arms}, train_steps)
-    consecutive = interleaved({arm: bench.train_call(arm) for arm in ("batched", "batched_hand", "loop")},
-                              train_steps, warmup=1, block=CONSECUTIVE)
+    consecutive = interleaved(
+        {arm: bench.train_call(arm) for arm in ("batched", "batched_hand", "loop")},
+        train_steps,
+        warmup=1,
+        block=CONSECUTIVE,
+    )
     rollout = interleaved({arm: bench.rollout_call(arm) for arm in ("batched", "loop")}, rollouts)
-    return {arm: {"training": training[arm], "training_consecutive": consecutive.get(arm, math.nan),
-                  "rollout": rollout.get(arm, math.nan)} for arm in bench.arms}
+    return {
+        arm: {
+            "training": training[arm],
+            "training_consecutive": consecutive.get(arm, math.nan),
+            "rollout": rollout.get(arm, math.nan),
+        }
+        for arm in bench.arms
+    }
 
 
 # --- what bounds the ratios (--breakdown) ------------------------------------------------------------------------
@@ -262,8 +293,10 @@ def bare_gemms(model: WorldModel, rows: int, training: bool, batched: bool) -> C
     """The members' matmuls alone (no bias, activation or anything else) on random data of the real shapes:
     one torch.bmm per layer over all members (batched) or one torch.mm per layer and member (loop)."""
     n = model.config.ensemble_size
-    chains = [[(torch.randn(n, rows, i), torch.randn(n, i, o), torch.randn(n, rows, o)) for i, o in shapes]
-              for shapes in layer_shapes(model)]
+    chains = [
+        [(torch.randn(n, rows, i), torch.randn(n, i, o), torch.randn(n, rows, o)) for i, o in shapes]
+        for shapes in layer_shapes(model)
+    ]
 
     def mm(a, b):
         return torch.bmm(a, b) if batched else [torch.mm(a[m], b[m]) for m in range(n)]
@@ -277,6 +310,7 @@ def bare_gemms(model: WorldModel, rows: int, training: bool, batched: bool) -> C
                     if j:
                         mm(g, w.transpose(1, 2))
         return 1
+
     return call
 
 
@@ -285,7 +319,7 @@ def peak_gflops() -> float:
     a, b = torch.randn(1024, 1024), torch.randn(1024, 1024)
     torch.mm(a, b)
     best = min(timed(lambda: torch.mm(a, b)) for _ in range(5))
-    return 2 * 1024 ** 3 / best / 1e9
+    return 2 * 1024**3 / best / 1e9
 
 
 def timed(fn) -> float:
@@ -315,6 +349,7 @@ def breakdown(bench: Bench, n: int) -> str:
             with torch.inference_mode():
                 fn()
             return 1
+
         return call
 
     with torch.inference_mode():
@@ -322,74 +357,104 @@ def breakdown(bench: Bench, n: int) -> str:
         members = batched._members(s, a)
         agg = R.aggregate(*members)
         _, s_hat, _ = batched._risk_parts(s, agg)
-    us = per_call_us({
-        "members batched": infer(lambda: batched._members(s, a)),
-        "members loop": infer(lambda: loop._members(s, a)),
-        "gemm batched": bare_gemms(batched, rows, False, True),
-        "gemm loop": bare_gemms(batched, rows, False, False),
-        "policy": infer(lambda: policy(s)),
-        "aggregate": infer(lambda: R.aggregate(*members)),
-        "risk": infer(lambda: batched._risk_parts(s, agg)),
-        "barrier": infer(lambda: barrier.adjust(s, barrier(s), s_hat)),
-        "whole batched": once(lambda: batched.imagine(s, policy, barrier)),
-        "whole loop": once(lambda: loop.imagine(s, policy, barrier)),
-    }, n)
+    us = per_call_us(
+        {
+            "members batched": infer(lambda: batched._members(s, a)),
+            "members loop": infer(lambda: loop._members(s, a)),
+            "gemm batched": bare_gemms(batched, rows, False, True),
+            "gemm loop": bare_gemms(batched, rows, False, False),
+            "policy": infer(lambda: policy(s)),
+            "aggregate": infer(lambda: R.aggregate(*members)),
+            "risk": infer(lambda: batched._risk_parts(s, agg)),
+            "barrier": infer(lambda: barrier.adjust(s, barrier(s), s_hat)),
+            "whole batched": once(lambda: batched.imagine(s, policy, barrier)),
+            "whole loop": once(lambda: loop.imagine(s, policy, barrier)),
+        },
+        n,
+    )
     whole = {arm: us[f"whole {arm}"] / steps for arm in ("batched", "loop")}  # µs per imagined step
     shared = ("policy", "aggregate", "risk", "barrier")
     rest = {arm: whole[arm] - us[f"members {arm}"] - sum(us[k] for k in shared) for arm in whole}
     flops = member_flops(batched, rows, training=False)
     peak = peak_gflops()
-    out = ["Parts timed in blocks of 10 calls (warm caches, as inside a step), blocks interleaved.\n",
-           f"Rollout: µs per imagined step ({rows} states, N={batched.config.ensemble_size}, K={batched.n_levels}; "
-           f"member matmuls {flops / 1e6:.1f} MFLOP per step; single-thread fp32 GEMM peak "
-           f"(torch.mm 1024³) {peak:.0f} GFLOP/s)\n",
-           "| part | batched | loop |", "|---|---:|---:|"]
+    out = [
+        "Parts timed in blocks of 10 calls (warm caches, as inside a step), blocks interleaved.\n",
+        f"Rollout: µs per imagined step ({rows} states, N={batched.config.ensemble_size}, K={batched.n_levels}; "
+        f"member matmuls {flops / 1e6:.1f} MFLOP per step; single-thread fp32 GEMM peak "
+        f"(torch.mm 1024³) {peak:.0f} GFLOP/s)\n",
+        "| part | batched | loop |",
+        "|---|---:|---:|",
+    ]
 
     def gflops(f, t):
         return f"{f / t / 1e3:.0f} GFLOP/s"
-    out.append(f"| member networks, K levels | {us['members batched']:.0f} ({gflops(flops, us['members batched'])}) | "
-               f"{us['members loop']:.0f} ({gflops(flops, us['members loop'])}) |")
-    out.append(f"| the same matmuls alone (bare bmm / mm chain) | {us['gemm batched']:.0f} "
-               f"({gflops(flops, us['gemm batched'])}) | {us['gemm loop']:.0f} "
-               f"({gflops(flops, us['gemm loop'])}) |")
-    labels = {"policy": "policy π(s) (shared)",
-              "aggregate": "mixture mean / sample / σ²_a, σ²_e (shared, Eq. 8, 13)",
-              "risk": "κ, σ̂, f (shared, Eq. 7-12)",
-              "barrier": "barrier b(s) + distance adjustment (shared, Eq. 14-15)"}
+
+    out.append(
+        f"| member networks, K levels | {us['members batched']:.0f} ({gflops(flops, us['members batched'])}) | "
+        f"{us['members loop']:.0f} ({gflops(flops, us['members loop'])}) |"
+    )
+    out.append(
+        f"| the same matmuls alone (bare bmm / mm chain) | {us['gemm batched']:.0f} "
+        f"({gflops(flops, us['gemm batched'])}) | {us['gemm loop']:.0f} "
+        f"({gflops(flops, us['gemm loop'])}) |"
+    )
+    labels = {
+        "policy": "policy π(s) (shared)",
+        "aggregate": "mixture mean / sample / σ²_a, σ²_e (shared, Eq. 8, 13)",
+        "risk": "κ, σ̂, f (shared, Eq. 7-12)",
+        "barrier": "barrier b(s) + distance adjustment (shared, Eq. 14-15)",
+    }
     for k in shared:
         out.append(f"| {labels[k]} | {us[k]:.0f} | {us[k]:.0f} |")
-    out.append(f"| rest of the step (horizon, masks, stacking; < 0: parts ran faster alone) | {rest['batched']:.0f} | "
-               f"{rest['loop']:.0f} |")
+    out.append(
+        f"| rest of the step (horizon, masks, stacking; < 0: parts ran faster alone) | {rest['batched']:.0f} | "
+        f"{rest['loop']:.0f} |"
+    )
     out.append(f"| whole imagined step (imagine() / {steps}) | {whole['batched']:.0f} | {whole['loop']:.0f} |")
     floor = whole["batched"] - us["members batched"] + us["gemm batched"]
-    out.append(f"\nRollout ratio here {whole['loop'] / whole['batched']:.2f}x. Ceiling if the batched members cost "
-               f"nothing but their bare matmuls (everything else as measured): {whole['loop'] / floor:.2f}x; if, in "
-               f"addition, every shared part were free in both arms (members alone): "
-               f"{us['members loop'] / us['gemm batched']:.2f}x.\n")
+    out.append(
+        f"\nRollout ratio here {whole['loop'] / whole['batched']:.2f}x. Ceiling if the batched members cost "
+        f"nothing but their bare matmuls (everything else as measured): {whole['loop'] / floor:.2f}x; if, in "
+        f"addition, every shared part were free in both arms (members alone): "
+        f"{us['members loop'] / us['gemm batched']:.2f}x.\n"
+    )
 
     loop_optims = [o for level in loop.member_optimizers for o in level]
     tflops = member_flops(batched, rows, training=True)
-    ut = per_call_us({
-        "step batched": bench.train_call("batched"),
-        "step loop": bench.train_call("loop"),
-        "adam batched": once(batched.optimizer.step),
-        "adam loop": once(lambda: [o.step() for o in loop_optims]),
-        "gemm batched": bare_gemms(batched, rows, True, True),
-        "gemm loop": bare_gemms(batched, rows, True, False),
-    }, n)
-    out += [f"Training: µs per step (batch {rows} per member; member matmuls {tflops / 1e6:.1f} MFLOP per step: "
-            "forward, weight and input gradients)\n",
-            "| part | batched | loop |", "|---|---:|---:|"]
+    ut = per_call_us(
+        {
+            "step batched": bench.train_call("batched"),
+            "step loop": bench.train_call("loop"),
+            "adam batched": once(batched.optimizer.step),
+            "adam loop": once(lambda: [o.step() for o in loop_optims]),
+            "gemm batched": bare_gemms(batched, rows, True, True),
+            "gemm loop": bare_gemms(batched, rows, True, False),
+        },
+        n,
+    )
+    out += [
+        f"Training: µs per step (batch {rows} per member; member matmuls {tflops / 1e6:.1f} MFLOP per step: "
+        "forward, weight and input gradients)\n",
+        "| part | batched | loop |",
+        "|---|---:|---:|",
+    ]
     grads = {arm: ut[f"step {arm}"] - ut[f"adam {arm}"] for arm in ("batched", "loop")}
-    out.append(f"| forward, loss and gradients | {grads['batched']:.0f} ({gflops(tflops, grads['batched'])}) | "
-               f"{grads['loop']:.0f} ({gflops(tflops, grads['loop'])}) |")
-    out.append(f"| the same matmuls alone | {ut['gemm batched']:.0f} ({gflops(tflops, ut['gemm batched'])}) | "
-               f"{ut['gemm loop']:.0f} ({gflops(tflops, ut['gemm loop'])}) |")
-    out.append(f"| Adam (1 fused step / {len(loop_optims)} fused steps) | {ut['adam batched']:.0f} | "
-               f"{ut['adam loop']:.0f} |")
+    out.append(
+        f"| forward, loss and gradients | {grads['batched']:.0f} ({gflops(tflops, grads['batched'])}) | "
+        f"{grads['loop']:.0f} ({gflops(tflops, grads['loop'])}) |"
+    )
+    out.append(
+        f"| the same matmuls alone | {ut['gemm batched']:.0f} ({gflops(tflops, ut['gemm batched'])}) | "
+        f"{ut['gemm loop']:.0f} ({gflops(tflops, ut['gemm loop'])}) |"
+    )
+    out.append(
+        f"| Adam (1 fused step / {len(loop_optims)} fused steps) | {ut['adam batched']:.0f} | {ut['adam loop']:.0f} |"
+    )
     out.append(f"| whole step | {ut['step batched']:.0f} | {ut['step loop']:.0f} |")
-    out.append(f"\nTraining ratio here {ut['step loop'] / ut['step batched']:.2f}x. Ceiling if the batched step were "
-               f"its bare matmuls + Adam: {ut['step loop'] / (ut['gemm batched'] + ut['adam batched']):.2f}x.")
+    out.append(
+        f"\nTraining ratio here {ut['step loop'] / ut['step batched']:.2f}x. Ceiling if the batched step were "
+        f"its bare matmuls + Adam: {ut['step loop'] / (ut['gemm batched'] + ut['adam batched']):.2f}x."
+    )
     return "\n".join(out)
 
 
@@ -404,41 +469,62 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--train-steps", type=int, default=150, help="timed training steps per arm")
     p.add_argument("--rollouts", type=int, default=40, help="timed imagination calls per arm")
     p.add_argument("--sweep", action="store_true", help="also measure batch 16 and hidden 64 / 200")
-    p.add_argument("--cpu-time", action="store_true",
-                   help="time with this thread's CPU clock instead of the wall clock (descheduled time on the "
-                        "shared machine then does not count)")
-    p.add_argument("--breakdown", action="store_true",
-                   help="also time the parts of an imagined step and a training step, per arm, and the ceilings")
+    p.add_argument(
+        "--cpu-time",
+        action="store_true",
+        help="time with this thread's CPU clock instead of the wall clock (descheduled time on the "
+        "shared machine then does not count)",
+    )
+    p.add_argument(
+        "--breakdown",
+        action="store_true",
+        help="also time the parts of an imagined step and a training step, per arm, and the ceilings",
+    )
     args = p.parse_args(argv)
 
     torch.set_num_threads(1)  # both arms alike: the ratio measures batching, not threads
     global clock
     clock = time.thread_time if args.cpu_time else time.perf_counter
-    common = dict(members=args.members, levels=args.levels, obs_dim=args.obs_dim, act_dim=args.act_dim,
-                  train_steps=args.train_steps, rollouts=args.rollouts)
+    common = dict(
+        members=args.members,
+        levels=args.levels,
+        obs_dim=args.obs_dim,
+        act_dim=args.act_dim,
+        train_steps=args.train_steps,
+        rollouts=args.rollouts,
+    )
     hidden = tuple(args.hidden)
     r = measure(batch=args.batch, hidden=hidden, **common)
-    print(f"World model: batched ensemble vs Python loop over N separate member networks\n"
-          f"N={args.members}, K={args.levels} levels, batch {args.batch}, hidden {hidden}, obs {args.obs_dim}, "
-          f"act {args.act_dim}, rollout {int(WorldModelConfig().m_base)} steps with policy + barrier; "
-          f"torch {torch.__version__}, torch.set_num_threads(1) in every arm; arms interleaved call by call "
-          f"unless stated ({args.train_steps} training steps, {args.rollouts} rollouts each); "
-          f"{'thread CPU time' if args.cpu_time else 'wall-clock time'}\n")
+    print(
+        f"World model: batched ensemble vs Python loop over N separate member networks\n"
+        f"N={args.members}, K={args.levels} levels, batch {args.batch}, hidden {hidden}, obs {args.obs_dim}, "
+        f"act {args.act_dim}, rollout {int(WorldModelConfig().m_base)} steps with policy + barrier; "
+        f"torch {torch.__version__}, torch.set_num_threads(1) in every arm; arms interleaved call by call "
+        f"unless stated ({args.train_steps} training steps, {args.rollouts} rollouts each); "
+        f"{'thread CPU time' if args.cpu_time else 'wall-clock time'}\n"
+    )
     print("| measure | batched | loop | ratio | target |")
     print("|---|---:|---:|---:|---:|")
-    rows = (("training", "loop", "training steps/s, loop = N networks each with own backward + Adam"),
-            ("training", "loop_shared", "training steps/s, loop = N networks, one summed loss + one Adam"),
-            ("training_consecutive", "loop", f"training steps/s, own backward + Adam, {CONSECUTIVE} consecutive "
-             "steps per turn (as fit() runs them)"),
-            ("rollout", "loop", "imagination transitions/s"))
+    rows = (
+        ("training", "loop", "training steps/s, loop = N networks each with own backward + Adam"),
+        ("training", "loop_shared", "training steps/s, loop = N networks, one summed loss + one Adam"),
+        (
+            "training_consecutive",
+            "loop",
+            f"training steps/s, own backward + Adam, {CONSECUTIVE} consecutive steps per turn (as fit() runs them)",
+        ),
+        ("rollout", "loop", "imagination transitions/s"),
+    )
     for key, arm, label in rows:
         b, loop = r["batched"][key], r[arm][key]
         print(f"| {label} | {b:,.1f} | {loop:,.1f} | {b / loop:.2f}x | >= {TARGETS[key]:.0f}x |")
     print("\nThe opt-in hand-derived gradient (WorldModelConfig.hand_gradients) against the default, autograd:\n")
     print("| measure | batched, autograd (default) | batched, hand_gradients | hand / autograd |")
     print("|---|---:|---:|---:|")
-    for key, label in (("training", "training steps/s, interleaved call by call"),
-                       ("training_consecutive", f"training steps/s, {CONSECUTIVE} consecutive steps per turn")):
+    for key, label in (
+        ("training", "training steps/s, interleaved call by call"),
+        ("training_consecutive", f"training steps/s, {CONSECUTIVE} consecutive steps per turn"),
+    ):
         a, h = r["batched"][key], r["batched_hand"][key]
         print(f"| {label} | {a:,.1f} | {h:,.1f} | {h / a:.2f}x |")
     if args.sweep:
@@ -448,9 +534,11 @@ def main(argv: list[str] | None = None) -> int:
         for batch in (16, args.batch):
             for h in ((64, 64), hidden, (200, 200)):
                 q = r if (batch, h) == (args.batch, hidden) else measure(batch=batch, hidden=h, **common)
-                print(f"| {batch} | {h} | {q['batched']['training'] / q['loop']['training']:.2f}x | "
-                      f"{q['batched']['rollout'] / q['loop']['rollout']:.2f}x | {q['batched']['training']:,.0f} | "
-                      f"{q['batched']['rollout']:,.0f} |")
+                print(
+                    f"| {batch} | {h} | {q['batched']['training'] / q['loop']['training']:.2f}x | "
+                    f"{q['batched']['rollout'] / q['loop']['rollout']:.2f}x | {q['batched']['training']:,.0f} | "
+                    f"{q['batched']['rollout']:,.0f} |"
+                )
     if args.breakdown:
         bench = build(batch=args.batch, hidden=hidden, **{k: v for k, v in common.items() if k != "rollouts"})
         print("\n" + breakdown(bench, args.train_steps))

@@ -13,6 +13,7 @@ replay     a recording of scenario 1 replayed through the desktop view with the 
 Each session steps the simulation itself (not paced in real time) and draws every step through the desktop
 view in a real window, so the camera and the f time series are exactly what the live app shows.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -47,7 +48,9 @@ def _session(scenario: str, driver: str, seed: int, view, record: bool = False):
     from gtr2l.scenarios.registry import get_spec
 
     spec = get_spec(scenario)
-    args = _args(scenario=scenario, driver=driver, seed=seed, no_record=not record, checkpoint=CHECKPOINTS.get(scenario))
+    args = _args(
+        scenario=scenario, driver=driver, seed=seed, no_record=not record, checkpoint=CHECKPOINTS.get(scenario)
+    )
     setup = cli.AppSetup(args, spec.name)
     session = cli._session(spec, spec.flows[0], args, setup, [view] if view is not None else [], auto_next=None)
     session.sync_risk = True  # score every decision step (the live app scores on a worker thread)
@@ -225,11 +228,20 @@ def main() -> int:
     ap.add_argument("shots", nargs="*", default=["agent-s1", "human-s6", "replay"])
     ap.add_argument("--seed-s1", type=int, default=11, help="episode seed of the S1 shots (agent and replay)")
     ap.add_argument("--seed-s6", type=int, default=1, help="episode seed of the S6 shot")
-    ap.add_argument("--scan", type=int, default=0, metavar="N",
-                    help="instead of the seeds above, pick from seeds 0..N-1 (S1: a successful drive with the "
-                         "highest risk peak; S6: the emergency where the person's action scores the highest f)")
-    ap.add_argument("--checkpoint-s6", type=Path, default=None,
-                    help="GTR2L checkpoint for the S6 shadow agent (default: gtr2l/pretrained/highway.pt)")
+    ap.add_argument(
+        "--scan",
+        type=int,
+        default=0,
+        metavar="N",
+        help="instead of the seeds above, pick from seeds 0..N-1 (S1: a successful drive with the "
+        "highest risk peak; S6: the emergency where the person's action scores the highest f)",
+    )
+    ap.add_argument(
+        "--checkpoint-s6",
+        type=Path,
+        default=None,
+        help="GTR2L checkpoint for the S6 shadow agent (default: gtr2l/pretrained/highway.pt)",
+    )
     args = ap.parse_args()
     if args.checkpoint_s6 is not None:
         CHECKPOINTS["highway"] = args.checkpoint_s6

@@ -4,6 +4,7 @@
 `make_driver(name, spec, **options)` builds one by name; an unknown name or a missing device is a UserError
 naming the valid choices or the fix. Device modules are imported only when chosen.
 """
+
 from __future__ import annotations
 
 from typing import Any

@@ -4,6 +4,7 @@ Both decide once per decision interval (`spec.decision_interval`, the interval t
 with) and hold the action over the simulation steps in between, exactly as `DrivingEnv` does, so an agent
 driving the app behaves as it did in training and evaluation.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -49,7 +50,9 @@ class AgentDriver:
             if checkpoint is None:
                 from gtr2l.errors import UserError
 
-                raise UserError("the agent driver needs a checkpoint; pass --checkpoint PATH (written by `main.py train`)")
+                raise UserError(
+                    "the agent driver needs a checkpoint; pass --checkpoint PATH (written by `main.py train`)"
+                )
             agent = load_agent(checkpoint, spec)
         self.agent = agent
         self.checkpoint = None if checkpoint is None else Path(checkpoint)

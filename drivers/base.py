@@ -5,6 +5,7 @@ A driver turns a device or a policy into a normalised action in the scenario's a
 same way. Human drivers produce a fresh action every simulation step; agent-type drivers decide once per
 decision interval and hold the action in between (``DecisionHold``).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field

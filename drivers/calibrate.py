@@ -4,6 +4,7 @@ It asks for five poses in turn (at rest, wheel full left, full right, throttle f
 reads every joystick axis in each, and works out which axis is which, its travel and its direction. Wheels
 that put throttle and brake on one shared axis are not supported (most offer a "separate pedals" mode).
 """
+
 from __future__ import annotations
 
 import time
@@ -34,8 +35,10 @@ def add_arguments(parser) -> None:
 def _moved_axis(before: Sequence[float], after: Sequence[float], exclude: set[int], what: str) -> int:
     changes = [(abs(a - b), i) for i, (b, a) in enumerate(zip(before, after)) if i not in exclude]
     if not changes or max(changes)[0] < MIN_TRAVEL:
-        raise UserError(f"no joystick axis moved when you {what}; rerun calibrate-wheel (is the wheel in a mode "
-                        "with separate pedal axes?)")
+        raise UserError(
+            f"no joystick axis moved when you {what}; rerun calibrate-wheel (is the wheel in a mode "
+            "with separate pedal axes?)"
+        )
     return max(changes)[1]
 
 
@@ -48,8 +51,9 @@ def derive_calibration(poses: dict[str, Sequence[float]], name: str = "") -> Whe
     rest, left, right = poses["rest"], poses["left"], poses["right"]
     steer = _moved_axis(left, right, set(), "turned the wheel from left to right")
     s_min, s_max = _travel(left[steer], right[steer])
-    steering = SteeringCalibration(axis=steer, raw_min=s_min, raw_max=s_max,
-                                   invert=bool(left[steer] < right[steer]))  # +1 must be left
+    steering = SteeringCalibration(
+        axis=steer, raw_min=s_min, raw_max=s_max, invert=bool(left[steer] < right[steer])
+    )  # +1 must be left
     pedals = {}
     for pedal, what in (("throttle", "pressed the throttle"), ("brake", "pressed the brake")):
         taken = {steer} | {p.axis for p in pedals.values()}
@@ -110,8 +114,10 @@ def run(args) -> int:
     if not 0 <= args.joystick < count:
         raise UserError(f"--joystick {args.joystick} does not exist; choose 0..{count - 1} from the list above")
     joystick = pygame.joystick.Joystick(args.joystick)
-    print(f"Calibrating '{names[args.joystick]}' ({joystick.get_numaxes()} axes). Follow each instruction; "
-          f"each pose is read after {args.settle:g} s.")
+    print(
+        f"Calibrating '{names[args.joystick]}' ({joystick.get_numaxes()} axes). Follow each instruction; "
+        f"each pose is read after {args.settle:g} s."
+    )
     cal = calibrate(joystick_sampler(joystick, args.settle, args.window), name=names[args.joystick])
     path = save_calibration(cal, args.output)
     print(f"steering axis {cal.steering.axis}, throttle axis {cal.throttle.axis}, brake axis {cal.brake.axis}")

@@ -22,6 +22,7 @@
 `main.py calibrate-wheel` writes one by watching the controls move; `load_calibration` validates a file and
 turns any mistake into a UserError that names the field and the fix.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -112,8 +113,10 @@ def _axis_from_table(path: Path, section: str, table, cls):
     if axis.axis < 0:
         raise UserError(f"{where} axis must be >= 0, got {axis.axis}")
     if not axis.raw_min < axis.raw_max:
-        raise UserError(f"{where} needs raw_min < raw_max (got {axis.raw_min} and {axis.raw_max}); "
-                        "use `invert = true` to flip an axis")
+        raise UserError(
+            f"{where} needs raw_min < raw_max (got {axis.raw_min} and {axis.raw_max}); "
+            "use `invert = true` to flip an axis"
+        )
     if not 0.0 <= axis.dead_zone < 0.5:
         raise UserError(f"{where} dead_zone must be in [0, 0.5), got {axis.dead_zone}")
     if isinstance(axis, SteeringCalibration) and not (
@@ -137,8 +140,10 @@ def load_calibration(path: str | Path) -> WheelCalibration:
         raise UserError(f"calibration file {path} is not valid TOML ({err}); fix it or rerun `main.py calibrate-wheel`")
     unknown = sorted(set(data) - {"name", "steering", "throttle", "brake"})
     if unknown:
-        raise UserError(f"calibration file {path} has unknown key(s) {', '.join(unknown)}; "
-                        "valid: name, [steering], [throttle], [brake]")
+        raise UserError(
+            f"calibration file {path} has unknown key(s) {', '.join(unknown)}; "
+            "valid: name, [steering], [throttle], [brake]"
+        )
     name = data.get("name", "")
     if not isinstance(name, str):
         raise UserError(f"calibration file {path}: name must be a string, got {name!r}")

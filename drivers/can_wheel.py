@@ -7,6 +7,7 @@ ignored; frames of other ids are other traffic on a shared bus and are counted i
 the rig's messages has not arrived for `timeout` seconds (200 ms by default) `status()` is not ok with a
 message naming the silent message; it recovers on the next good frame.
 """
+
 from __future__ import annotations
 
 import time
@@ -60,8 +61,10 @@ class CanWheelDriver:
         for key, role in (("steering", "steering"), ("throttle", "pedals"), ("brake", "pedals")):
             message = self.messages[role]
             if self.signals[key] not in [s.name for s in message.signals]:
-                raise UserError(f"DBC message {message.name} has no signal {self.signals[key]!r} for the {key}; "
-                                f"its signals: {', '.join(s.name for s in message.signals)}")
+                raise UserError(
+                    f"DBC message {message.name} has no signal {self.signals[key]!r} for the {key}; "
+                    f"its signals: {', '.join(s.name for s in message.signals)}"
+                )
         self.by_id = {m.frame_id: role for role, m in self.messages.items()}
         self.where = f"{interface} {channel}" if bus is None else str(getattr(bus, "channel_info", "bus"))
         self.bus = bus if bus is not None else _open_bus(interface, channel, bitrate)
@@ -104,7 +107,11 @@ class CanWheelDriver:
         for signal in message.signals:
             value = decoded.get(signal.name)
             lo, hi = signal.minimum, signal.maximum
-            if not isinstance(value, (int, float)) or (lo is not None and value < lo) or (hi is not None and value > hi):
+            if (
+                not isinstance(value, (int, float))
+                or (lo is not None and value < lo)
+                or (hi is not None and value > hi)
+            ):
                 self.malformed += 1
                 return
         if role == "steering":
@@ -132,8 +139,14 @@ class CanWheelDriver:
             self.lane.request(fired)
         lane = self.lane.value(frame.time, self.spec.decision_interval) if self.spec.lane_change else 0
         accel = self.values["throttle"] - self.values["brake"]
-        raw = {"steering_deg": steer_deg, "throttle": self.values["throttle"], "brake": self.values["brake"],
-               "received": self.received, "malformed": self.malformed, "other": self.other}
+        raw = {
+            "steering_deg": steer_deg,
+            "throttle": self.values["throttle"],
+            "brake": self.values["brake"],
+            "received": self.received,
+            "malformed": self.malformed,
+            "other": self.other,
+        }
         return DriverOutput(make_action(self.spec, accel, lane), raw)
 
     def status(self) -> DriverStatus:
@@ -143,12 +156,18 @@ class CanWheelDriver:
             name = self.messages[role].name
             if seen is None:
                 if now - self.started > self.timeout:
-                    return DriverStatus(False, f"CAN wheel rig: no {name} frame received on {self.where} - "
-                                               "switch the rig on and check the cable, or press K for keyboard")
+                    return DriverStatus(
+                        False,
+                        f"CAN wheel rig: no {name} frame received on {self.where} - "
+                        "switch the rig on and check the cable, or press K for keyboard",
+                    )
                 return DriverStatus(False, f"CAN wheel rig: waiting for {name} on {self.where}")
             if now - seen > self.timeout:
-                return DriverStatus(False, f"CAN wheel rig silent: no {name} frame for {now - seen:.2f} s on "
-                                           f"{self.where} - check the rig's power and cable, or press K for keyboard")
+                return DriverStatus(
+                    False,
+                    f"CAN wheel rig silent: no {name} frame for {now - seen:.2f} s on "
+                    f"{self.where} - check the rig's power and cable, or press K for keyboard",
+                )
         return DriverStatus(True, "")
 
     def close(self) -> None:
@@ -174,5 +193,7 @@ def _open_bus(interface: str, channel: str, bitrate: int | None) -> can.BusABC:
     try:
         return can.Bus(**kwargs)
     except (can.CanError, OSError, ValueError, ImportError) as err:
-        raise UserError(f"cannot open CAN bus {interface} {channel} ({err}); check the adapter is up "
-                        f"(e.g. `ip link set {channel} up type can bitrate 500000`) or choose --driver keyboard") from None
+        raise UserError(
+            f"cannot open CAN bus {interface} {channel} ({err}); check the adapter is up "
+            f"(e.g. `ip link set {channel} up type can bitrate 500000`) or choose --driver keyboard"
+        ) from None

@@ -6,6 +6,7 @@ keyboard would otherwise only ever drive at +-a_max). Left/A and Right/D request
 with L); a request is held for one decision interval. The driver tracks key state from the events the
 session forwards, so injected events drive it exactly like a real keyboard.
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -5,6 +5,7 @@ acceleration. Unplugging the wheel (pygame.JOYDEVICEREMOVED) makes `status()` no
 the person what to do; plugging it back in (JOYDEVICEADDED) resumes. The session forwards pygame events
 to `handle_event`.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -30,8 +31,12 @@ class WheelDriver:
     name = "wheel"
     human = True
 
-    def __init__(self, spec: ScenarioSpec, calibration: WheelCalibration | str | Path | None = None,
-                 joystick_index: int | None = None) -> None:
+    def __init__(
+        self,
+        spec: ScenarioSpec,
+        calibration: WheelCalibration | str | Path | None = None,
+        joystick_index: int | None = None,
+    ) -> None:
         if calibration is None:
             calibration = DEFAULT_CALIBRATION
         self.calibration = calibration if isinstance(calibration, WheelCalibration) else load_calibration(calibration)
@@ -65,8 +70,10 @@ class WheelDriver:
             return False
         need = max(a.axis for a in self.calibration.axes().values()) + 1
         if joystick.get_numaxes() < need:
-            self.problem = (f"'{joystick.get_name()}' has {joystick.get_numaxes()} axes but the calibration uses "
-                            f"axis {need - 1} - run `main.py calibrate-wheel` for this wheel")
+            self.problem = (
+                f"'{joystick.get_name()}' has {joystick.get_numaxes()} axes but the calibration uses "
+                f"axis {need - 1} - run `main.py calibrate-wheel` for this wheel"
+            )
             return False
         self.joystick, self.problem = joystick, ""
         return True

@@ -1,4 +1,5 @@
 """Reading the lab's torch checkpoint files safely (weights_only=True), with one clear error for a bad file."""
+
 from __future__ import annotations
 
 from pathlib import Path

@@ -3,6 +3,7 @@
 The ego starts at x=0 heading east; cars drive at constant speed ahead of it; the goal is at x=goal_x.
 A collision event fires when the ego overlaps a car (bounding boxes on a straight road).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -27,8 +28,10 @@ class FakeBackend:
         rng = np.random.default_rng(seed)
         self.t, self.k = 0.0, 0
         self.ego = dict(x=0.0, y=0.0, v=8.0, a=0.0, lane=0)
-        self.cars = [dict(id=f"car{i}", x=30.0 + 40.0 * i + rng.uniform(0, 10), y=LANE_WIDTH * (i % 2),
-                          v=rng.uniform(3.0, 7.0)) for i in range(self.n_cars)]
+        self.cars = [
+            dict(id=f"car{i}", x=30.0 + 40.0 * i + rng.uniform(0, 10), y=LANE_WIDTH * (i % 2), v=rng.uniform(3.0, 7.0))
+            for i in range(self.n_cars)
+        ]
         self.frame = self._frame(())
         return self.frame
 
@@ -55,17 +58,31 @@ class FakeBackend:
 
     def _frame(self, events) -> Frame:
         e = self.ego
-        ego = EgoState(x=e["x"], y=e["y"], speed=e["v"], accel=e["a"], heading=0.0, lane_index=e["lane"],
-                       route_progress=e["x"])
+        ego = EgoState(
+            x=e["x"], y=e["y"], speed=e["v"], accel=e["a"], heading=0.0, lane_index=e["lane"], route_progress=e["x"]
+        )
         actors = tuple(RoadUser(c["id"], "vehicle", c["x"], c["y"], c["v"], 0.0, 4.5, 1.8) for c in self.cars)
-        return Frame(time=round(self.t, 6), step=self.k, ego=ego, actors=actors,
-                     goal_distance=max(self.goal_x - e["x"], 0.0), events=events)
+        return Frame(
+            time=round(self.t, 6),
+            step=self.k,
+            ego=ego,
+            actors=actors,
+            goal_distance=max(self.goal_x - e["x"], 0.0),
+            events=events,
+        )
 
     def road_map(self) -> RoadMap:
-        lanes = tuple(Lane(f"lane{i}", ((-50.0, LANE_WIDTH * i), (self.goal_x + 50.0, LANE_WIDTH * i)), LANE_WIDTH)
-                      for i in range(2))
-        return RoadMap("fake", lanes=lanes, route=((0.0, 0.0), (self.goal_x, 0.0)), goal=(self.goal_x, 0.0),
-                       bounds=(-50.0, -5.0, self.goal_x + 50.0, 10.0))
+        lanes = tuple(
+            Lane(f"lane{i}", ((-50.0, LANE_WIDTH * i), (self.goal_x + 50.0, LANE_WIDTH * i)), LANE_WIDTH)
+            for i in range(2)
+        )
+        return RoadMap(
+            "fake",
+            lanes=lanes,
+            route=((0.0, 0.0), (self.goal_x, 0.0)),
+            goal=(self.goal_x, 0.0),
+            bounds=(-50.0, -5.0, self.goal_x + 50.0, 10.0),
+        )
 
     def close(self) -> None:
         pass
@@ -83,7 +100,17 @@ class OpenRoadBackend(FakeBackend):
 
 def fake_spec(lane_change: bool = False, **overrides) -> ScenarioSpec:
     """A ScenarioSpec whose backend is FakeBackend (goal features on, short time limit)."""
-    base = ScenarioSpec(name="fake", env_id="gtr2l/Fake-v0", paper_index=0, description="test road",
-                        make_backend=lambda flow=None, **kw: FakeBackend(**kw), flows=("1",), lane_change=lane_change,
-                        has_goal_feature=True, goal_reward=True, d_max=200.0, time_limit=30.0)
+    base = ScenarioSpec(
+        name="fake",
+        env_id="gtr2l/Fake-v0",
+        paper_index=0,
+        description="test road",
+        make_backend=lambda flow=None, **kw: FakeBackend(**kw),
+        flows=("1",),
+        lane_change=lane_change,
+        has_goal_feature=True,
+        goal_reward=True,
+        d_max=200.0,
+        time_limit=30.0,
+    )
     return dataclasses.replace(base, **overrides)

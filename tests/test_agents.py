@@ -1,5 +1,6 @@
 """Agents and training: every method trains on a tiny road, resume is exact, and the paper's equations
 (c*, the dual step, the −c* target, the risk shield) match hand-computed values."""
+
 from __future__ import annotations
 
 import math
@@ -7,19 +8,24 @@ import math
 import numpy as np
 import pytest
 import torch
-
 from fake_backend import fake_spec
+
 from gtr2l.agents import METHODS, agent_class, load_agent, make_agent
 from gtr2l.agents.model_based import ModelBasedAgent
+from gtr2l.agents.replay import ReplayBuffer
 from gtr2l.agents.safety import ObservationReward, c_star, dual_step, reward_bounds
 from gtr2l.errors import UserError
 from gtr2l.scenarios.env import DrivingEnv
-from gtr2l.agents.replay import ReplayBuffer
 from gtr2l.training.train import Trainer, read_progress, resume_trainer
 
 TINY = {"hidden_sizes": [32, 32], "learning_starts": 60, "batch_size": 32}
-TINY_MODEL = {"world_model": {"hidden": [32, 32], "ensemble_size": 3, "max_epochs": 3},
-              "model_fit_updates": 10, "model_min_transitions": 64, "imagine_every": 2, "rollout_batch": 16}
+TINY_MODEL = {
+    "world_model": {"hidden": [32, 32], "ensemble_size": 3, "max_epochs": 3},
+    "model_fit_updates": 10,
+    "model_min_transitions": 64,
+    "imagine_every": 2,
+    "rollout_batch": 16,
+}
 
 
 def tiny(method: str) -> dict:
@@ -85,7 +91,7 @@ def test_c_star_matches_hand_computation():
     assert reward_bounds(fake_spec(omega1=5.0, v_max=13.89)) == pytest.approx((2.778, -math.log(2.0)))
     # with those bounds, crashing after H steps at top speed is exactly as good as standing still forever
     r_max, h, g = 1.389, 5, 0.99
-    crash = r_max * (1 - g ** h) / (1 - g) - g ** h * c_star(r_max, 0.0, g, h)
+    crash = r_max * (1 - g**h) / (1 - g) - g**h * c_star(r_max, 0.0, g, h)
     assert crash == pytest.approx(0.0, abs=1e-9)
 
 
@@ -112,11 +118,17 @@ def test_unsafe_transitions_get_minus_c_star_target():
     spec = fake_spec()
     agent = make_agent("gtr2l", spec, {**TINY, **TINY_MODEL})
     agent.lam = 0.5
-    batch = {"obs": torch.zeros(2, spec.obs_dim), "act": torch.zeros(2, 1), "rew": torch.tensor([1.0, -1.0]),
-             "cost": torch.tensor([0.0, 1.0]), "next_obs": torch.zeros(2, spec.obs_dim), "done": torch.tensor([0.0, 1.0])}
+    batch = {
+        "obs": torch.zeros(2, spec.obs_dim),
+        "act": torch.zeros(2, 1),
+        "rew": torch.tensor([1.0, -1.0]),
+        "cost": torch.tensor([0.0, 1.0]),
+        "next_obs": torch.zeros(2, spec.obs_dim),
+        "done": torch.tensor([0.0, 1.0]),
+    }
     y = agent.td_target(batch)
     r_max, r_min = reward_bounds(spec)
-    expected = (r_max - r_min) / (0.99 ** 5 * 0.01) + 0.5 / 0.99 ** 5 - r_max / 0.01
+    expected = (r_max - r_min) / (0.99**5 * 0.01) + 0.5 / 0.99**5 - r_max / 0.01
     assert y[1].item() == pytest.approx(-expected, rel=1e-6)
     assert y[0].item() != pytest.approx(-expected)
 
@@ -127,11 +139,15 @@ def test_shield_takes_the_lowest_risk_candidate(monkeypatch):
     obs = np.zeros(agent.obs_dim, dtype=np.float32)
     monkeypatch.setattr(agent, "act", lambda o, deterministic=False: np.array([0.2], dtype=np.float32))
     # candidate 0 is the policy's own action, then 3 perturbed ones
-    monkeypatch.setattr(agent, "shield_score", lambda o, acts, lookahead=None: np.array([0.9, 0.6, 0.2, 0.4])[: len(acts)])
+    monkeypatch.setattr(
+        agent, "shield_score", lambda o, acts, lookahead=None: np.array([0.9, 0.6, 0.2, 0.4])[: len(acts)]
+    )
     action, info = agent.shielded_act(obs)
     assert info["shield_used"] and info["f_before"] == 0.9 and info["f_after"] == 0.2 and info["candidates"] == 4
     assert action.shape == (1,) and action[0] != 0.2
-    monkeypatch.setattr(agent, "shield_score", lambda o, acts, lookahead=None: np.array([0.3, 0.1, 0.1, 0.1])[: len(acts)])
+    monkeypatch.setattr(
+        agent, "shield_score", lambda o, acts, lookahead=None: np.array([0.3, 0.1, 0.1, 0.1])[: len(acts)]
+    )
     action, info = agent.shielded_act(obs)  # below the threshold: the policy's action, untouched
     assert not info["shield_used"] and info["candidates"] == 0 and action[0] == pytest.approx(0.2)
 
@@ -174,8 +190,9 @@ def test_ablation_switches_reach_the_world_model():
     spec = fake_spec()
     full = make_agent("gtr2l", spec, {**TINY, **TINY_MODEL})
     assert full.world_model.n_levels == 2 and full.world_model.config.adaptive_horizon
-    ablated = make_agent("gtr2l", spec, {**TINY, **TINY_MODEL, "game_reasoning": False, "adaptive_horizon": False,
-                                         "reachability": False})
+    ablated = make_agent(
+        "gtr2l", spec, {**TINY, **TINY_MODEL, "game_reasoning": False, "adaptive_horizon": False, "reachability": False}
+    )
     cfg = ablated.world_model.config
     assert ablated.world_model.n_levels == 1 and not cfg.adaptive_horizon and not cfg.reachability
     # without reachability the barrier is not trained

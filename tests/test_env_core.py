@@ -1,11 +1,12 @@
 """DrivingEnv over a fake backend: action mapping, reward/cost equations, termination, determinism."""
+
 import math
 
 import numpy as np
 import pytest
+from fake_backend import fake_spec
 from gymnasium.utils.env_checker import check_env
 
-from fake_backend import fake_spec
 from gtr2l.scenarios import get_spec
 from gtr2l.scenarios.env import DrivingEnv, action_to_control, control_to_action
 from gtr2l.scenarios.frame import Control, EgoState, Frame

@@ -1,4 +1,5 @@
 """`main.py evaluate`: the metrics table and CSVs for IDM on a SUMO scenario; bad input exits 2."""
+
 import csv
 
 import main
@@ -6,8 +7,24 @@ import main
 
 def test_evaluate_idm_prints_table_and_writes_csv(tmp_path, capsys):
     out = tmp_path / "idm.csv"
-    assert main.main(["evaluate", "--method", "idm", "--scenario", "left-turn", "--flow", "2",
-                      "--episodes", "2", "--csv", str(out)]) == 0
+    assert (
+        main.main(
+            [
+                "evaluate",
+                "--method",
+                "idm",
+                "--scenario",
+                "left-turn",
+                "--flow",
+                "2",
+                "--episodes",
+                "2",
+                "--csv",
+                str(out),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "| left-turn (flow 2) | idm |" in text and "DS" in text
     rows = list(csv.DictReader(out.open()))

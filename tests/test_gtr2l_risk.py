@@ -1,20 +1,28 @@
 """GTR2L's risk as constrained and as shielded: f(s^m, a^m), the hinge option, c*'s bounds, the calibration in
 the checkpoint."""
+
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-
 from fake_backend import fake_spec
+
 from gtr2l.agents import load_agent, make_agent
 from gtr2l.agents.safety import c_star, reward_bounds
 from gtr2l.errors import UserError
 from gtr2l.models.calibration import RiskCalibration
 
-TINY = {"hidden_sizes": [32, 32], "learning_starts": 60, "batch_size": 32,
-        "world_model": {"hidden": [32, 32], "ensemble_size": 3, "max_epochs": 3},
-        "model_fit_updates": 10, "model_min_transitions": 64, "imagine_every": 2, "rollout_batch": 16}
+TINY = {
+    "hidden_sizes": [32, 32],
+    "learning_starts": 60,
+    "batch_size": 32,
+    "world_model": {"hidden": [32, 32], "ensemble_size": 3, "max_epochs": 3},
+    "model_fit_updates": 10,
+    "model_min_transitions": 64,
+    "imagine_every": 2,
+    "rollout_batch": 16,
+}
 PRETRAINED = Path(__file__).resolve().parents[1] / "gtr2l" / "pretrained"
 
 
@@ -42,8 +50,9 @@ def test_lookahead_reading_is_the_imagined_final_risk_and_carries_the_actor_grad
     f = agent.constrained_risk(o, a, grad=True)
     torch.manual_seed(3)
     first = [a.detach()]
-    img = agent.world_model.imagine(o, lambda x: first.pop() if first else agent.policy_for_imagination(x),
-                                    barrier=agent.barrier)
+    img = agent.world_model.imagine(
+        o, lambda x: first.pop() if first else agent.policy_for_imagination(x), barrier=agent.barrier
+    )
     assert torch.allclose(f.detach(), img.final_risk(), atol=1e-6)  # Eq. 12: f at each start's last step
     agent.actor.zero_grad()
     f.sum().backward()
@@ -81,16 +90,18 @@ def test_c_star_reward_bounds_readings():
     assert (rep.r_max, rep.r_min) == (3.0, -2.0)
     assert (last.r_max, last.r_min) == (0.5, 0.25)
     assert last.c_star() == pytest.approx(c_star(0.5, 0.25, 0.99, 5, 0.0))
-    fixed = make_agent("gtr2l", spec, {**TINY, "reward_bounds": "replay", "reward_max": 7.0, "reward_min": -1.0,
-                                       "safe_horizon": 3})
+    fixed = make_agent(
+        "gtr2l", spec, {**TINY, "reward_bounds": "replay", "reward_max": 7.0, "reward_min": -1.0, "safe_horizon": 3}
+    )
     assert fixed.c_star() == pytest.approx(c_star(7.0, -1.0, 0.99, 3, 0.0))
 
 
 def test_calibration_is_stored_in_and_loaded_from_the_checkpoint(tmp_path):
     agent, obs = ready_agent()
     assert agent.calibrated(np.array([0.3]))[0] == 0.3  # no calibration: identity
-    agent.risk_calibration = RiskCalibration.fit(np.array([0.1, 0.5, 0.9, 0.95]), np.array([0, 0, 1, 1]),
-                                                 threshold=0.3, fitted_on="hand")
+    agent.risk_calibration = RiskCalibration.fit(
+        np.array([0.1, 0.5, 0.9, 0.95]), np.array([0, 0, 1, 1]), threshold=0.3, fitted_on="hand"
+    )
     agent.save(tmp_path / "a.pt")
     raw = torch.load(tmp_path / "a.pt", weights_only=True)
     assert raw["extra"]["risk_calibration"]["threshold"] == 0.3
@@ -138,8 +149,9 @@ def test_the_warning_reading_and_its_calibration_round_trip_through_the_checkpoi
     from gtr2l.training.risk_quality import use_reading
 
     agent, obs = ready_agent()
-    cal = RiskCalibration.fit(np.array([0.0, 0.2, 0.6, 0.9]), np.array([0, 0, 1, 1]), threshold=0.25,
-                              reading="path_h4", fitted_on="hand")
+    cal = RiskCalibration.fit(
+        np.array([0.0, 0.2, 0.6, 0.9]), np.array([0, 0, 1, 1]), threshold=0.25, reading="path_h4", fitted_on="hand"
+    )
     use_reading(agent, "path_h4", cal)  # the overlay / shield read 4 fixed steps; training keeps Eq. 11
     assert agent.world_model.config.warning_steps == 4 and agent.config.warning_rollout == "hold"
     agent.save(tmp_path / "w.pt")

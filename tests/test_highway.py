@@ -1,4 +1,5 @@
 """Scenario 6 (highway-env backend): gym API, observation layout, determinism, emergencies, ego physics."""
+
 from __future__ import annotations
 
 import math

@@ -1,10 +1,11 @@
 """IDM equation and the paper's metrics against hand-computed values."""
+
 import math
 
 import numpy as np
 import pytest
-
 from fake_backend import fake_spec
+
 from gtr2l.agents.idm import IDMDriver, IDMParams, idm_acceleration
 from gtr2l.scenarios.env import DrivingEnv
 from gtr2l.scenarios.frame import EgoState, Frame, LightState, RoadUser
@@ -48,7 +49,9 @@ def _rec(success=False, collision=False, violation=False, speed=5.0, seed=0):
 
 
 def test_metrics_windows_and_ds_hand_computed():
-    recs = [_rec(success=i < 7, collision=i >= 8) for i in range(10)] + [_rec(success=i < 9, violation=i == 9) for i in range(10)]
+    recs = [_rec(success=i < 7, collision=i >= 8) for i in range(10)] + [
+        _rec(success=i < 9, violation=i == 9) for i in range(10)
+    ]
     rates = window_rates(recs)
     assert list(rates["SR"]) == [0.7, 0.9] and list(rates["CR"]) == [0.2, 0.0] and list(rates["VR"]) == [0.0, 0.1]
     m = run_metrics(recs, v_max=10.0)

@@ -6,6 +6,7 @@ goes to the module a statement names: `from a.b import c` reaches `a.b.c` when t
 A package's `__init__` re-exporting its own submodules is a facade, not a dependency, so edges from a package
 `__init__` into its own subtree are left out; everything else counts.
 """
+
 from __future__ import annotations
 
 import ast
@@ -99,6 +100,7 @@ KNOWN_CYCLES: list[list[str]] = []  # none; a cycle that cannot be broken yet is
 
 def subpackage_graph(graph: dict[str, set[str]]) -> dict[str, set[str]]:
     """The module graph collapsed onto gtr2l's subpackages (gtr2l.agents, gtr2l.training, ...)."""
+
     def part(module: str) -> str:
         return ".".join(module.split(".")[:2])
 
@@ -106,7 +108,8 @@ def subpackage_graph(graph: dict[str, set[str]]) -> dict[str, set[str]]:
     for module, targets in graph.items():
         if module.startswith("gtr2l."):
             collapsed.setdefault(part(module), set()).update(
-                part(t) for t in targets if t.startswith("gtr2l.") and part(t) != part(module))
+                part(t) for t in targets if t.startswith("gtr2l.") and part(t) != part(module)
+            )
     return collapsed
 
 
@@ -115,7 +118,9 @@ def test_the_checker_finds_a_cycle():
     assert find_cycles({"a": {"b"}, "b": set()}) == []
     modules = {"p": Path("p/__init__.py"), "p.x": Path("p/x.py")}
     assert subpackage_graph({"gtr2l.a.x": {"gtr2l.b.y"}, "gtr2l.b.y": {"gtr2l.a.z"}}) == {
-        "gtr2l.a": {"gtr2l.b"}, "gtr2l.b": {"gtr2l.a"}}
+        "gtr2l.a": {"gtr2l.b"},
+        "gtr2l.b": {"gtr2l.a"},
+    }
     assert _is_package("p", modules) and not _is_package("p.x", modules)
 
 
@@ -132,6 +137,11 @@ def test_no_cycles_between_gtr2l_subpackages():
 
 def test_gtr2l_never_imports_app_or_drivers():
     graph = import_graph(project_modules())
-    bad = sorted(f"{m} -> {t}" for m, ts in graph.items() if m.startswith("gtr2l") for t in ts
-                 if t.split(".")[0] in ("app", "drivers", "main"))
+    bad = sorted(
+        f"{m} -> {t}"
+        for m, ts in graph.items()
+        if m.startswith("gtr2l")
+        for t in ts
+        if t.split(".")[0] in ("app", "drivers", "main")
+    )
     assert bad == []

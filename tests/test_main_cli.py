@@ -1,4 +1,5 @@
 """`main.py` itself: mistyped commands, `pretrained` as a command, `evaluate`'s checkpoint checks, crash causes."""
+
 from __future__ import annotations
 
 import subprocess
@@ -15,8 +16,10 @@ ROOT = Path(__file__).resolve().parent.parent
 HIGHWAY = str(ROOT / "gtr2l" / "pretrained" / "highway.pt")  # a shipped GTR2L agent trained on highway
 
 
-@pytest.mark.parametrize("word, suggestion", [("trian", "train"), ("evalute", "evaluate"), ("wbe", "web"),
-                                              ("scenario", "scenarios"), ("draw-mpa", "draw-map")])
+@pytest.mark.parametrize(
+    "word, suggestion",
+    [("trian", "train"), ("evalute", "evaluate"), ("wbe", "web"), ("scenario", "scenarios"), ("draw-mpa", "draw-map")],
+)
 def test_a_mistyped_command_names_the_closest_one(capsys, word, suggestion):
     assert main.main([word, "--scenario", "left-turn"]) == 2
     assert capsys.readouterr().err.strip() == f"error: unknown command '{word}' — did you mean '{suggestion}'?"
@@ -41,20 +44,34 @@ def test_pretrained_is_a_command_and_still_a_module(capsys, tmp_path):
     assert exit_.value.code == 0 and "run_dir" in capsys.readouterr().out
     assert main.main(["pretrained", str(tmp_path / "no-such-run")]) == 2
     assert "no-such-run" in capsys.readouterr().err
-    done = subprocess.run([sys.executable, "-m", "gtr2l.training.pretrained", "--help"], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-m", "gtr2l.training.pretrained", "--help"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 0 and "run_dir" in done.stdout
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--method", "sac", "--scenario", "highway", "--checkpoint", HIGHWAY],
-     "is a gtr2l checkpoint, not sac; pass --method gtr2l"),
-    (["--method", "gtr2l", "--scenario", "left-turn", "--checkpoint", HIGHWAY],
-     "was trained on highway, not left-turn; pass --scenario highway"),
-    (["--method", "idm", "--scenario", "highway", "--checkpoint", HIGHWAY], "--method idm needs no checkpoint"),
-    (["--method", "gtr2l", "--scenario", "highway", "--checkpoint", HIGHWAY, HIGHWAY, "--seeds", "4"],
-     "2 checkpoint(s) but 1 run seed(s) in --seeds"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (
+            ["--method", "sac", "--scenario", "highway", "--checkpoint", HIGHWAY],
+            "is a gtr2l checkpoint, not sac; pass --method gtr2l",
+        ),
+        (
+            ["--method", "gtr2l", "--scenario", "left-turn", "--checkpoint", HIGHWAY],
+            "was trained on highway, not left-turn; pass --scenario highway",
+        ),
+        (["--method", "idm", "--scenario", "highway", "--checkpoint", HIGHWAY], "--method idm needs no checkpoint"),
+        (
+            ["--method", "gtr2l", "--scenario", "highway", "--checkpoint", HIGHWAY, HIGHWAY, "--seeds", "4"],
+            "2 checkpoint(s) but 1 run seed(s) in --seeds",
+        ),
+    ],
+)
 def test_evaluate_says_when_the_checkpoint_does_not_match(capsys, argv, message):
     assert main.main(["evaluate", "--episodes", "1", *argv]) == 2
     err = capsys.readouterr().err
@@ -72,6 +89,7 @@ def test_evaluate_run_seeds_follow_the_checkpoints_unless_given():
 
 def test_a_simulator_crash_shows_its_cause(capsys, monkeypatch):
     """SumoCrashError is raised `from` libsumo's error: the cause and where it happened are printed, exit 1."""
+
     def run(args):
         try:
             raise ConnectionError("connection closed by SUMO")  # stands in for libsumo's FatalTraCIError

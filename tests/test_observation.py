@@ -1,4 +1,5 @@
 """The shared observation builder: sector assignment, normalisation, layout per scenario."""
+
 import math
 
 import numpy as np
@@ -10,16 +11,31 @@ from gtr2l.scenarios.observation import EMPTY_SECTOR, ObservationLayout, build_o
 
 
 def _frame(actors=(), heading=0.0, lights=(), goal=math.inf, speed=10.0):
-    return Frame(time=0.0, step=0, ego=EgoState(x=0.0, y=0.0, speed=speed, accel=0.0, heading=heading),
-                 actors=tuple(actors), lights=tuple(lights), goal_distance=goal)
+    return Frame(
+        time=0.0,
+        step=0,
+        ego=EgoState(x=0.0, y=0.0, speed=speed, accel=0.0, heading=heading),
+        actors=tuple(actors),
+        lights=tuple(lights),
+        goal_distance=goal,
+    )
 
 
 def _car(i, x, y, speed=5.0, heading=0.0):
     return RoadUser(id=str(i), kind="vehicle", x=x, y=y, speed=speed, heading=heading, length=4.5, width=1.8)
 
 
-@pytest.mark.parametrize("name,dim", [("left-turn", 26), ("crossing", 26), ("two-signals", 29),
-                                      ("composite", 29), ("ped-left-turn", 27), ("highway", 27)])
+@pytest.mark.parametrize(
+    "name,dim",
+    [
+        ("left-turn", 26),
+        ("crossing", 26),
+        ("two-signals", 29),
+        ("composite", 29),
+        ("ped-left-turn", 27),
+        ("highway", 27),
+    ],
+)
 def test_dimensions(name, dim):
     spec = get_spec(name)
     assert spec.obs_dim == dim
@@ -57,8 +73,9 @@ def test_nearest_wins_and_range_cut():
 def test_goal_and_light_features():
     spec = get_spec("two-signals")
     lay = ObservationLayout.for_spec(spec)
-    obs = build_observation(_frame(goal=400.0, lights=[LightState("a", 0, 0, "r", 50.0),
-                                                       LightState("b", 0, 0, "g", -10.0)]), spec)
+    obs = build_observation(
+        _frame(goal=400.0, lights=[LightState("a", 0, 0, "r", 50.0), LightState("b", 0, 0, "g", -10.0)]), spec
+    )
     assert obs[lay.goal_index] == pytest.approx(2 * 400 / 800 - 1)
     assert obs[lay.light_distance_index] == pytest.approx(2 * 50 / 200 - 1)
     assert obs[lay.light_phase_index] == 1.0  # red; the passed green light is ignored

@@ -1,4 +1,5 @@
 """The reference driver certifies the SUMO scenarios passable; both collision models detect a staged crash."""
+
 import math
 
 import numpy as np
@@ -10,6 +11,7 @@ from gtr2l.scenarios.sumo.backend import PAPER_CHECK_STEPS, SumoBackend, paper_r
 from gtr2l.scenarios.sumo.binaries import load_libsumo
 from gtr2l.scenarios.sumo.demand import EGO_ROUTE_ID
 from gtr2l.training.evaluate import make_policy, run_episode
+
 
 # Seeds 0..9 are tuning seeds, never the evaluation seeds of docs/results/scenarios.md. S4's episodes are 300 s
 # of traffic each (minutes of CPU for ten): `make test PYTEST_ARGS="-m slow"` runs it.
@@ -31,7 +33,9 @@ def _assert_passes(name, flow, seeds):
         outcomes = {}
         for seed in seeds:
             r = run_episode(env, policy, seed)
-            outcomes[seed] = "goal" if r.success else "collision" if r.collision else "violation" if r.violation else "timeout"
+            outcomes[seed] = (
+                "goal" if r.success else "collision" if r.collision else "violation" if r.violation else "timeout"
+            )
         passed = sum(o == "goal" for o in outcomes.values())
         assert passed >= len(outcomes) - 1, f"{name} flow {env.flow}: the reference driver failed {outcomes}"
         assert "collision" not in outcomes.values() or passed == len(outcomes) - 1

@@ -1,5 +1,6 @@
 """gymnasium's `check_env` over every registered `gtr2l/*` id (as highway-env's tests/envs/test_gym.py does):
 a scenario is tested by being registered, with nothing to add here."""
+
 import gymnasium as gym
 import pytest
 from gymnasium.utils.env_checker import check_env

@@ -1,12 +1,13 @@
 """The risk-quality metrics against hand (scikit-learn-equivalent) values on fixed data, and the TTC baseline."""
+
 import math
 
 import numpy as np
 import pytest
 
 from gtr2l.scenarios.frame import EgoState, Frame, RoadUser
-from gtr2l.training import risk_metrics as M
 from gtr2l.scenarios.ttc import inverse_ttc
+from gtr2l.training import risk_metrics as M
 from gtr2l.training.risk_quality import load_logs, save_logs
 
 
@@ -23,12 +24,20 @@ def test_auroc_and_average_precision_match_scikit_learn_values():
 
 
 def episodes():
-    crash = M.EpisodeLog(1, "d", np.arange(0.0, 5.0, 0.5), {"r": np.array([0, 0, .6, 0, 0, 0, .7, .8, .9, .9])},
-                         collision_time=5.1, duration=5.1)
-    late = M.EpisodeLog(2, "d", np.arange(0.0, 3.0, 0.5), {"r": np.array([.9, 0, 0, 0, 0, 0])},
-                        collision_time=3.2, duration=3.2)
-    safe = M.EpisodeLog(3, "d", np.arange(0.0, 60.0, 0.5), {"r": np.where(np.arange(120) % 40 == 5, 0.65, 0.1)},
-                        duration=60.0)
+    crash = M.EpisodeLog(
+        1,
+        "d",
+        np.arange(0.0, 5.0, 0.5),
+        {"r": np.array([0, 0, 0.6, 0, 0, 0, 0.7, 0.8, 0.9, 0.9])},
+        collision_time=5.1,
+        duration=5.1,
+    )
+    late = M.EpisodeLog(
+        2, "d", np.arange(0.0, 3.0, 0.5), {"r": np.array([0.9, 0, 0, 0, 0, 0])}, collision_time=3.2, duration=3.2
+    )
+    safe = M.EpisodeLog(
+        3, "d", np.arange(0.0, 60.0, 0.5), {"r": np.where(np.arange(120) % 40 == 5, 0.65, 0.1)}, duration=60.0
+    )
     return [crash, late, safe]
 
 
@@ -53,8 +62,9 @@ def test_bootstrap_over_episodes_and_reliability():
     rel = M.reliability(np.array([0.05, 0.15, 0.12, 0.95]), np.array([0, 1, 0, 1]), bins=10)
     assert rel == [(0.0, 0.05, 0.0, 1), (0.1, pytest.approx(0.135), 0.5, 2), (0.9, 0.95, 1.0, 1)]
     # ECE = (1·0.05 + 2·|0.135 - 0.5| + 1·0.05) / 4
-    assert M.expected_calibration_error(np.array([0.05, 0.15, 0.12, 0.95]), np.array([0, 1, 0, 1])) == \
-        pytest.approx((0.05 + 2 * 0.365 + 0.05) / 4)
+    assert M.expected_calibration_error(np.array([0.05, 0.15, 0.12, 0.95]), np.array([0, 1, 0, 1])) == pytest.approx(
+        (0.05 + 2 * 0.365 + 0.05) / 4
+    )
 
 
 def frame_with(*actors, speed=10.0):
@@ -93,8 +103,14 @@ def test_readings_derived_from_the_logged_steps_by_hand():
 
     c = np.array([[0.1, 0.5], [0.2, 0.0], [0.5, 0.5]])  # ĉ at steps 1..3 (rows) for two decision steps
     f = np.array([[0.2, 0.6], [0.3, 0.1], [0.6, 0.6]])
-    scores = {"m_star": np.array([2.0, 1.0]), **{f"c{t + 1}": c[t] for t in range(3)},
-              **{f"f{t + 1}": f[t] for t in range(3)}, "pc1": c[0], "pc2": np.array([0.0, 0.0]), "pc3": np.array([0.5, 0.5])}
+    scores = {
+        "m_star": np.array([2.0, 1.0]),
+        **{f"c{t + 1}": c[t] for t in range(3)},
+        **{f"f{t + 1}": f[t] for t in range(3)},
+        "pc1": c[0],
+        "pc2": np.array([0.0, 0.0]),
+        "pc3": np.array([0.5, 0.5]),
+    }
     out = derive_readings(scores)
     # the paper's path: m* = 2 -> 1 - 0.9·0.8; m* = 1 -> 0.5; f(s^m, a^m) = f at step m*
     assert out["path"].tolist() == pytest.approx([1 - 0.9 * 0.8, 0.5]) and out["f_m"].tolist() == [0.3, 0.6]

@@ -1,4 +1,5 @@
 """SUMO backend pieces: net cache, road map, collision geometry, bad input, crash recovery."""
+
 import dataclasses
 import math
 import shutil
@@ -280,7 +281,9 @@ def test_two_signals_lights_and_road_map():
         m = b.road_map()
         ids = {sl.light_id for sl in m.stop_lines}
         assert {lt.id for lt in frame.lights} <= ids  # the ego's signals have stop lines on the map
-        assert len(m.stop_lines) == 2 * (2 * 3 + 2 * 2)  # per junction: two 3-lane arterial and two 2-lane side approaches
+        assert len(m.stop_lines) == 2 * (
+            2 * 3 + 2 * 2
+        )  # per junction: two 3-lane arterial and two 2-lane side approaches
     finally:
         b.close()
 
@@ -426,9 +429,11 @@ def test_reading_the_ego_lane_only_where_it_matters_changes_nothing():
     goal, a lane change) and the route coordinate moves on by speed * DT elsewhere. Every Frame and event must
     be what the reference mode (the lane read every step) gives: through S3's two signals (red-light checks),
     S5's left turn (a junction, lane changes) and S1 up to its goal."""
-    plans = {"two-signals": ("1", [Control(1.0)] * 30 + [Control(0.0)] * 60),
-             "ped-left-turn": ("default", [Control(1.5), Control(1.5, 1)] * 6 + [Control(0.5)] * 60),
-             "left-turn": ("1", [Control(2.0)] * 80)}
+    plans = {
+        "two-signals": ("1", [Control(1.0)] * 30 + [Control(0.0)] * 60),
+        "ped-left-turn": ("default", [Control(1.5), Control(1.5, 1)] * 6 + [Control(0.5)] * 60),
+        "left-turn": ("1", [Control(2.0)] * 80),
+    }
     for name, (flow, controls) in plans.items():
         fast, reference = SumoBackend(name, flow=flow), SumoBackend(name, flow=flow, reference=True)
         try:
@@ -442,8 +447,7 @@ def test_reading_the_ego_lane_only_where_it_matters_changes_nothing():
 def _plans(rng, lane_change: bool):
     """(controls, steps per call) of the drives compared: full throttle into traffic, an ego standing while
     traffic passes (long calls that outlast the watch and list afresh), and random controls."""
-    random = [Control(float(rng.uniform(-4.0, 3.0)), int(rng.integers(-1, 2)) if lane_change else 0)
-              for _ in range(60)]
+    random = [Control(float(rng.uniform(-4.0, 3.0)), int(rng.integers(-1, 2)) if lane_change else 0) for _ in range(60)]
     return (([Control(3.0)] * 80, 5), ([Control(-3.0)] * 10, 40), (random, int(rng.integers(1, 8))))
 
 
@@ -476,8 +480,9 @@ def test_the_fast_path_finds_what_the_reference_mode_finds(name, monkeypatch):
     assert geometric >= 1, f"{name}: no geometric hit was compared"
 
 
-@pytest.mark.parametrize("name, flow", [("left-turn", "2"), ("two-signals", "2"), ("composite", "mixed"),
-                                        ("ped-left-turn", "default")])
+@pytest.mark.parametrize(
+    "name, flow", [("left-turn", "2"), ("two-signals", "2"), ("composite", "mixed"), ("ped-left-turn", "default")]
+)
 def test_vehicles_stay_within_the_motion_bounds(name, flow):
     """A watched vehicle is not read while it cannot have come close enough: every vehicle's front must stay
     within motion_bounds.vehicle_reach(k, v) of where it was, at speed v, k steps before, through junctions, the
@@ -489,8 +494,9 @@ def test_vehicles_stay_within_the_motion_bounds(name, flow):
     try:
         b.reset(2)
         bounds = b.motion_bounds
-        assert (bounds.vehicle_accel, bounds.vehicle_speed_cap) == ((3.0, 15.0) if name == "left-turn"
-                                                                    else (2.6, pytest.approx(200 / 3.6)))
+        assert (bounds.vehicle_accel, bounds.vehicle_speed_cap) == (
+            (3.0, 15.0) if name == "left-turn" else (2.6, pytest.approx(200 / 3.6))
+        )
         tracks: dict[str, list] = {}
         for _ in range(300):
             b.step(Control(-3.0), observe=False)  # the ego waits at its start; the traffic drives

@@ -1,12 +1,17 @@
 """`main.py scenarios` and `main.py draw-map`."""
+
 import main
 
 
 def test_scenarios_lists_every_environment(capsys):
     assert main.main(["scenarios"]) == 0
     out = capsys.readouterr().out
-    for env_id, dim in (("gtr2l/LeftTurn-v0", "26"), ("gtr2l/TwoSignals-v0", "29"), ("gtr2l/PedLeftTurn-v0", "27"),
-                        ("gtr2l/HighwayEmergency-v0", "27")):
+    for env_id, dim in (
+        ("gtr2l/LeftTurn-v0", "26"),
+        ("gtr2l/TwoSignals-v0", "29"),
+        ("gtr2l/PedLeftTurn-v0", "27"),
+        ("gtr2l/HighwayEmergency-v0", "27"),
+    ):
         line = next(ln for ln in out.splitlines() if env_id in ln)
         assert f"| {dim} " in line
     assert "[acc, L]" in out and "mixed, 1, 2" in out

@@ -1,6 +1,7 @@
 """The SUMO scenarios as gymnasium environments: determinism, collisions, goal, crash recovery.
 
 gymnasium's check_env runs over every registered id in tests/test_registered_envs.py."""
+
 import numpy as np
 import pytest
 

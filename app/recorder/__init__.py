@@ -12,6 +12,7 @@ The parts, one job each:
 By default the sink runs in the recording process; `Recorder(..., background=False)` runs it in the calling
 thread. The metadata record and the road map are written and synced first.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -52,15 +53,21 @@ def recording_path(scenario: str, driver: str, seed: int, root: str | Path = REC
     return path
 
 
-
 class Recorder:
     """Records one session to `path`. Methods take simulation time `t` (seconds); call `close()` at the end.
 
     The file is complete (summary and footer written) when `close()` returns.
     """
 
-    def __init__(self, path: str | Path, road_map: RoadMap, metadata: dict[str, Any], flush_interval: float = 0.5,
-                 chunk_size: int = 256 * 1024, background: bool = True) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        road_map: RoadMap,
+        metadata: dict[str, Any],
+        flush_interval: float = 0.5,
+        chunk_size: int = 256 * 1024,
+        background: bool = True,
+    ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.metadata = self._metadata(metadata)
@@ -76,9 +83,16 @@ class Recorder:
 
     @staticmethod
     def _metadata(metadata: dict[str, Any]) -> dict[str, str]:
-        md = {"scenario": "", "flow": "", "seed": "", "driver": "", "participant": "",
-              "software_version": gtr2l.__version__, "checkpoint_sha256": "",
-              "started_at": datetime.now().astimezone().isoformat(timespec="seconds")}
+        md = {
+            "scenario": "",
+            "flow": "",
+            "seed": "",
+            "driver": "",
+            "participant": "",
+            "software_version": gtr2l.__version__,
+            "checkpoint_sha256": "",
+            "started_at": datetime.now().astimezone().isoformat(timespec="seconds"),
+        }
         for k, v in metadata.items():
             md[str(k)] = v if isinstance(v, str) else dumps(v).decode()
         if not md["checkpoint_sha256"] and md.get("checkpoint"):

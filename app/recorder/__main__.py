@@ -1,4 +1,5 @@
 """The recording process's entry point: `python -m app.recorder FD` (started by app/recorder/process.py)."""
+
 import sys
 from multiprocessing.connection import Connection
 

@@ -16,6 +16,7 @@ recording process lags behind a `--headless` run, what the socket had not taken 
 sink's fsync'd chunks read back. tests/app/test_recorder.py kills the app, and the app with this process,
 and checks that at most the last second is lost.
 """
+
 from __future__ import annotations
 
 import atexit
@@ -23,8 +24,8 @@ import os
 import pickle
 import signal
 import socket
-import subprocess
 import struct
+import subprocess
 import sys
 import threading
 import time
@@ -114,8 +115,12 @@ class RecordingService:
         ours, theirs = socket.socketpair()
         root = str(Path(__file__).resolve().parents[2])  # the repository, for `-m app.recorder`
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")]))}
-        self.proc = subprocess.Popen([sys.executable, "-m", "app.recorder", str(theirs.fileno())],
-                                     pass_fds=(theirs.fileno(),), env=env, stdin=subprocess.DEVNULL)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "app.recorder", str(theirs.fileno())],
+            pass_fds=(theirs.fileno(),),
+            env=env,
+            stdin=subprocess.DEVNULL,
+        )
         theirs.close()
         self.sock = ours
         self.conn = Connection(os.dup(ours.fileno()))  # the replies (open / flush / close)
@@ -162,8 +167,10 @@ class RecordingService:
                 while True:
                     if not self.conn.poll(0.2):
                         if self.proc.poll() is not None:
-                            raise UserError(f"recording {path}: the recording process has stopped "
-                                            f"(exit code {self.proc.returncode})")
+                            raise UserError(
+                                f"recording {path}: the recording process has stopped "
+                                f"(exit code {self.proc.returncode})"
+                            )
                         if time.monotonic() > deadline:
                             raise UserError(f"recording {path}: the recording process did not answer")
                         continue
@@ -232,8 +239,9 @@ class RemoteSink:
     def write(self, kind: str, t: float, payload) -> None:
         with self.lock:
             self.pending.append((kind, t, payload))
-            if kind == "frame" and (len(self.pending) >= SEND_BATCH
-                                    or time.monotonic() - self.last_send >= SEND_INTERVAL):
+            if kind == "frame" and (
+                len(self.pending) >= SEND_BATCH or time.monotonic() - self.last_send >= SEND_INTERVAL
+            ):
                 self._send()
 
     def hand_over(self) -> None:
@@ -268,4 +276,3 @@ class RemoteSink:
             self._send()
             self.service.open.discard(self)
             self.service.request(("close", self.id), self.path)
-

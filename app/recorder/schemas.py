@@ -4,6 +4,7 @@ The project's own channels (frame, road map, action, input, risk, events) beside
 recordings/README.md documents them. Changing anything here changes what every new recording contains, so
 tests/app/test_recorder.py reads the channels and their messages back.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -21,55 +22,96 @@ _NUMS = {"type": "array", "items": _NUM}
 _XY = {"type": "array", "items": _NUM, "minItems": 2, "maxItems": 2}
 _EVENT = {"type": "object", "properties": {"kind": _STR, "detail": _STR, "actor_id": _STR}}
 FRAME_SCHEMA = {
-    "title": "gtr2l.Frame", "type": "object",
+    "title": "gtr2l.Frame",
+    "type": "object",
     "description": "One simulation step (gtr2l.scenarios.frame.Frame.to_dict); map frame, metres, radians, m/s",
     "properties": {
-        "time": _NUM, "step": _INT,
-        "ego": {"type": "object", "properties": {k: _NUM for k in (
-            "x", "y", "speed", "accel", "heading", "length", "width", "route_progress")} | {
-            "lane_id": _STR, "lane_index": _INT, "lane_change": _INT}},
-        "actors": {"type": "array", "items": {"type": "object", "properties": {
-            "id": _STR, "kind": {"enum": ["vehicle", "pedestrian"]}} | {k: _NUM for k in (
-                "x", "y", "speed", "heading", "length", "width", "accel")}}},
-        "lights": {"type": "array", "items": {"type": "object", "properties": {
-            "id": _STR, "x": _NUM, "y": _NUM, "state": {"enum": ["r", "y", "g"]}, "distance": _NUM}}},
+        "time": _NUM,
+        "step": _INT,
+        "ego": {
+            "type": "object",
+            "properties": {
+                k: _NUM for k in ("x", "y", "speed", "accel", "heading", "length", "width", "route_progress")
+            }
+            | {"lane_id": _STR, "lane_index": _INT, "lane_change": _INT},
+        },
+        "actors": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "properties": {"id": _STR, "kind": {"enum": ["vehicle", "pedestrian"]}}
+                | {k: _NUM for k in ("x", "y", "speed", "heading", "length", "width", "accel")},
+            },
+        },
+        "lights": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "properties": {"id": _STR, "x": _NUM, "y": _NUM, "state": {"enum": ["r", "y", "g"]}, "distance": _NUM},
+            },
+        },
         "goal_distance": {"type": ["number", "null"], "description": "null = no goal (infinite)"},
         "events": {"type": "array", "items": _EVENT},
     },
     "required": ["time", "step", "ego"],
 }
 ROAD_MAP_SCHEMA = {
-    "title": "gtr2l.RoadMap", "type": "object",
+    "title": "gtr2l.RoadMap",
+    "type": "object",
     "description": "The scenario's static road network (RoadMap.to_dict), written once at log time 0",
-    "properties": {"name": _STR, "lanes": {"type": "array"}, "areas": {"type": "array"},
-                   "stop_lines": {"type": "array"}, "route": {"type": "array", "items": _XY},
-                   "goal": {"type": ["array", "null"]}, "bounds": _NUMS},
+    "properties": {
+        "name": _STR,
+        "lanes": {"type": "array"},
+        "areas": {"type": "array"},
+        "stop_lines": {"type": "array"},
+        "route": {"type": "array", "items": _XY},
+        "goal": {"type": ["array", "null"]},
+        "bounds": _NUMS,
+    },
     "required": ["name"],
 }
 ACTION_SCHEMA = {
-    "title": "gtr2l.Action", "type": "object",
+    "title": "gtr2l.Action",
+    "type": "object",
     "description": "The driver's normalised action in [-1,1]^act_dim applied from this simulation time",
-    "properties": {"time": _NUM, "action": _NUMS, "driver": _STR}, "required": ["time", "action", "driver"],
+    "properties": {"time": _NUM, "action": _NUMS, "driver": _STR},
+    "required": ["time", "action", "driver"],
 }
 INPUT_SCHEMA = {
-    "title": "gtr2l.Input", "type": "object",
+    "title": "gtr2l.Input",
+    "type": "object",
     "description": "Raw device input behind the action (keys, joystick axes, CAN signals, shield info)",
-    "properties": {"time": _NUM, "raw": {"type": "object"}}, "required": ["time", "raw"],
+    "properties": {"time": _NUM, "raw": {"type": "object"}},
+    "required": ["time", "raw"],
 }
 RISK_SCHEMA = {
-    "title": "gtr2l.Risk", "type": "object",
+    "title": "gtr2l.Risk",
+    "type": "object",
     "description": "app.risk_monitor.Risk.to_dict(): the world model's risk for one decision step",
-    "properties": {"time": _NUM, "f": _NUM, "cost": _NUM, "sigma": _NUM, "aleatoric": _NUM, "epistemic": _NUM,
-                   "m_star": _INT, "barrier": _NUM, "shadow_action": {"type": ["array", "null"]},
-                   "shadow_f": {"type": ["number", "null"]}, "path": {"type": "array", "items": _XY},
-                   "path_sigma": _NUMS, "actor_risk": {"type": "object", "additionalProperties": _NUM}},
+    "properties": {
+        "time": _NUM,
+        "f": _NUM,
+        "cost": _NUM,
+        "sigma": _NUM,
+        "aleatoric": _NUM,
+        "epistemic": _NUM,
+        "m_star": _INT,
+        "barrier": _NUM,
+        "shadow_action": {"type": ["array", "null"]},
+        "shadow_f": {"type": ["number", "null"]},
+        "path": {"type": "array", "items": _XY},
+        "path_sigma": _NUMS,
+        "actor_risk": {"type": "object", "additionalProperties": _NUM},
+    },
     "required": ["time", "f"],
 }
 EVENTS_SCHEMA = {
-    "title": "gtr2l.Event", "type": "object",
+    "title": "gtr2l.Event",
+    "type": "object",
     "description": "Something that happened: a Frame event (collision, red light, goal, emergency) or a session "
-                   "event (pause, driver switch, device lost...)",
-    "properties": {"time": _NUM, "kind": _STR, "detail": _STR, "actor_id": _STR}, "required": ["time", "kind"],
+    "event (pause, driver switch, device lost...)",
+    "properties": {"time": _NUM, "kind": _STR, "detail": _STR, "actor_id": _STR},
+    "required": ["time", "kind"],
 }
 CHANNELS: dict[str, tuple[str, dict[str, Any]]] = {
     "/frame": ("gtr2l.Frame", FRAME_SCHEMA),
@@ -100,4 +142,3 @@ def _json_default(value):
 def dumps(value: Any) -> bytes:
     """JSON bytes; dataclasses (Frame, RoadMap) and numpy values encode natively, inf/nan as null."""
     return orjson.dumps(value, default=_json_default, option=orjson.OPT_SERIALIZE_NUMPY)
-

@@ -6,6 +6,7 @@ tolerates the missing summary and footer) and at most the last flush interval is
 tests/app/test_recorder.py kills a session mid-recording to check it. It runs in the recording process
 (app/recorder/process.py), or in the session's own thread with `Recorder(..., background=False)`.
 """
+
 from __future__ import annotations
 
 import math
@@ -27,8 +28,14 @@ class McapSink:
     time, `payload` the message's JSON bytes (a frame, risk or event also becomes Foxglove messages).
     """
 
-    def __init__(self, path: str, road_map_json: bytes, metadata: dict[str, str],
-                 flush_interval: float = 0.5, chunk_size: int = 256 * 1024) -> None:
+    def __init__(
+        self,
+        path: str,
+        road_map_json: bytes,
+        metadata: dict[str, str],
+        flush_interval: float = 0.5,
+        chunk_size: int = 256 * 1024,
+    ) -> None:
         self.flush_interval = flush_interval
         self._file = open(path, "wb")
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
@@ -60,8 +67,11 @@ class McapSink:
         if kind == "frame":
             if t < self._last_frame_t - 1e-9:  # a new episode into the same file
                 self._offset = self._last_t + 0.1 - t
-                self._add("/events", self._offset + t,
-                          dumps({"time": t, "kind": "episode_start", "detail": "", "actor_id": ""}))
+                self._add(
+                    "/events",
+                    self._offset + t,
+                    dumps({"time": t, "kind": "episode_start", "detail": "", "actor_id": ""}),
+                )
             self._last_frame_t = t
             lt = self._offset + t
             frame = orjson.loads(payload)
@@ -105,4 +115,3 @@ class McapSink:
         self._file.flush()
         os.fsync(self._file.fileno())
         self._file.close()
-

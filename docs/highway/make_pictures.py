@@ -6,6 +6,7 @@ vehicle orange with its id and speed, the others blue; the dashed blue line is t
 
     .venv/bin/python docs/highway/make_pictures.py [--out docs/highway]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -62,16 +63,38 @@ def draw_panel(ax, backend: HighwayBackend, frame: Frame, label: str) -> None:
     bottom = road_map.lanes[0].shape[0][1] - 0.5 * road_map.lanes[0].width
     top = road_map.lanes[-1].shape[0][1] + 0.5 * road_map.lanes[-1].width
     actor = next(a for a in frame.actors if a.id == rec.actor_id)
-    ax.add_patch(Polygon(rectangle_corners(actor.x, actor.y, actor.heading, actor.length, actor.width), closed=True,
-                         fc="#ff9900", ec="k", lw=1.0, zorder=5.6))
+    ax.add_patch(
+        Polygon(
+            rectangle_corners(actor.x, actor.y, actor.heading, actor.length, actor.width),
+            closed=True,
+            fc="#ff9900",
+            ec="k",
+            lw=1.0,
+            zorder=5.6,
+        )
+    )
     box = {"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.85}
-    ax.annotate(f"{TITLES[rec.kind]}: {actor.id}, {actor.speed * 3.6:.0f} km/h, a = {actor.accel + 0.0:+.1f} m/s²",
-                (actor.x, actor.y), xytext=(actor.x + 4.0, top + 3.5), fontsize=8, color="#7a3d00", bbox=box,
-                arrowprops={"arrowstyle": "->", "color": "#7a3d00", "lw": 0.9}, zorder=8)
+    ax.annotate(
+        f"{TITLES[rec.kind]}: {actor.id}, {actor.speed * 3.6:.0f} km/h, a = {actor.accel + 0.0:+.1f} m/s²",
+        (actor.x, actor.y),
+        xytext=(actor.x + 4.0, top + 3.5),
+        fontsize=8,
+        color="#7a3d00",
+        bbox=box,
+        arrowprops={"arrowstyle": "->", "color": "#7a3d00", "lw": 0.9},
+        zorder=8,
+    )
     e = frame.ego
-    ax.annotate(f"ego {e.speed * 3.6:.0f} km/h, a = {e.accel + 0.0:+.1f} m/s²", (e.x, e.y),
-                xytext=(e.x - BEHIND + 2.0, bottom - 4.0), fontsize=8, color="#900000", bbox=box,
-                arrowprops={"arrowstyle": "->", "color": "#900000", "lw": 0.9}, zorder=8)
+    ax.annotate(
+        f"ego {e.speed * 3.6:.0f} km/h, a = {e.accel + 0.0:+.1f} m/s²",
+        (e.x, e.y),
+        xytext=(e.x - BEHIND + 2.0, bottom - 4.0),
+        fontsize=8,
+        color="#900000",
+        bbox=box,
+        arrowprops={"arrowstyle": "->", "color": "#900000", "lw": 0.9},
+        zorder=8,
+    )
     gap = actor.x - e.x - 0.5 * (actor.length + e.length)
     state = "COLLISION" if frame.collided else f"gap ego -> {actor.id} {gap:.1f} m"
     ax.set_title(f"{label}: t = {frame.time:.1f} s, {state}", fontsize=9, loc="left")
@@ -90,9 +113,12 @@ def picture(kind: str, path: Path) -> Path:
     labels = ["fires"] + [f"+{later:.1f} s" for later in LATER]
     for ax, frame, label in zip(axes, shots, labels):
         draw_panel(ax, backend, frame, label)
-    fig.suptitle(f"Scenario 6 (highway-env), seed {seed}: {TITLES[kind]} by {rec.actor_id} at t = {rec.fired_at:.1f} s "
-                 f"(armed at {rec.armed_at:.1f} s), gap {rec.gap:.1f} m, ego {rec.ego_speed * 3.6:.0f} km/h, "
-                 f"actor {rec.actor_speed * 3.6:.0f} km/h; IDM driving", fontsize=9)
+    fig.suptitle(
+        f"Scenario 6 (highway-env), seed {seed}: {TITLES[kind]} by {rec.actor_id} at t = {rec.fired_at:.1f} s "
+        f"(armed at {rec.armed_at:.1f} s), gap {rec.gap:.1f} m, ego {rec.ego_speed * 3.6:.0f} km/h, "
+        f"actor {rec.actor_speed * 3.6:.0f} km/h; IDM driving",
+        fontsize=9,
+    )
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)

@@ -4,6 +4,7 @@ Every agent exposes ``act(obs, deterministic=False) -> np.ndarray`` (a normalise
 and ``save(path)``; GTR2L agents also ``world_model``, ``barrier`` and ``shielded_act(obs) -> (action, info)``.
 IDM, the rule-based baseline, lives in `gtr2l.agents.idm` and needs no checkpoint.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -50,7 +51,9 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     fix = f"pass a {CHECKPOINT_FORMAT} checkpoint written by `main.py train` or agent.save() (e.g. gtr2l/pretrained/<scenario>.pt)"
     state = read_marked_checkpoint(path, CHECKPOINT_FORMAT, "an agent checkpoint", fix)
     if state.get("method") not in METHODS:
-        raise UserError(f"{path}: unknown method {state.get('method')!r} in checkpoint; expected one of {', '.join(METHODS)}")
+        raise UserError(
+            f"{path}: unknown method {state.get('method')!r} in checkpoint; expected one of {', '.join(METHODS)}"
+        )
     return state
 
 

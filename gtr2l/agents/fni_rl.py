@@ -12,6 +12,7 @@
 * The critics train on real data, and every **violation** (real cost > 0) has its target overwritten with
   −C/(1 − γ), C = `violation_penalty` (default r̄ − r̲ of the scenario).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -62,9 +63,16 @@ class FNIRLAgent(ModelBasedAgent):
 
     def world_model_overrides(self):
         h = self.config.rollout_horizon
-        return {**super().world_model_overrides(), "game_reasoning": False, "reachability": False,
-                "adaptive_horizon": False, "m_base": float(h), "m_min": h, "m_max": h,
-                "stop_on_cost": self.config.violation_threshold}
+        return {
+            **super().world_model_overrides(),
+            "game_reasoning": False,
+            "reachability": False,
+            "adaptive_horizon": False,
+            "m_base": float(h),
+            "m_min": h,
+            "m_max": h,
+            "stop_on_cost": self.config.violation_threshold,
+        }
 
     def perturbed(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         return (act + self.config.adversary_scale * self.adversary(obs, deterministic=True)[0]).clamp(-1.0, 1.0)
@@ -73,8 +81,9 @@ class FNIRLAgent(ModelBasedAgent):
         img = self.world_model.imagine(start_obs, lambda s: self.perturbed(s, self.actor(s)[0]))
         flat = img.flat()
         violated = (flat["cost"] > self.config.violation_threshold).float()
-        self.imagined.add_batch(obs=flat["obs"], act=flat["act"], cost=flat["cost"], next_obs=flat["next_obs"],
-                                risk=flat["risk"])
+        self.imagined.add_batch(
+            obs=flat["obs"], act=flat["act"], cost=flat["cost"], next_obs=flat["next_obs"], risk=flat["risk"]
+        )
         return {"imagined_violation_rate": float(violated.mean())}
 
     def fear(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:

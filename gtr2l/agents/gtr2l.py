@@ -35,6 +35,7 @@ For what the overlay and the shield read — never for training, which keeps Eq.
 path length (world model `warning_steps`) and let the policy drive it after the first action
 (`warning_rollout = "policy"`); `main.py risk-quality --write-checkpoint` sets both with the calibration.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -48,7 +49,6 @@ from gtr2l.agents.safety import c_star, dual_step
 from gtr2l.models import Barrier
 from gtr2l.models.calibration import RiskCalibration
 from gtr2l.scenarios.spec import ScenarioSpec
-
 
 ABLATION_SWITCHES = ("adaptive_horizon", "game_reasoning", "reachability")  # paper's w/o AH, w/o GR, w/o RC
 
@@ -94,17 +94,24 @@ class GTR2LConfig(ModelBasedConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        bad = [f"{name}={value!r} (choose {' or '.join(ok)})" for name, value, ok in (
-            ("risk_reading", self.risk_reading, ("lookahead", "one_step")),
-            ("constraint", self.constraint, ("mean", "hinge")),
-            ("shield_risk", self.shield_risk, ("path", "one_step")),
-            ("warning_rollout", self.warning_rollout, ("hold", "policy"))) if value not in ok]
+        bad = [
+            f"{name}={value!r} (choose {' or '.join(ok)})"
+            for name, value, ok in (
+                ("risk_reading", self.risk_reading, ("lookahead", "one_step")),
+                ("constraint", self.constraint, ("mean", "hinge")),
+                ("shield_risk", self.shield_risk, ("path", "one_step")),
+                ("warning_rollout", self.warning_rollout, ("hold", "policy")),
+            )
+            if value not in ok
+        ]
         if bad:
             raise ValueError("GTR2LConfig: " + "; ".join(bad))
         twice = sorted(set(self.world_model) & set(ABLATION_SWITCHES))
         if twice:
-            raise ValueError(f"GTR2LConfig: set the ablation switch(es) {', '.join(twice)} on the agent "
-                             f"(e.g. --set {twice[0]}=false), not inside world_model")
+            raise ValueError(
+                f"GTR2LConfig: set the ablation switch(es) {', '.join(twice)} on the agent "
+                f"(e.g. --set {twice[0]}=false), not inside world_model"
+            )
 
 
 class GTR2LAgent(ModelBasedAgent):
@@ -112,8 +119,14 @@ class GTR2LAgent(ModelBasedAgent):
     Config = GTR2LConfig
     world_model_defaults = {"hidden": (128, 128)}
 
-    def __init__(self, obs_dim: int, act_dim: int, config: GTR2LConfig | None = None, seed: int = 0,
-                 spec: ScenarioSpec | None = None):
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        config: GTR2LConfig | None = None,
+        seed: int = 0,
+        spec: ScenarioSpec | None = None,
+    ):
         super().__init__(obs_dim, act_dim, config, seed, spec)
         self.barrier = Barrier(obs_dim, self.world_model.semantics, self.world_model.config)
         self.lam = float(self.config.init_lambda)
@@ -131,8 +144,9 @@ class GTR2LAgent(ModelBasedAgent):
         img = self.world_model.imagine(start_obs, self.policy_for_imagination, barrier=self.barrier)
         self._imagined_f = (start_obs.detach(), img.final_risk())  # f(s^m, a^m) of these D states (Eq. 12)
         flat = img.flat()
-        self.imagined.add_batch(obs=flat["obs"], act=flat["act"], cost=flat["cost"], next_obs=flat["next_obs"],
-                                risk=flat["risk"])
+        self.imagined.add_batch(
+            obs=flat["obs"], act=flat["act"], cost=flat["cost"], next_obs=flat["next_obs"], risk=flat["risk"]
+        )
         return {"horizon": float(img.m_star.float().mean()), "imagined_risk": float(flat["risk"].mean())}
 
     def end_episode(self) -> dict[str, float]:
@@ -199,8 +213,12 @@ class GTR2LAgent(ModelBasedAgent):
             return {"lambda": self.lam}
         f_mean = float(self._actor_f.mean())
         self.lam = dual_step(self.lam, self.config.dual_lr, self.constraint_violation(self._actor_f))
-        info = {"lambda": self.lam, "f": f_mean, "f_excess": float(torch.clamp(self._actor_f - self.config.f0, min=0).mean()),
-                "c_star": self.c_star()}
+        info = {
+            "lambda": self.lam,
+            "f": f_mean,
+            "f_excess": float(torch.clamp(self._actor_f - self.config.f0, min=0).mean()),
+            "c_star": self.c_star(),
+        }
         if self.world_model.config.reachability:  # the switch as the world model runs it (GTR2LConfig sets it)
             loss = self.barrier.loss(self._actor_obs, self._actor_f)
             self.barrier.optimizer.zero_grad(set_to_none=True)

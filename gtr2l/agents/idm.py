@@ -11,6 +11,7 @@ standing leader at its stop line (the rule-based driver obeys signals it can sti
 changes lanes: the "fixed lane-following rule". It reads Frames only and acts through the same normalised
 action space as the learning agents.
 """
+
 from __future__ import annotations
 
 import math

@@ -7,6 +7,7 @@ the world model is fitted on recent data of D (lines 11-16), then the agent make
 environment step of the episode (lines 17-31), each update starting with an imagination round from the
 sampled real states when one is due.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -15,12 +16,12 @@ from typing import Any
 import numpy as np
 import torch
 
+from gtr2l.agents.replay import ReplayBuffer
 from gtr2l.agents.sac import SACAgent, SACConfig
 from gtr2l.agents.safety import reward_bounds
 from gtr2l.models import StateSemantics, WorldModel, WorldModelConfig
 from gtr2l.scenarios.observation import ObservationLayout
 from gtr2l.scenarios.spec import ScenarioSpec
-from gtr2l.agents.replay import ReplayBuffer
 
 
 @dataclass
@@ -57,7 +58,9 @@ class ModelBasedConfig(SACConfig):
 
     def __post_init__(self) -> None:
         if self.reward_bounds not in ("scenario", "replay", "last_episode"):
-            raise ValueError(f"reward_bounds must be 'scenario', 'replay' or 'last_episode', got {self.reward_bounds!r}")
+            raise ValueError(
+                f"reward_bounds must be 'scenario', 'replay' or 'last_episode', got {self.reward_bounds!r}"
+            )
 
 
 class ModelBasedAgent(SACAgent):
@@ -66,8 +69,14 @@ class ModelBasedAgent(SACAgent):
     Config = ModelBasedConfig
     world_model_defaults: dict[str, Any] = {}
 
-    def __init__(self, obs_dim: int, act_dim: int, config: ModelBasedConfig | None = None, seed: int = 0,
-                 spec: ScenarioSpec | None = None):
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        config: ModelBasedConfig | None = None,
+        seed: int = 0,
+        spec: ScenarioSpec | None = None,
+    ):
         super().__init__(obs_dim, act_dim, config, seed, spec)
         sem = StateSemantics.from_layout(ObservationLayout.for_spec(spec)) if spec is not None else StateSemantics()
         self.world_model = WorldModel(obs_dim, act_dim, sem, self.world_model_config())
@@ -107,8 +116,10 @@ class ModelBasedAgent(SACAgent):
         if cfg.reward_bounds != "scenario" and n > 0:
             rew = buf.data["rew"][(buf.head - n + np.arange(n)) % buf.capacity]  # the newest n, reward column only
             r_max, r_min = float(rew.max()), float(rew.min())
-        return (r_max if cfg.reward_max is None else float(cfg.reward_max),
-                r_min if cfg.reward_min is None else float(cfg.reward_min))
+        return (
+            r_max if cfg.reward_max is None else float(cfg.reward_max),
+            r_min if cfg.reward_min is None else float(cfg.reward_min),
+        )
 
     def end_episode(self) -> dict[str, float]:
         steps, self._episode_steps = self._episode_steps, 0
@@ -119,8 +130,9 @@ class ModelBasedAgent(SACAgent):
         if self.total_steps < cfg.learning_starts:
             return {}
         logs: dict[str, float] = {}
-        if len(self.replay) >= cfg.model_min_transitions and (self.episodes_seen % cfg.model_fit_every == 0
-                                                             or not self.model_ready):
+        if len(self.replay) >= cfg.model_min_transitions and (
+            self.episodes_seen % cfg.model_fit_every == 0 or not self.model_ready
+        ):
             logs.update(self.fit_world_model())
         updates = [self.update() for _ in range(steps * cfg.updates_per_step)]
         for k in {k for d in updates for k in d}:
@@ -130,8 +142,9 @@ class ModelBasedAgent(SACAgent):
     def fit_world_model(self) -> dict[str, float]:
         """Lines 11-16: fit every level and member on (s, a) -> (s' - s, c) from recent real data."""
         data = self.replay.latest(self.config.model_fit_window)
-        stats = self.world_model.fit(data["obs"], data["act"], data["next_obs"], data["cost"][:, 0],
-                                     max_updates=self.config.model_fit_updates)
+        stats = self.world_model.fit(
+            data["obs"], data["act"], data["next_obs"], data["cost"][:, 0], max_updates=self.config.model_fit_updates
+        )
         self.model_ready = True
         return {"model_loss": float(np.mean(stats["holdout_nll"])), "model_epochs": float(stats["epochs"])}
 
@@ -179,4 +192,3 @@ class ModelBasedAgent(SACAgent):
         super().load_extra_state(state)
         self.model_ready = bool(state["model_ready"])
         self.episodes_seen = int(state["episodes_seen"])
-

@@ -27,6 +27,7 @@ heading) and the static RoadMap, never the observation, and drives the ego along
 
 Every rule reads only the Frame and the RoadMap, so the same driver runs on every scenario and in the app.
 """
+
 from __future__ import annotations
 
 import math
@@ -157,7 +158,7 @@ class ReferenceDriver:
             order = np.lexsort((cells[:, 1], cells[:, 0]))
             keys, starts_at = np.unique(cells[order], axis=0, return_index=True)
             bounds = np.append(starts_at, len(order))
-            self._grid = {(int(kx), int(ky)): order[bounds[k]:bounds[k + 1]] for k, (kx, ky) in enumerate(keys)}
+            self._grid = {(int(kx), int(ky)): order[bounds[k] : bounds[k + 1]] for k, (kx, ky) in enumerate(keys)}
         self._s: float | None = None  # the ego front's arc length along the route, tracked between calls
         self.times = np.arange(0.0, params.horizon + 1e-9, params.dt)
 
@@ -168,7 +169,10 @@ class ReferenceDriver:
         # curvature over +-CURVE_WINDOW metres: a junction's turn, not the sideways shift of a lane that merges
         k = max(int(CURVE_WINDOW / max(self.route.s[1], 1e-6)), 1)
         turn = np.abs(h[np.minimum(np.arange(len(h)) + k, len(h) - 1)] - h[np.maximum(np.arange(len(h)) - k, 0)])
-        span = self.route.s[np.minimum(np.arange(len(h)) + k, len(h) - 1)] - self.route.s[np.maximum(np.arange(len(h)) - k, 0)]
+        span = (
+            self.route.s[np.minimum(np.arange(len(h)) + k, len(h) - 1)]
+            - self.route.s[np.maximum(np.arange(len(h)) - k, 0)]
+        )
         curvature = turn / np.maximum(span, 1e-6)
         v = np.minimum(np.sqrt(self.params.lateral_accel / np.maximum(curvature, 1e-9)), v_max)
         ds = np.diff(self.route.s, prepend=0.0)
@@ -197,8 +201,11 @@ class ReferenceDriver:
         if go is None:
             return self._control(a_follow)
         for accel in p.gentler_accels:  # slower on, to let someone pass first (at a merge, into the gap behind)
-            if accel < a_follow and self._first_conflict(s, ego, accel, others) is None \
-                    and not self._stands_in_a_junction(s, ego.speed, accel):
+            if (
+                accel < a_follow
+                and self._first_conflict(s, ego, accel, others) is None
+                and not self._stands_in_a_junction(s, ego.speed, accel)
+            ):
                 return self._control(accel)
         target = max(self._stop_target(s, go[1]), s)
         room = target - s
@@ -225,7 +232,9 @@ class ReferenceDriver:
     def _locate(self, frame: Frame) -> float:
         """The ego front's arc length along the route: the nearest route point (near the last one found)."""
         ego = frame.ego
-        front = np.array([ego.x + math.cos(ego.heading) * ego.length / 2, ego.y + math.sin(ego.heading) * ego.length / 2])
+        front = np.array(
+            [ego.x + math.cos(ego.heading) * ego.length / 2, ego.y + math.sin(ego.heading) * ego.length / 2]
+        )
         d = np.linalg.norm(self.route.xy - front, axis=1)
         if self._s is not None:  # it moves forward: search from a little behind the last position
             d = np.where((self.route.s >= self._s - 5.0) & (self.route.s <= self._s + 40.0), d, np.inf)
@@ -394,8 +403,9 @@ class ReferenceDriver:
                 rel = other[:, :, 1] - xy[None]
                 along = rel[..., 0] * np.cos(heading)[None] + rel[..., 1] * np.sin(heading)[None]
                 d_other = np.diff(other[:, :, 1], axis=1, append=other[:, -1:, 1])
-                same_way = (d_other[..., 0] * np.cos(heading)[None] + d_other[..., 1] * np.sin(heading)[None]
-                            > 0.9 * np.linalg.norm(d_other, axis=-1))
+                same_way = d_other[..., 0] * np.cos(heading)[None] + d_other[..., 1] * np.sin(heading)[
+                    None
+                ] > 0.9 * np.linalg.norm(d_other, axis=-1)
                 follows = same_way & (along < -(ego.length + 1.0))
                 close |= (hit & ~follows).any(axis=0)
             if close.any():

@@ -10,6 +10,7 @@ generator's state is checkpointed by the agent, the buffer's contents by ``state
 
 ``state_dict`` holds torch tensors and ints only, so checkpoints load with ``torch.load(weights_only=True)``.
 """
+
 from __future__ import annotations
 
 from typing import Mapping

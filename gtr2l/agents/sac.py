@@ -15,6 +15,7 @@ Actions are normalised to [-1, 1]^act_dim (tanh squashing); the environment maps
 ``tau`` follows the paper's table: it is the *keep* factor of the target networks,
 θ̄ ← τ·θ̄ + (1 − τ)·θ with τ = 0.995.
 """
+
 from __future__ import annotations
 
 import copy
@@ -28,8 +29,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from gtr2l.scenarios.spec import ScenarioSpec
 from gtr2l.agents.replay import ReplayBuffer
+from gtr2l.scenarios.spec import ScenarioSpec
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 VECTOR_COLUMNS = ("obs", "act", "next_obs")  # replay columns kept [B, width]; the others become [B]
@@ -131,8 +132,14 @@ class SACAgent:
     method = "sac"
     Config = SACConfig
 
-    def __init__(self, obs_dim: int, act_dim: int, config: SACConfig | None = None, seed: int = 0,
-                 spec: ScenarioSpec | None = None):
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        config: SACConfig | None = None,
+        seed: int = 0,
+        spec: ScenarioSpec | None = None,
+    ):
         self.config = config if config is not None else self.Config()
         cfg = self.config
         self.obs_dim, self.act_dim, self.spec = obs_dim, act_dim, spec
@@ -267,8 +274,11 @@ class SACAgent:
 
     def extra_state(self) -> dict[str, Any]:
         """Scalars and tensors that are not modules (dual variables, counters)."""
-        return {"log_alpha": self.log_alpha.detach().clone(), "total_steps": self.total_steps,
-                "total_updates": self.total_updates}
+        return {
+            "log_alpha": self.log_alpha.detach().clone(),
+            "total_steps": self.total_steps,
+            "total_updates": self.total_updates,
+        }
 
     def load_extra_state(self, state: dict[str, Any]) -> None:
         with torch.no_grad():

@@ -5,6 +5,7 @@ A second twin critic learns the discounted cost Q_c(s, a) = E[Σ γ_c^t c_t]. Th
 
     λ ← max(0, λ + l_d · (E[Q_c(s, π(s))] − d)).
 """
+
 from __future__ import annotations
 
 import copy
@@ -14,8 +15,8 @@ from typing import Any
 import torch
 from torch.nn import functional as F
 
-from gtr2l.agents.safety import dual_step
 from gtr2l.agents.sac import SACAgent, SACConfig, TwinCritic, polyak
+from gtr2l.agents.safety import dual_step
 from gtr2l.scenarios.spec import ScenarioSpec
 
 
@@ -37,8 +38,14 @@ class SACLagAgent(SACAgent):
     method = "sac-lag"
     Config = SACLagConfig
 
-    def __init__(self, obs_dim: int, act_dim: int, config: SACLagConfig | None = None, seed: int = 0,
-                 spec: ScenarioSpec | None = None):
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        config: SACLagConfig | None = None,
+        seed: int = 0,
+        spec: ScenarioSpec | None = None,
+    ):
         super().__init__(obs_dim, act_dim, config, seed, spec)
         cfg = self.config
         self.cost_critic = TwinCritic(obs_dim, act_dim, tuple(cfg.hidden_sizes))

@@ -15,6 +15,7 @@ With these bounds c* is exactly SMBPO's condition: crashing within H steps score
 forever. The one-off +100 goal bonus is left out of r̄: it is paid once per episode, not per step, and
 counting it would make c* ~10⁴ and swamp the critics.
 """
+
 from __future__ import annotations
 
 import math
@@ -27,7 +28,7 @@ from gtr2l.scenarios.spec import ScenarioSpec
 
 def c_star(r_max: float, r_min: float, gamma: float, horizon: int, lam: float = 0.0) -> float:
     """Eq. 21: the penalty target magnitude for unsafe transitions (the target is −c*)."""
-    gh = gamma ** horizon
+    gh = gamma**horizon
     return (r_max - r_min) / (gh * (1.0 - gamma)) + lam / gh - r_max / (1.0 - gamma)
 
 

@@ -7,6 +7,7 @@ probability exceeds `unsafe_threshold` is unsafe and ends its rollout. The criti
 mix of real (D) and imagined (D') data, and every unsafe transition, real or imagined, gets the target −c*
 (Eq. 21 with λ = 0 and H the rollout horizon), so reaching an unsafe state within H steps is never worth it.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -39,9 +40,16 @@ class SMBPOAgent(ModelBasedAgent):
 
     def world_model_overrides(self):
         h = self.config.rollout_horizon
-        return {**super().world_model_overrides(), "game_reasoning": False, "reachability": False,
-                "adaptive_horizon": False, "m_base": float(h), "m_min": h, "m_max": h,
-                "stop_on_cost": self.config.unsafe_threshold}
+        return {
+            **super().world_model_overrides(),
+            "game_reasoning": False,
+            "reachability": False,
+            "adaptive_horizon": False,
+            "m_base": float(h),
+            "m_min": h,
+            "m_max": h,
+            "stop_on_cost": self.config.unsafe_threshold,
+        }
 
     def imagined_columns(self):
         return {"obs": self.obs_dim, "act": self.act_dim, "rew": 1, "cost": 1, "next_obs": self.obs_dim, "done": 1}
@@ -50,8 +58,9 @@ class SMBPOAgent(ModelBasedAgent):
         flat = self.world_model.imagine(start_obs, self.policy_for_imagination).flat()
         unsafe = (flat["cost"] > self.config.unsafe_threshold).float()
         task = self.reward_of(flat["next_obs"]) if self.reward_of is not None else torch.zeros_like(unsafe)
-        self.imagined.add_batch(obs=flat["obs"], act=flat["act"], rew=task - unsafe, cost=unsafe,
-                                next_obs=flat["next_obs"], done=unsafe)
+        self.imagined.add_batch(
+            obs=flat["obs"], act=flat["act"], rew=task - unsafe, cost=unsafe, next_obs=flat["next_obs"], done=unsafe
+        )
         return {"imagined_unsafe": float(unsafe.mean())}
 
     def training_batch(self, batch):

@@ -52,10 +52,19 @@ Lower-level pieces: `gtr2l.models.risk` (Eq. 7-13 as tensor functions), `gtr2l.m
 Ablations: config.game_reasoning=False (level 0 only), adaptive_horizon=False (m_base), reachability=False
 (no distance adjustment).
 """
+
 from gtr2l.models.barrier import Barrier
 from gtr2l.models.config import WorldModelConfig
 from gtr2l.models.semantics import StateSemantics
 from gtr2l.models.world_model import Imagination, Lookahead, Prediction, RiskEstimate, WorldModel
 
-__all__ = ["Barrier", "Imagination", "Lookahead", "Prediction", "RiskEstimate", "StateSemantics", "WorldModel",
-           "WorldModelConfig"]
+__all__ = [
+    "Barrier",
+    "Imagination",
+    "Lookahead",
+    "Prediction",
+    "RiskEstimate",
+    "StateSemantics",
+    "WorldModel",
+    "WorldModelConfig",
+]

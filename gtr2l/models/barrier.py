@@ -15,6 +15,7 @@ a needless margin (pushes b down where f is low), w = `barrier_reach_weight`. It
 which rises monotonically with risk, is 0 only where the model sees no risk at all, and must be learned
 from states alone (B_ψ sees s, not the action), so it generalises across states.
 """
+
 from __future__ import annotations
 
 import torch
@@ -48,8 +49,9 @@ class Barrier(nn.Module):
         eps = torch.randn_like(b) if noise is None else noise
         return b * sigma_hat * eps.abs() * self.config.u3
 
-    def adjust(self, next_obs: torch.Tensor, b: torch.Tensor, sigma_hat: torch.Tensor,
-               noise: torch.Tensor | None = None) -> torch.Tensor:
+    def adjust(
+        self, next_obs: torch.Tensor, b: torch.Tensor, sigma_hat: torch.Tensor, noise: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """Eq. 14: shrink each present road user's distance by b̄, floored at 0 m; a new tensor [B, D]."""
         sem = self.semantics
         if not self.config.reachability or not sem.distance_indices:
@@ -67,7 +69,7 @@ class Barrier(nn.Module):
         """f·(1-b)² + w·(1-f)·b², averaged over the batch (see the module docstring); risk f is a target."""
         b = self(obs)
         f = risk.detach().clamp(0.0, 1.0)
-        return (f * (1.0 - b) ** 2 + self.config.barrier_reach_weight * (1.0 - f) * b ** 2).mean()
+        return (f * (1.0 - b) ** 2 + self.config.barrier_reach_weight * (1.0 - f) * b**2).mean()
 
     def update(self, obs, act, world_model) -> dict[str, float]:
         """One gradient step on states from D ∪ D' with their actions; returns the loss and mean b."""
@@ -81,4 +83,3 @@ class Barrier(nn.Module):
         with torch.no_grad():
             b_mean = float(self(obs).mean())
         return {"barrier_loss": float(loss.detach()), "barrier_b_mean": b_mean, "risk_mean": float(f.mean())}
-

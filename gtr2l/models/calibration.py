@@ -9,6 +9,7 @@ target rate of false alarms (see gtr2l.training.risk_metrics.threshold_for_false
 Stored in the agent checkpoint as plain tensors and numbers (`to_state` / `from_state`), so it loads with
 torch.load(weights_only=True); a checkpoint without one simply has no calibration.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -33,8 +34,10 @@ def isotonic_fit(x: np.ndarray, y: np.ndarray, weight: np.ndarray | None = None)
     # tied x values form one block from the start (a function cannot take two values at one x)
     ux, start = np.unique(x, return_index=True)
     ends = np.append(start[1:], len(x))
-    blocks = [[float(np.sum(w[a:b] * y[a:b])), float(np.sum(w[a:b])), float(np.sum(w[a:b] * x[a:b]))]
-              for a, b in zip(start, ends)]
+    blocks = [
+        [float(np.sum(w[a:b] * y[a:b])), float(np.sum(w[a:b])), float(np.sum(w[a:b] * x[a:b]))]
+        for a, b in zip(start, ends)
+    ]
     stack: list[list[float]] = []
     for blk in blocks:
         stack.append(blk)
@@ -72,19 +75,36 @@ class RiskCalibration:
 
     def to_state(self) -> dict[str, Any]:
         """Plain tensors and numbers (loadable with weights_only=True)."""
-        return {"xs": torch.as_tensor(self.xs, dtype=torch.float64), "ys": torch.as_tensor(self.ys, dtype=torch.float64),
-                "threshold": float(self.threshold), "horizon_s": float(self.horizon_s),
-                "target_false_alarms_per_min": float(self.target_false_alarms_per_min), "fitted_on": str(self.fitted_on),
-                "ttc_threshold": None if self.ttc_threshold is None else float(self.ttc_threshold),
-                "reading": str(self.reading)}
+        return {
+            "xs": torch.as_tensor(self.xs, dtype=torch.float64),
+            "ys": torch.as_tensor(self.ys, dtype=torch.float64),
+            "threshold": float(self.threshold),
+            "horizon_s": float(self.horizon_s),
+            "target_false_alarms_per_min": float(self.target_false_alarms_per_min),
+            "fitted_on": str(self.fitted_on),
+            "ttc_threshold": None if self.ttc_threshold is None else float(self.ttc_threshold),
+            "reading": str(self.reading),
+        }
 
     @staticmethod
     def from_state(state: dict[str, Any]) -> "RiskCalibration":
         xs = np.asarray(state["xs"], dtype=np.float64)
         ys = np.asarray(state["ys"], dtype=np.float64)
-        if xs.shape != ys.shape or xs.ndim != 1 or len(xs) == 0 or np.any(np.diff(xs) < 0) or np.any(np.diff(ys) < -1e-12):
+        if (
+            xs.shape != ys.shape
+            or xs.ndim != 1
+            or len(xs) == 0
+            or np.any(np.diff(xs) < 0)
+            or np.any(np.diff(ys) < -1e-12)
+        ):
             raise ValueError("risk calibration knots must be 1-D, equally long, increasing and non-decreasing")
-        return RiskCalibration(xs, ys, float(state["threshold"]), float(state.get("horizon_s", 2.0)),
-                               float(state.get("target_false_alarms_per_min", 0.2)), str(state.get("fitted_on", "")),
-                               None if state.get("ttc_threshold") is None else float(state["ttc_threshold"]),
-                               str(state.get("reading", "path")))
+        return RiskCalibration(
+            xs,
+            ys,
+            float(state["threshold"]),
+            float(state.get("horizon_s", 2.0)),
+            float(state.get("target_false_alarms_per_min", 0.2)),
+            str(state.get("fitted_on", "")),
+            None if state.get("ttc_threshold") is None else float(state["ttc_threshold"]),
+            str(state.get("reading", "path")),
+        )

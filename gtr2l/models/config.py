@@ -1,4 +1,5 @@
 """Every constant of the GTR2L world model (paper §III-B/C, DESIGN.md §5) in one documented dataclass."""
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
@@ -114,8 +115,11 @@ class WorldModelConfig:
             problems.append(f"risk_levels must be 'all' or 'top', got {self.risk_levels!r}")
         if not 0.0 <= self.kappa_floor <= max(self.u1, 0.0):
             problems.append(f"kappa_floor must be in [0, u1], got {self.kappa_floor}")
-        if min(self.u1, self.u2, self.u3, self.kappa_speed_ref, self.sigma_ref) < 0 or self.kappa_speed_ref == 0 \
-                or self.sigma_ref == 0:
+        if (
+            min(self.u1, self.u2, self.u3, self.kappa_speed_ref, self.sigma_ref) < 0
+            or self.kappa_speed_ref == 0
+            or self.sigma_ref == 0
+        ):
             problems.append("u1, u2, u3 must be >= 0 and kappa_speed_ref, sigma_ref > 0")
         if problems:
             raise ValueError("WorldModelConfig: " + "; ".join(problems))

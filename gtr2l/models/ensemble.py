@@ -21,6 +21,7 @@ backward pass, with no autograd graph. A change to the loss must be derived agai
 off; tests compare the fast path's gradients and Adam steps with autograd on `training_loss`. Its speed is
 measured in benchmarks/results/world_model.md.
 """
+
 from __future__ import annotations
 
 import math
@@ -137,27 +138,37 @@ class GaussianEnsemble(nn.Module):
                 delta = torch.bmm(delta, layer.weight.transpose(1, 2)).mul_(slopes[i - 1])
 
 
-def member_nll(mean: torch.Tensor, logvar: torch.Tensor, logit: torch.Tensor, y: torch.Tensor, c: torch.Tensor,
-               cost_weight: float) -> torch.Tensor:
+def member_nll(
+    mean: torch.Tensor, logvar: torch.Tensor, logit: torch.Tensor, y: torch.Tensor, c: torch.Tensor, cost_weight: float
+) -> torch.Tensor:
     """Each member's NLL of (Δs, c): Gaussian NLL + cost_weight·Bernoulli NLL, batch means -> [N]."""
     return gaussian_nll(mean, logvar, y) + cost_weight * cost_nll(logit, c)
 
 
-def training_loss(ensembles, outputs, y: torch.Tensor, c: torch.Tensor, cost_weight: float,
-                  bound_weight: float) -> torch.Tensor:
+def training_loss(
+    ensembles, outputs, y: torch.Tensor, c: torch.Tensor, cost_weight: float, bound_weight: float
+) -> torch.Tensor:
     """The training loss of K ensembles: Σ_k Σ_n member_nll + bound_weight·Σ_k bound_penalty.
 
     outputs: each ensemble's (mean, logvar, logit) for its rows; y [N, B, D] standardised targets, c [N, B]
     (or [B]) in [0, 1]. This is the one definition; autograd differentiates it unless the hand-derived fast
     path (`hand_gradients`) is switched on.
     """
-    return sum(member_nll(mean, logvar, logit, y, c, cost_weight).sum() + bound_weight * ens.bound_penalty()
-               for ens, (mean, logvar, logit) in zip(ensembles, outputs))
+    return sum(
+        member_nll(mean, logvar, logit, y, c, cost_weight).sum() + bound_weight * ens.bound_penalty()
+        for ens, (mean, logvar, logit) in zip(ensembles, outputs)
+    )
 
 
 @torch.no_grad()
-def hand_gradients(ensembles: list[GaussianEnsemble], out: torch.Tensor, y: torch.Tensor, c: torch.Tensor,
-                   cost_weight: float, bound_weight: float) -> tuple[torch.Tensor, torch.Tensor]:
+def hand_gradients(
+    ensembles: list[GaussianEnsemble],
+    out: torch.Tensor,
+    y: torch.Tensor,
+    c: torch.Tensor,
+    cost_weight: float,
+    bound_weight: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """`training_loss` of K ensembles with the same output size, and its gradient derived by hand (fast path).
 
     out [K, N, B, 2D+1]: the head outputs of the K ensembles (one tensor program for all of them); y, c as
@@ -184,9 +195,11 @@ def hand_gradients(ensembles: list[GaussianEnsemble], out: torch.Tensor, y: torc
     q = err / v
     w = err.mul_(q)
     c = c.expand_as(logit)
-    loss = (0.5 / m) * (w.sum() + v.log().sum()) \
-        + (cost_weight / b) * F.binary_cross_entropy_with_logits(logit, c, reduction="sum") \
+    loss = (
+        (0.5 / m) * (w.sum() + v.log().sum())
+        + (cost_weight / b) * F.binary_cross_entropy_with_logits(logit, c, reduction="sum")
         + bound_weight * (max_lv - min_lv).sum()
+    )
 
     g = w.sub_(1.0).mul_(-0.5 / m)  # ∂L/∂logvar
     r = u.div_(v)

@@ -13,6 +13,7 @@ the plain path (`RiskMonitor(..., fast=False)`).
     fast = FastLookahead(world_model)       # snapshot; call refresh() after the weights change
     la = fast(obs, act, shared_horizon=True, roll_rows=2, steps=None, policy=None)   # a Lookahead, as the plain path
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -37,8 +38,15 @@ class FastLookahead:
         self.levels = []
         for ens in m.levels:
             layers = [(w32(lay.weight), f32(lay.bias)) for lay in ens.hidden]
-            self.levels.append((layers, (w32(ens.head.weight), f32(ens.head.bias)),
-                                np.exp(f32(ens.max_logvar)), np.exp(f32(ens.min_logvar)), f32(ens.max_logvar)))
+            self.levels.append(
+                (
+                    layers,
+                    (w32(ens.head.weight), f32(ens.head.bias)),
+                    np.exp(f32(ens.max_logvar)),
+                    np.exp(f32(ens.min_logvar)),
+                    f32(ens.max_logvar),
+                )
+            )
         self.in_mean, self.in_std = f32(m.input_norm.mean), f32(m.input_norm.std)
         self.t_mean, self.t_std = f32(m.target_norm.mean), f32(m.target_norm.std)
         sem = m.semantics
@@ -118,8 +126,16 @@ class FastLookahead:
         return mean, ale_dims, epi_dims, cost, ale, epi, s_hat.astype(np.float32), f.astype(np.float32)
 
     # --- the rollout ------------------------------------------------------------------------------------------
-    def __call__(self, obs, act, level: int | None = None, shared_horizon: bool = False, roll_rows: int | None = None,
-                 steps: int | None = None, policy=None) -> Lookahead:
+    def __call__(
+        self,
+        obs,
+        act,
+        level: int | None = None,
+        shared_horizon: bool = False,
+        roll_rows: int | None = None,
+        steps: int | None = None,
+        policy=None,
+    ) -> Lookahead:
         """The same arguments and result as WorldModel.lookahead."""
         m, cfg = self.model, self.model.config
         if steps is not None and steps < 1:
@@ -138,7 +154,8 @@ class FastLookahead:
             if t == 0 and roll_rows is not None:
                 first_risk = f.copy()
                 obs, act, mean, ale_dims, epi_dims, cost, ale, epi, s_hat, f = (
-                    v[:roll_rows] for v in (obs, act, mean, ale_dims, epi_dims, cost, ale, epi, s_hat, f))
+                    v[:roll_rows] for v in (obs, act, mean, ale_dims, epi_dims, cost, ale, epi, s_hat, f)
+                )
             if m_star is None:
                 m_star = m.horizon(torch.from_numpy(s_hat))
                 if steps is not None:

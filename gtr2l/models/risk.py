@@ -11,6 +11,7 @@ and its variance is exactly σ²_a + σ²_e (law of total variance) with
   σ²_e = mean_n (μ_n - μ̄)²      (epistemic, population variance over members, Eq. 8)
 so σ̂ = κ·sqrt(σ²_a + σ²_e) is κ times the mixture's std (Eq. 13's γ read as κ).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -60,8 +61,9 @@ def aggregate(means: torch.Tensor, variances: torch.Tensor, cost_probs: torch.Te
     )
 
 
-def kappa(obs: torch.Tensor, sem: StateSemantics, u1: float, speed_ref: float, obstacle_range: float,
-          floor: float = 0.0) -> torch.Tensor:
+def kappa(
+    obs: torch.Tensor, sem: StateSemantics, u1: float, speed_ref: float, obstacle_range: float, floor: float = 0.0
+) -> torch.Tensor:
     """Eq. 10: κ = min(u1·max_i |v_ego - v_i| / speed_ref, u1) over the road users present -> [B].
 
     No user present gives κ = 0 (no interaction to amplify); semantics without speeds give κ = u1. With

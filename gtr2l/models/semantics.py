@@ -1,4 +1,5 @@
 """What the world model needs to know about the observation vector: where distances and speeds live."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -75,8 +76,13 @@ class StateSemantics:
 
     # --- serialisation ---------------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        return {"distance_indices": list(self.distance_indices), "speed_indices": list(self.speed_indices),
-                "ego_speed_index": self.ego_speed_index, "v_max": self.v_max, "sensor_range": self.sensor_range}
+        return {
+            "distance_indices": list(self.distance_indices),
+            "speed_indices": list(self.speed_indices),
+            "ego_speed_index": self.ego_speed_index,
+            "v_max": self.v_max,
+            "sensor_range": self.sensor_range,
+        }
 
     @staticmethod
     def from_dict(data: dict[str, Any]) -> "StateSemantics":

@@ -5,6 +5,7 @@ level k reads member n of level k-1: its mean standardised state change and its 
 All levels train together on the same real data; a level's inputs from the level below are detached, so
 each level's loss trains that level only. One `predict` call pushes a batch through every level in turn.
 """
+
 from __future__ import annotations
 
 import copy
@@ -81,11 +82,13 @@ class Imagination:
     def flat(self) -> dict[str, torch.Tensor]:
         """The valid transitions as [T, ...] tensors: obs, act, cost, next_obs, risk, barrier, done."""
         mask = self.valid
-        return {name: getattr(self, name)[mask] for name in ("obs", "act", "cost", "next_obs", "risk", "barrier", "done")}
+        return {
+            name: getattr(self, name)[mask] for name in ("obs", "act", "cost", "next_obs", "risk", "barrier", "done")
+        }
 
     def final_risk(self) -> torch.Tensor:
         """[B] risk of each start state's last valid step."""
-        last = (self.valid.long().cumsum(0).argmax(0))  # index of the last True (every column has step 0)
+        last = self.valid.long().cumsum(0).argmax(0)  # index of the last True (every column has step 0)
         return self.risk[last, torch.arange(self.risk.shape[1], device=self.risk.device)]
 
     @property
@@ -137,8 +140,13 @@ def _tensor(x, name: str) -> torch.Tensor:
 class WorldModel(nn.Module):
     """K levels of N-member Gaussian ensembles over (Δs, c), with normalisers, risk and imagination."""
 
-    def __init__(self, obs_dim: int, act_dim: int, semantics: StateSemantics | None = None,
-                 config: WorldModelConfig | None = None):
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        semantics: StateSemantics | None = None,
+        config: WorldModelConfig | None = None,
+    ):
         super().__init__()
         self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
         self.semantics = semantics if semantics is not None else StateSemantics()
@@ -201,8 +209,9 @@ class WorldModel(nn.Module):
             loss = self._set_hand_gradients(x, y, c)
         else:
             self.optimizer.zero_grad(set_to_none=True)
-            loss = training_loss(self.levels, self.level_outputs(x, detach=True), y, c, cfg.cost_weight,
-                                 cfg.logvar_bound_weight)
+            loss = training_loss(
+                self.levels, self.level_outputs(x, detach=True), y, c, cfg.cost_weight, cfg.logvar_bound_weight
+            )
             loss.backward()
         self.optimizer.step()
         return loss.detach()
@@ -218,8 +227,9 @@ class WorldModel(nn.Module):
             saved.append((inputs, slopes))
             if k + 1 < self.n_levels:
                 inp = self._level_input(x, out[..., :d], torch.sigmoid(out[..., 2 * d]))
-        loss, delta = hand_gradients(list(self.levels), torch.stack(outs), y, c, self.config.cost_weight,
-                                     self.config.logvar_bound_weight)
+        loss, delta = hand_gradients(
+            list(self.levels), torch.stack(outs), y, c, self.config.cost_weight, self.config.logvar_bound_weight
+        )
         for k in reversed(range(self.n_levels)):  # the last level's activations are the most recent in cache
             self.levels[k].backward_layers(delta[k], *saved.pop())
         return loss
@@ -239,13 +249,16 @@ class WorldModel(nn.Module):
         cost = _tensor(cost, "cost").reshape(-1).clamp(0.0, 1.0)
         n = obs.shape[0]
         if obs.shape != (n, self.obs_dim) or next_obs.shape != (n, self.obs_dim):
-            raise ValueError(f"obs and next_obs must be [n, {self.obs_dim}], got {tuple(obs.shape)} and "
-                             f"{tuple(next_obs.shape)}")
+            raise ValueError(
+                f"obs and next_obs must be [n, {self.obs_dim}], got {tuple(obs.shape)} and {tuple(next_obs.shape)}"
+            )
         if act.dim() == 1 and self.act_dim == 1:
             act = act.unsqueeze(1)
         if act.shape != (n, self.act_dim) or cost.shape != (n,):
-            raise ValueError(f"act must be [n, {self.act_dim}] and cost [n] for n = {n} transitions, got "
-                             f"{tuple(act.shape)} and {tuple(cost.shape)}")
+            raise ValueError(
+                f"act must be [n, {self.act_dim}] and cost [n] for n = {n} transitions, got "
+                f"{tuple(act.shape)} and {tuple(cost.shape)}"
+            )
         if n < 2:
             raise ValueError("fit needs at least 2 transitions")
         inputs = torch.cat([obs, act], dim=1)
@@ -267,6 +280,7 @@ class WorldModel(nn.Module):
         bar = None
         if progress:
             from tqdm import tqdm
+
             bar = tqdm(total=cfg.max_epochs, desc="world model", unit="epoch")
         for epoch in range(cfg.max_epochs):
             order = torch.gather(boot, 1, torch.argsort(torch.rand(members, n_tr), dim=1))
@@ -297,8 +311,15 @@ class WorldModel(nn.Module):
             train_nll = self._nll(x_tr[: cfg.holdout_max], y_tr[: cfg.holdout_max], c_tr[: cfg.holdout_max])
             hold_nll = self._nll(x_all[hold], y_all[hold], cost[hold]) if n_hold else [math.nan] * self.n_levels
             hold_mse = self._mse(inputs[hold], targets[hold]) if n_hold else [math.nan] * self.n_levels
-        return {"epochs": epochs, "updates": updates, "n_train": n_tr, "n_holdout": n_hold,
-                "train_nll": train_nll, "holdout_nll": hold_nll, "holdout_mse": hold_mse}
+        return {
+            "epochs": epochs,
+            "updates": updates,
+            "n_train": n_tr,
+            "n_holdout": n_hold,
+            "train_nll": train_nll,
+            "holdout_nll": hold_nll,
+            "holdout_mse": hold_mse,
+        }
 
     def _nll(self, x: torch.Tensor, y: torch.Tensor, c: torch.Tensor) -> list[float]:
         """Mean member NLL (Gaussian + cost BCE) per level on standardised data."""
@@ -346,7 +367,7 @@ class WorldModel(nn.Module):
             obs, act = obs.unsqueeze(0), act.reshape(1, -1)
         agg = R.aggregate(*self._members(obs, act.reshape(obs.shape[0], -1), level))
         k, s_hat, f = self._risk_parts(obs, agg)
-        scale2 = self.target_norm.std ** 2
+        scale2 = self.target_norm.std**2
         pred = Prediction(
             next_obs=obs + self.target_norm.inverse(agg.mean),
             next_obs_sample=obs + self.target_norm.inverse(agg.sample),
@@ -372,11 +393,25 @@ class WorldModel(nn.Module):
     def risk(self, obs, act) -> RiskEstimate:
         """f(s, a) and its parts for B states (Eq. 7-12); differentiable in act (and obs)."""
         p = self.predict(obs, act)
-        return RiskEstimate(f=p.risk, cost=p.cost, sigma_hat=p.sigma_hat, aleatoric=p.aleatoric_var,
-                            epistemic=p.epistemic_var, m_star=self.horizon(p.sigma_hat.detach()))
+        return RiskEstimate(
+            f=p.risk,
+            cost=p.cost,
+            sigma_hat=p.sigma_hat,
+            aleatoric=p.aleatoric_var,
+            epistemic=p.epistemic_var,
+            m_star=self.horizon(p.sigma_hat.detach()),
+        )
 
-    def lookahead(self, obs, act, level: int | None = None, shared_horizon: bool = False,
-                  roll_rows: int | None = None, steps: int | None = None, policy: Policy | None = None) -> Lookahead:
+    def lookahead(
+        self,
+        obs,
+        act,
+        level: int | None = None,
+        shared_horizon: bool = False,
+        roll_rows: int | None = None,
+        steps: int | None = None,
+        policy: Policy | None = None,
+    ) -> Lookahead:
         """Hold each row's action for its m* steps from obs [B, D] (see Lookahead); no gradient. `level`
         scores one reasoning level's members alone (default: config.risk_levels). `shared_horizon`: every row
         runs row 0's m* (variants of one situation compared over the same path). `roll_rows`: only the first
@@ -389,7 +424,7 @@ class WorldModel(nn.Module):
         with torch.inference_mode():
             obs = torch.as_tensor(obs, dtype=torch.float32).reshape(-1, self.obs_dim)
             act = torch.as_tensor(act, dtype=torch.float32).reshape(obs.shape[0], self.act_dim)
-            scale2 = self.target_norm.std ** 2
+            scale2 = self.target_norm.std**2
             names = ("next_obs", "var_obs", "cost", "sigma_hat", "aleatoric", "epistemic", "risk")
             rows: dict[str, list[torch.Tensor]] = {k: [] for k in names}
             fixed_steps, m_star, steps, t, first_risk = steps, None, 1, 0, None
@@ -412,8 +447,15 @@ class WorldModel(nn.Module):
                         m_star = torch.full_like(m_star, int(m_star[0]))
                     steps = int(m_star.max()) if len(obs) else 0
                 obs = obs + self.target_norm.inverse(agg.mean)
-                values = (obs, (agg.aleatoric_dims + agg.epistemic_dims) * scale2, agg.cost, s_hat, agg.aleatoric,
-                          agg.epistemic, f)
+                values = (
+                    obs,
+                    (agg.aleatoric_dims + agg.epistemic_dims) * scale2,
+                    agg.cost,
+                    s_hat,
+                    agg.aleatoric,
+                    agg.epistemic,
+                    f,
+                )
                 for name, value in zip(names, values):
                     rows[name].append(value)
                 t += 1
@@ -443,8 +485,9 @@ class WorldModel(nn.Module):
             m_star = m_star.clone()  # out of inference mode: an ordinary tensor, as torch.stack makes the rest
         return Imagination(m_star=m_star, **{name: torch.stack(steps) for name, steps in rows.items()})
 
-    def _imagine(self, obs: torch.Tensor, policy: Policy,
-                 barrier) -> tuple[dict[str, list[torch.Tensor]], torch.Tensor]:
+    def _imagine(
+        self, obs: torch.Tensor, policy: Policy, barrier
+    ) -> tuple[dict[str, list[torch.Tensor]], torch.Tensor]:
         """The rollout loop: each Imagination field as a list of per-step rows, and m*."""
         cfg = self.config
         use_barrier = barrier is not None and cfg.reachability
@@ -480,27 +523,45 @@ class WorldModel(nn.Module):
         """Weights, normalisers, config and semantics in one file, loadable with torch.load(weights_only=True)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        torch.save({
-            "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
-            "obs_dim": self.obs_dim, "act_dim": self.act_dim,
-            "config": self.config.to_dict(), "semantics": self.semantics.to_dict(),
-            "state_dict": self.state_dict(),
-        }, path)
+        torch.save(
+            {
+                "format": CHECKPOINT_FORMAT,
+                "version": CHECKPOINT_VERSION,
+                "obs_dim": self.obs_dim,
+                "act_dim": self.act_dim,
+                "config": self.config.to_dict(),
+                "semantics": self.semantics.to_dict(),
+                "state_dict": self.state_dict(),
+            },
+            path,
+        )
 
     @classmethod
     def load(cls, path: str | Path) -> "WorldModel":
         """Read a file written by `save`; anything else raises UserError naming the file."""
         what = f"world-model checkpoint {str(path)!r}"
-        data = read_marked_checkpoint(path, CHECKPOINT_FORMAT, "a GTR2L world model",
-                                      "pass a file written by WorldModel.save (e.g. from a training run)")
+        data = read_marked_checkpoint(
+            path,
+            CHECKPOINT_FORMAT,
+            "a GTR2L world model",
+            "pass a file written by WorldModel.save (e.g. from a training run)",
+        )
         if data.get("version") != CHECKPOINT_VERSION:
-            raise UserError(f"{what} has format version {data.get('version')}, this build reads "
-                            f"{CHECKPOINT_VERSION}; retrain the world model")
+            raise UserError(
+                f"{what} has format version {data.get('version')}, this build reads "
+                f"{CHECKPOINT_VERSION}; retrain the world model"
+            )
         try:
-            model = cls(data["obs_dim"], data["act_dim"], StateSemantics.from_dict(data["semantics"]),
-                        WorldModelConfig.from_dict(data["config"]))
+            model = cls(
+                data["obs_dim"],
+                data["act_dim"],
+                StateSemantics.from_dict(data["semantics"]),
+                WorldModelConfig.from_dict(data["config"]),
+            )
             model.load_state_dict(data["state_dict"])
         except (KeyError, ValueError, TypeError, RuntimeError) as exc:
-            raise UserError(f"{what} is damaged or from an incompatible version ({exc}); retrain the world model") from None
+            raise UserError(
+                f"{what} is damaged or from an incompatible version ({exc}); retrain the world model"
+            ) from None
         model.eval()
         return model

@@ -8,6 +8,7 @@ the episode on collision, goal or time limit. A red-light violation costs 1 but 
 ``collision`` / ``violation`` / ``goal`` flags for this step, and ``episode`` flags accumulated so far
 (``success`` means goal reached with no collision and no violation).
 """
+
 from __future__ import annotations
 
 from typing import Any, NamedTuple
@@ -145,7 +146,9 @@ class DrivingEnv(gym.Env):
     def _info(self, frame, events, cost, collision, violation, goal) -> dict[str, Any]:
         return {
             "cost": float(cost),
-            "events": [{"kind": e.kind, "detail": e.detail, "actor_id": e.actor_id, "time": frame.time} for e in events],
+            "events": [
+                {"kind": e.kind, "detail": e.detail, "actor_id": e.actor_id, "time": frame.time} for e in events
+            ],
             "collision": collision,
             "violation": violation,
             "goal": goal,

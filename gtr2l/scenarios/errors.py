@@ -1,4 +1,5 @@
 """The scenario package's one exception type, below the registry and every backend so all of them can raise it."""
+
 from gtr2l.errors import UserError
 
 

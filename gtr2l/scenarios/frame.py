@@ -8,6 +8,7 @@ replay all read Frames (and the static `RoadMap`) only. Coordinates are metres i
 Frames and RoadMaps convert to and from plain dicts (`to_dict` / `from_dict`) so the recorder can write
 them as JSON and replay can rebuild the identical objects.
 """
+
 from __future__ import annotations
 
 import dataclasses

@@ -1,4 +1,5 @@
 """Plane geometry the backends share: oriented rectangles (vehicle footprints) and their overlap."""
+
 from __future__ import annotations
 
 import math
@@ -10,7 +11,9 @@ def rectangle_corners(x: float, y: float, heading: float, length: float, width: 
     """Corners (counter-clockwise) of a footprint centred at (x, y) whose long side points along `heading`."""
     c, s = math.cos(heading), math.sin(heading)
     hl, hw = 0.5 * length, 0.5 * width
-    return tuple([(x + c * dx - s * dy, y + s * dx + c * dy) for dx, dy in ((hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw))])
+    return tuple(
+        [(x + c * dx - s * dy, y + s * dx + c * dy) for dx, dy in ((hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw))]
+    )
 
 
 def _extent(axis_c: float, axis_s: float, corners: tuple[Point, ...]) -> tuple[float, float]:
@@ -27,7 +30,9 @@ def _separated(axis_c: float, axis_s: float, a: tuple[Point, ...], b: tuple[Poin
     return hi_a < lo_b or hi_b < lo_a
 
 
-def rectangles_overlap(a: tuple[float, float, float, float, float], b: tuple[float, float, float, float, float]) -> bool:
+def rectangles_overlap(
+    a: tuple[float, float, float, float, float], b: tuple[float, float, float, float, float]
+) -> bool:
     """Whether two oriented rectangles (x, y, heading, length, width) overlap (separating-axis test).
 
     A cheap bounding-circle test first: most pairs are rejected without computing a corner.

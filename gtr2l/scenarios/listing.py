@@ -1,4 +1,5 @@
 """`main.py scenarios`: the scenarios as a Markdown table (name, gymnasium id, observation, action, flows)."""
+
 from __future__ import annotations
 
 import argparse
@@ -14,8 +15,18 @@ def action_text(spec: ScenarioSpec) -> str:
 def table() -> str:
     rows = [("#", "name", "env id", "obs dim", "action", "flows", "time limit [s]", "description")]
     for spec in SCENARIOS.values():
-        rows.append((f"S{spec.paper_index}", spec.name, spec.env_id, str(spec.obs_dim), action_text(spec),
-                     ", ".join(spec.flows), f"{spec.time_limit:g}", spec.description))
+        rows.append(
+            (
+                f"S{spec.paper_index}",
+                spec.name,
+                spec.env_id,
+                str(spec.obs_dim),
+                action_text(spec),
+                ", ".join(spec.flows),
+                f"{spec.time_limit:g}",
+                spec.description,
+            )
+        )
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     fmt = lambda r: "| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |"  # noqa: E731
     lines = [fmt(rows[0]), "|" + "|".join("-" * (w + 2) for w in widths) + "|"]
@@ -23,7 +34,9 @@ def table() -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.description = "List the scenarios (flow is the `--flow` option of evaluate/train/draw-map; the first is the default)."
+    parser.description = (
+        "List the scenarios (flow is the `--flow` option of evaluate/train/draw-map; the first is the default)."
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -24,6 +24,7 @@ Normalisation (all in about [-1, 1]):
   v_ego as v; theta_ego = map-frame heading / pi; d_goal = 2 min(d_goal, d_max)/d_max - 1
   d_tl  = as d (no light ahead: 1);  z_tl = red 1, yellow 0, green or none -1
 """
+
 from __future__ import annotations
 
 import math
@@ -161,8 +162,12 @@ def build_observation(frame: Frame, spec: ScenarioSpec) -> np.ndarray:
         a = actors[i]
         rx, ry = a.x - ex, a.y - ey
         bearing = atan2(-s * rx + c * ry, c * rx + s * ry)
-        values += (normalised_distance(dist), bearing / pi, _speed_feature(a.speed, v_max),
-                   wrap_angle(a.heading - heading) / pi)
+        values += (
+            normalised_distance(dist),
+            bearing / pi,
+            _speed_feature(a.speed, v_max),
+            wrap_angle(a.heading - heading) / pi,
+        )
     values += (_speed_feature(ego.speed, v_max), wrap_angle(heading) / pi)
     if spec.has_goal_feature:
         gd = _clip(frame.goal_distance, spec.d_max)

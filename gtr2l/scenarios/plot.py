@@ -6,6 +6,7 @@ goal, the ego (red) and the other vehicles and pedestrians as oriented rectangle
 `--steps` decision steps of seed `--seed` with a constant action (`--accel`, normalised, and no lane change).
 A close-up of the ego goes beside (or below) the whole map.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -64,8 +65,14 @@ def draw_scene(ax, road_map: RoadMap, frame: Frame | None, detail: bool = True) 
     states = {lt.id: lt.state for lt in frame.lights} if frame else {}
     for sl in road_map.stop_lines:
         colour = LIGHT_COLOURS.get(states.get(sl.light_id, ""), "#f4f4f4")
-        ax.plot([sl.a[0], sl.b[0]], [sl.a[1], sl.b[1]], color=colour, lw=2.2 if sl.light_id in states else 1.2,
-                solid_capstyle="butt", zorder=3)
+        ax.plot(
+            [sl.a[0], sl.b[0]],
+            [sl.a[1], sl.b[1]],
+            color=colour,
+            lw=2.2 if sl.light_id in states else 1.2,
+            solid_capstyle="butt",
+            zorder=3,
+        )
     if road_map.route:
         r = np.asarray(road_map.route)
         ax.plot(r[:, 0], r[:, 1], color="#2a7fff", lw=1.3, ls="--", alpha=0.9, zorder=3.5)
@@ -77,11 +84,27 @@ def draw_scene(ax, road_map: RoadMap, frame: Frame | None, detail: bool = True) 
         if a.kind == PEDESTRIAN:  # a dot of fixed screen size around the footprint, or walkers vanish
             ax.plot(a.x, a.y, marker="o", ms=4 if detail else 2.5, mfc="#ff8c00", mec="#7a3d00", mew=0.5, zorder=5)
             continue
-        ax.add_patch(Polygon(rectangle_corners(a.x, a.y, a.heading, a.length, a.width), closed=True, fc="#9ec9ff",
-                             ec="k", lw=0.4, zorder=5))
+        ax.add_patch(
+            Polygon(
+                rectangle_corners(a.x, a.y, a.heading, a.length, a.width),
+                closed=True,
+                fc="#9ec9ff",
+                ec="k",
+                lw=0.4,
+                zorder=5,
+            )
+        )
     e = frame.ego
-    ax.add_patch(Polygon(rectangle_corners(e.x, e.y, e.heading, e.length, e.width), closed=True, fc="#ff2020",
-                         ec="k", lw=0.8, zorder=5.5))
+    ax.add_patch(
+        Polygon(
+            rectangle_corners(e.x, e.y, e.heading, e.length, e.width),
+            closed=True,
+            fc="#ff2020",
+            ec="k",
+            lw=0.8,
+            zorder=5.5,
+        )
+    )
 
 
 def _zebra(ax, lane) -> None:
@@ -95,8 +118,14 @@ def _zebra(ax, lane) -> None:
     nx, ny = -uy, ux
     for d in np.arange(0.5, length, 1.0):
         cx, cy = x0 + ux * d, y0 + uy * d
-        ax.plot([cx - nx * lane.width / 2, cx + nx * lane.width / 2], [cy - ny * lane.width / 2, cy + ny * lane.width / 2],
-                color="white", lw=1.2, solid_capstyle="butt", zorder=1.7)
+        ax.plot(
+            [cx - nx * lane.width / 2, cx + nx * lane.width / 2],
+            [cy - ny * lane.width / 2, cy + ny * lane.width / 2],
+            color="white",
+            lw=1.2,
+            solid_capstyle="butt",
+            zorder=1.7,
+        )
 
 
 def render(road_map: RoadMap, frame: Frame | None, path: Path, title: str = "") -> Path:
@@ -119,8 +148,13 @@ def render(road_map: RoadMap, frame: Frame | None, path: Path, title: str = "") 
         fig, ax = plt.subplots(figsize=(10, 10 * height / width + 0.6), dpi=130)
         axes_list = [ax]
     elif height / width < 0.6:  # a wide map: the close-up goes below it
-        fig, axes_list = plt.subplots(2, 1, figsize=(10, 10 * height / width + 5.6), dpi=130,
-                                      gridspec_kw={"height_ratios": [10 * height / width, 5.0]})
+        fig, axes_list = plt.subplots(
+            2,
+            1,
+            figsize=(10, 10 * height / width + 5.6),
+            dpi=130,
+            gridspec_kw={"height_ratios": [10 * height / width, 5.0]},
+        )
     else:  # a square map: the close-up goes beside it
         fig, axes_list = plt.subplots(1, 2, figsize=(15, 7.9), dpi=130, gridspec_kw={"width_ratios": [1.0, 1.0]})
     ax = axes_list[0]
@@ -136,12 +170,24 @@ def render(road_map: RoadMap, frame: Frame | None, path: Path, title: str = "") 
         axes.set_aspect("equal", adjustable="box")
         axes.tick_params(labelsize=8)
     if frame is not None:
-        ax.add_patch(Circle((frame.ego.x, frame.ego.y), SENSOR_RANGE, fill=False, ls="--", lw=0.8, ec="#2a7fff",
-                            zorder=4))
-        ax.add_patch(plt.Rectangle((frame.ego.x - INSET_HALF, frame.ego.y - INSET_HALF), 2 * INSET_HALF,
-                                   2 * INSET_HALF, fill=False, ec="k", lw=0.8, zorder=7))
+        ax.add_patch(
+            Circle((frame.ego.x, frame.ego.y), SENSOR_RANGE, fill=False, ls="--", lw=0.8, ec="#2a7fff", zorder=4)
+        )
+        ax.add_patch(
+            plt.Rectangle(
+                (frame.ego.x - INSET_HALF, frame.ego.y - INSET_HALF),
+                2 * INSET_HALF,
+                2 * INSET_HALF,
+                fill=False,
+                ec="k",
+                lw=0.8,
+                zorder=7,
+            )
+        )
         light = frame.next_light()
-        text = f"t = {frame.time:.1f} s   ego {frame.ego.speed * 3.6:.0f} km/h   road users in range {len(frame.actors)}"
+        text = (
+            f"t = {frame.time:.1f} s   ego {frame.ego.speed * 3.6:.0f} km/h   road users in range {len(frame.actors)}"
+        )
         if light is not None:
             text += f"   next light {light.state} in {light.distance:.0f} m"
         title = f"{title}\n{text}" if title else text
@@ -156,7 +202,9 @@ def render(road_map: RoadMap, frame: Frame | None, path: Path, title: str = "") 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", nargs="+", default=["left-turn"], help="scenario name(s), see `main.py scenarios`")
+    parser.add_argument(
+        "--scenario", nargs="+", default=["left-turn"], help="scenario name(s), see `main.py scenarios`"
+    )
     parser.add_argument("--flow", default=None, help="flow option (default: the scenario's first)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--steps", type=int, default=12, help="decision steps to drive before drawing")
@@ -187,7 +235,9 @@ def run(args: argparse.Namespace) -> int:
                     break
             out = Path(args.out) if args.out and len(names) == 1 else Path("docs/scenarios") / f"{name}.png"
             spec = env.scenario
-            render(env.road_map(), frame, out, f"Scenario {spec.paper_index}: {name} (flow {env.flow}, seed {args.seed})")
+            render(
+                env.road_map(), frame, out, f"Scenario {spec.paper_index}: {name} (flow {env.flow}, seed {args.seed})"
+            )
             print(out)
         finally:
             env.close()

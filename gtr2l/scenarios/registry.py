@@ -2,6 +2,7 @@
 
 Backends are imported lazily, so using the highway scenario never needs SUMO and vice versa.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -39,42 +40,83 @@ SCENARIOS: dict[str, ScenarioSpec] = {
     s.name: s
     for s in (
         ScenarioSpec(
-            name="left-turn", env_id="gtr2l/LeftTurn-v0", paper_index=1,
+            name="left-turn",
+            env_id="gtr2l/LeftTurn-v0",
+            paper_index=1,
             description="unprotected left turn at an unsignalised 4-way junction (oncoming + lateral flows)",
-            sector_choice="soonest", version=2,
-            **_sumo("left-turn"), omega1=10.0, time_limit=60.0,
+            sector_choice="soonest",
+            version=2,
+            **_sumo("left-turn"),
+            omega1=10.0,
+            time_limit=60.0,
         ),
         ScenarioSpec(
-            name="crossing", env_id="gtr2l/Crossing-v0", paper_index=2,
+            name="crossing",
+            env_id="gtr2l/Crossing-v0",
+            paper_index=2,
             description="straight through an unsignalised junction against oncoming left-turners and lateral flows",
-            sector_choice="soonest", version=2,
-            **_sumo("crossing"), omega1=10.0, time_limit=60.0,
+            sector_choice="soonest",
+            version=2,
+            **_sumo("crossing"),
+            omega1=10.0,
+            time_limit=60.0,
         ),
         ScenarioSpec(
-            name="two-signals", env_id="gtr2l/TwoSignals-v0", paper_index=3,
+            name="two-signals",
+            env_id="gtr2l/TwoSignals-v0",
+            paper_index=3,
             description="two signalised intersections 470 m apart, traffic from all directions, to a goal",
-            sector_choice="soonest", version=2,
-            **_sumo("two-signals"), has_goal_feature=True,
-            has_light_feature=True, goal_reward=True, d_max=800.0, time_limit=150.0,
+            sector_choice="soonest",
+            version=2,
+            **_sumo("two-signals"),
+            has_goal_feature=True,
+            has_light_feature=True,
+            goal_reward=True,
+            d_max=800.0,
+            time_limit=150.0,
         ),
         ScenarioSpec(
-            name="composite", env_id="gtr2l/Composite-v0", paper_index=4,
+            name="composite",
+            env_id="gtr2l/Composite-v0",
+            paper_index=4,
             description="junction -> roundabout -> junction -> right turn at a signal -> on-ramp -> highway to goal",
-            sector_choice="soonest", version=3,  # 3: lighter traffic, 360 s limit (passable by the reference)
-            **_sumo("composite"), has_goal_feature=True, has_light_feature=True, goal_reward=True, d_max=2600.0,
-            v_max=25.0, time_limit=360.0,  # the reference driver needs 160-305 s (tuning seeds); 300 s in version 2
+            sector_choice="soonest",
+            version=3,  # 3: lighter traffic, 360 s limit (passable by the reference)
+            **_sumo("composite"),
+            has_goal_feature=True,
+            has_light_feature=True,
+            goal_reward=True,
+            d_max=2600.0,
+            v_max=25.0,
+            time_limit=360.0,  # the reference driver needs 160-305 s (tuning seeds); 300 s in version 2
         ),
         ScenarioSpec(
-            name="ped-left-turn", env_id="gtr2l/PedLeftTurn-v0", paper_index=5,
+            name="ped-left-turn",
+            env_id="gtr2l/PedLeftTurn-v0",
+            paper_index=5,
             description="unprotected urban left turn among 10-15 vehicles at 20-50 km/h and crossing pedestrians",
-            sector_choice="soonest", version=2,
-            **_sumo("ped-left-turn"), has_goal_feature=True, goal_reward=True, d_max=300.0, time_limit=90.0,
+            sector_choice="soonest",
+            version=2,
+            **_sumo("ped-left-turn"),
+            has_goal_feature=True,
+            goal_reward=True,
+            d_max=300.0,
+            time_limit=90.0,
         ),
         ScenarioSpec(
-            name="highway", env_id="gtr2l/HighwayEmergency-v0", paper_index=6,
+            name="highway",
+            env_id="gtr2l/HighwayEmergency-v0",
+            paper_index=6,
             description="multi-lane highway, 15-25 vehicles at 40-70 km/h, one random emergency (stop or cut-in)",
-            make_backend=_highway_backend, flows=("default",), lane_change=True, has_goal_feature=True,
-            goal_reward=True, d_max=1000.0, v_max=25.0, a_max=5.0, time_limit=120.0,
+            make_backend=_highway_backend,
+            flows=("default",),
+            lane_change=True,
+            has_goal_feature=True,
+            goal_reward=True,
+            d_max=1000.0,
+            v_max=25.0,
+            a_max=5.0,
+            time_limit=120.0,
         ),
     )
 }

@@ -3,6 +3,7 @@
 r_v = v_ego / omega1;  r = r_v + (100 at the goal, else -log(1 + d_goal / d_max))  [goal scenarios];
 c = c_collision + c_violation (each 0 or 1);  the training reward is r~ = r - c.
 """
+
 from __future__ import annotations
 
 import math

@@ -1,4 +1,5 @@
 """What distinguishes one scenario from another, as data (paper §IV-A/B, DESIGN.md §4)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field

@@ -4,6 +4,7 @@ It needs no learning and sees only the current positions and velocities, so it i
 is judged against (gtr2l.training.risk_quality) and what the app's overlay shows next to it, labelled, where it
 warns and the model does not. The one piece of gtr2l.models that reads a Frame rather than an observation.
 """
+
 from __future__ import annotations
 
 import math

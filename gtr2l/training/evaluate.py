@@ -3,6 +3,7 @@
 Evaluation seeds are fresh (offset from any training seed) and fixed per run seed, so every method, and every
 human, faces the identical episodes: run seed r plays episode seeds EVAL_SEED_BASE + 1000 r + i.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -17,7 +18,15 @@ from gtr2l.errors import UserError
 from gtr2l.scenarios import SCENARIOS, get_spec, make_env
 from gtr2l.scenarios.env import DrivingEnv
 from gtr2l.scenarios.frame import Frame
-from gtr2l.training.metrics import EpisodeRecord, EpisodeTally, Summary, markdown_table, summarize, write_csv, write_episodes_csv
+from gtr2l.training.metrics import (
+    EpisodeRecord,
+    EpisodeTally,
+    Summary,
+    markdown_table,
+    summarize,
+    write_csv,
+    write_episodes_csv,
+)
 
 EVAL_SEED_BASE = 10_000_000
 Policy = Callable[[np.ndarray, Frame], np.ndarray]  # (observation, frame) -> normalised action
@@ -65,7 +74,9 @@ def make_policy(method: str, env: DrivingEnv, checkpoint: str | None, shield: bo
         idm = IDMDriver(env.scenario)
         return lambda obs, frame: idm.act(frame)
     if checkpoint is None:
-        raise UserError(f"--method {method} needs --checkpoint FILE (a trained agent, e.g. gtr2l/pretrained/<scenario>.pt)")
+        raise UserError(
+            f"--method {method} needs --checkpoint FILE (a trained agent, e.g. gtr2l/pretrained/<scenario>.pt)"
+        )
     from gtr2l.agents import load_agent
 
     agent = load_agent(checkpoint)
@@ -75,16 +86,27 @@ def make_policy(method: str, env: DrivingEnv, checkpoint: str | None, shield: bo
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--method", default="idm", choices=(*RULE_METHODS, *METHODS),
-                   help="reference = the ground-truth gap-acceptance driver that certifies a scenario passable")
+    p.add_argument(
+        "--method",
+        default="idm",
+        choices=(*RULE_METHODS, *METHODS),
+        help="reference = the ground-truth gap-acceptance driver that certifies a scenario passable",
+    )
     p.add_argument("--scenario", default="left-turn", help=f"one of: {', '.join(SCENARIOS)}")
     p.add_argument("--flow", default=None, help="flow option of the scenario (S1-S3: 1 or 2; S4: mixed, 1, 2)")
     p.add_argument("--episodes", type=int, default=50, help="episodes per run seed")
-    p.add_argument("--seeds", type=int, nargs="+", default=None,
-                   help="run seeds (default 0; with --checkpoint one per checkpoint, default 0..N-1)")
+    p.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=None,
+        help="run seeds (default 0; with --checkpoint one per checkpoint, default 0..N-1)",
+    )
     p.add_argument("--checkpoint", nargs="+", default=None, help="checkpoint file(s) of a learned method, one per seed")
     p.add_argument("--no-shield", action="store_true", help="GTR2L: act without the test-time risk shield")
-    p.add_argument("--csv", type=Path, default=None, help="summary CSV (default runs/eval/<method>-<scenario>-flow<f>.csv)")
+    p.add_argument(
+        "--csv", type=Path, default=None, help="summary CSV (default runs/eval/<method>-<scenario>-flow<f>.csv)"
+    )
 
 
 def run_seeds(seeds: list[int] | None, checkpoints: list[str] | None) -> list[int]:
@@ -92,8 +114,10 @@ def run_seeds(seeds: list[int] | None, checkpoints: list[str] | None) -> list[in
     if seeds is None:
         return list(range(len(checkpoints))) if checkpoints else [0]
     if checkpoints and len(checkpoints) != len(seeds):
-        raise UserError(f"{len(checkpoints)} checkpoint(s) but {len(seeds)} run seed(s) in --seeds; give one run "
-                        f"seed per checkpoint, or leave --seeds out to use 0..{len(checkpoints) - 1}")
+        raise UserError(
+            f"{len(checkpoints)} checkpoint(s) but {len(seeds)} run seed(s) in --seeds; give one run "
+            f"seed per checkpoint, or leave --seeds out to use 0..{len(checkpoints) - 1}"
+        )
     return list(seeds)
 
 
@@ -104,11 +128,12 @@ def check_checkpoint(path: str, method: str, scenario: str) -> None:
     state = read_checkpoint(path)
     held, trained_on = state.get("method"), state.get("scenario")
     if held != method:
-        raise UserError(f"{path} is a {held} checkpoint, not {method}; pass --method {held} "
-                        f"or a {method} checkpoint")
+        raise UserError(f"{path} is a {held} checkpoint, not {method}; pass --method {held} or a {method} checkpoint")
     if trained_on is not None and trained_on != scenario:
-        raise UserError(f"{path} was trained on {trained_on}, not {scenario}; pass --scenario {trained_on} "
-                        f"or a checkpoint trained on {scenario}")
+        raise UserError(
+            f"{path} was trained on {trained_on}, not {scenario}; pass --scenario {trained_on} "
+            f"or a checkpoint trained on {scenario}"
+        )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -116,8 +141,10 @@ def run(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise UserError("--episodes must be at least 1")
     if args.checkpoint and args.method in RULE_METHODS:
-        raise UserError(f"--method {args.method} needs no checkpoint; pass the learned method the checkpoint "
-                        f"holds (one of: {', '.join(METHODS)}) or leave out --checkpoint")
+        raise UserError(
+            f"--method {args.method} needs no checkpoint; pass the learned method the checkpoint "
+            f"holds (one of: {', '.join(METHODS)}) or leave out --checkpoint"
+        )
     seeds = run_seeds(args.seeds, args.checkpoint)
     checkpoints = args.checkpoint or [None] * len(seeds)
     for path in args.checkpoint or ():
@@ -127,7 +154,9 @@ def run(args: argparse.Namespace) -> int:
         records: dict[int, list[EpisodeRecord]] = {}
         for seed, ckpt in zip(seeds, checkpoints):
             policy = make_policy(args.method, env, ckpt, shield=not args.no_shield)
-            records[seed] = evaluate_policy(env, policy, episode_seeds(seed, args.episodes), desc=f"{args.method} seed {seed}")
+            records[seed] = evaluate_policy(
+                env, policy, episode_seeds(seed, args.episodes), desc=f"{args.method} seed {seed}"
+            )
     finally:
         env.close()
     name = f"{args.method}-{spec.name}-flow{env.flow}"

@@ -39,6 +39,7 @@ libsumo hosts one simulation per process: every task runs in a fresh Ray worker 
 every node sees, and a cluster with token authentication (Ray 2.60's local clusters generate one in
 ~/.ray/auth_token) is joined with RAY_AUTH_MODE=token set.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -63,8 +64,15 @@ VALIDATION_SEED_BASE = 20_000_000
 MAX_RUN_SEED = 99  # keeps training seeds (n·100,000 + i) below the test range at 10,000,000
 MAX_EPISODES = 100_000  # training episodes per run: one run seed's share of the training range
 MAX_EVAL_EPISODES = 1000  # evaluation episodes per run seed in each evaluation range
-METHOD_NAMES = {"gtr2l": "GTR2L", "sac": "SAC", "sac-lag": "SAC-Lag", "smbpo": "SMBPO", "fni-rl": "FNI-RL",
-                "idm": "IDM", "reference": "Reference"}
+METHOD_NAMES = {
+    "gtr2l": "GTR2L",
+    "sac": "SAC",
+    "sac-lag": "SAC-Lag",
+    "smbpo": "SMBPO",
+    "fni-rl": "FNI-RL",
+    "idm": "IDM",
+    "reference": "Reference",
+}
 RESULT_NAME = "result.json"
 LOG_NAME = "run.log"
 GRID_COPY = "grid.toml"
@@ -115,8 +123,11 @@ class RunSpec:
         from gtr2l.training.train import episode_seed
 
         test, val = episode_seeds(self.seed, self.test_episodes), validation_seeds(self.seed, self.validation_episodes)
-        return {"train": [episode_seed(self.seed, 0), episode_seed(self.seed, self.episodes - 1)],
-                "validation": [val[0], val[-1]], "test": [test[0], test[-1]]}
+        return {
+            "train": [episode_seed(self.seed, 0), episode_seed(self.seed, self.episodes - 1)],
+            "validation": [val[0], val[-1]],
+            "test": [test[0], test[-1]],
+        }
 
 
 @dataclass
@@ -140,7 +151,7 @@ def load_grid(path: Path) -> Grid:
     _check_keys(data, TOP_KEYS, where)
     name = data.get("name")
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]*", name):
-        raise UserError(f"{path}: `name` must be a folder name like \"paper-sumo\" (letters, digits, . _ -)")
+        raise UserError(f'{path}: `name` must be a folder name like "paper-sumo" (letters, digits, . _ -)')
     groups = data.get("group")
     if not isinstance(groups, list) or not groups:
         raise UserError(f"{path}: no [[group]] tables; add at least one with methods and scenarios")
@@ -150,8 +161,10 @@ def load_grid(path: Path) -> Grid:
     seen: dict[Path, RunSpec] = {}
     for run in runs:
         if run.rel_dir in seen:
-            raise UserError(f"{path}: run {run.rel_dir} is listed twice; give the groups distinct methods, "
-                            "scenarios, flows, seeds or variant names")
+            raise UserError(
+                f"{path}: run {run.rel_dir} is listed twice; give the groups distinct methods, "
+                "scenarios, flows, seeds or variant names"
+            )
         seen[run.rel_dir] = run
     return Grid(name, runs, path)
 
@@ -207,16 +220,19 @@ def _group_runs(group: Any, top: dict, where: str) -> list[RunSpec]:
         flows = _strings(flows, "flows", where) if flows is not None else [SCENARIOS[scenario].flows[0]]
         for flow in flows:
             if flow not in SCENARIOS[scenario].flows:
-                raise UserError(f"{where}: unknown flow {flow!r} for scenario {scenario!r}; choose one of: "
-                                f"{', '.join(SCENARIOS[scenario].flows)} (put scenarios with other flows in "
-                                "their own group)")
+                raise UserError(
+                    f"{where}: unknown flow {flow!r} for scenario {scenario!r}; choose one of: "
+                    f"{', '.join(SCENARIOS[scenario].flows)} (put scenarios with other flows in "
+                    "their own group)"
+                )
             for method in methods:
                 for variant, extra in variant_sets.items():
                     overrides = {**base, **extra} if method not in RULE_METHODS else {}
                     if method not in RULE_METHODS:
                         _check_overrides(method, overrides, where)
-                    runs += [RunSpec(method, scenario, flow, seed, episodes, val, test, overrides, variant)
-                             for seed in seeds]
+                    runs += [
+                        RunSpec(method, scenario, flow, seed, episodes, val, test, overrides, variant) for seed in seeds
+                    ]
     return runs
 
 
@@ -264,8 +280,11 @@ def execute_run(run: RunSpec, run_dir: str, command: str = "") -> dict[str, Any]
     `command` is the experiment's command line, recorded in config.json (the worker's own is Ray's)."""
     run_dir_p = Path(run_dir)
     run_dir_p.mkdir(parents=True, exist_ok=True)
-    with (run_dir_p / LOG_NAME).open("a", buffering=1) as log, contextlib.redirect_stdout(log), \
-            contextlib.redirect_stderr(log):
+    with (
+        (run_dir_p / LOG_NAME).open("a", buffering=1) as log,
+        contextlib.redirect_stdout(log),
+        contextlib.redirect_stderr(log),
+    ):
         print(f"=== {time.strftime('%Y-%m-%d %H:%M:%S')} start on {socket.gethostname()} pid {os.getpid()}")
         try:
             result = _train_and_evaluate(run, run_dir_p, command)
@@ -297,10 +316,15 @@ def _train_and_evaluate(run: RunSpec, run_dir: Path, command: str) -> dict[str, 
         else:
             records, checkpoint = _drive_training_episodes(run, run_dir, env, command), None
         write_episodes_csv(run_dir / "train-episodes.csv", {run.seed: records})
-        result: dict[str, Any] = {"run": asdict(run), "train": run_metrics(records, spec.v_max),
-                                  "TNC": int(sum(r.collision for r in records))}
-        for split, seeds in (("validation", validation_seeds(run.seed, run.validation_episodes)),
-                             ("test", episode_seeds(run.seed, run.test_episodes))):
+        result: dict[str, Any] = {
+            "run": asdict(run),
+            "train": run_metrics(records, spec.v_max),
+            "TNC": int(sum(r.collision for r in records)),
+        }
+        for split, seeds in (
+            ("validation", validation_seeds(run.seed, run.validation_episodes)),
+            ("test", episode_seeds(run.seed, run.test_episodes)),
+        ):
             policy = make_policy(run.method, env, checkpoint, shield=True)
             recs = evaluate_policy(env, policy, seeds, desc=split)
             write_episodes_csv(run_dir / f"{split}-episodes.csv", {run.seed: recs})
@@ -322,8 +346,10 @@ def _trainer(run: RunSpec, run_dir: Path, spec, env):
     if (run_dir / "latest.pt").is_file():
         trained_with = json.loads((run_dir / "config.json").read_text()).get("overrides")
         if trained_with != run.overrides:
-            raise UserError(f"{run_dir} was trained with set {trained_with}, the grid now says {run.overrides}; "
-                            "move that folder away or give the changed run a new variant name")
+            raise UserError(
+                f"{run_dir} was trained with set {trained_with}, the grid now says {run.overrides}; "
+                "move that folder away or give the changed run a new variant name"
+            )
         print(f"resuming from latest.pt ({episodes_done(run_dir)} episodes logged) to {run.episodes}")
         return resume_trainer(run_dir, episodes=run.episodes, env=env, spec=spec)
     (run_dir / "progress.csv").unlink(missing_ok=True)  # rows of a start that never reached a checkpoint
@@ -337,8 +363,13 @@ def _note_experiment(run: RunSpec, run_dir: Path, command: str) -> None:
     path = run_dir / "config.json"
     cfg = json.loads(path.read_text())
     cfg["command"] = command
-    cfg["experiment"] = {"label": run.label, "variant": run.variant, "validation_episodes": run.validation_episodes,
-                         "test_episodes": run.test_episodes, "episode_seeds": run.seed_ranges()}
+    cfg["experiment"] = {
+        "label": run.label,
+        "variant": run.variant,
+        "validation_episodes": run.validation_episodes,
+        "test_episodes": run.test_episodes,
+        "episode_seeds": run.seed_ranges(),
+    }
     path.write_text(json.dumps(cfg, indent=2, default=str) + "\n")
 
 
@@ -350,8 +381,14 @@ def _drive_training_episodes(run: RunSpec, run_dir: Path, env, command: str) -> 
     from gtr2l.training.train import episode_seed
 
     run_dir.mkdir(parents=True, exist_ok=True)
-    cfg = {"method": run.method, "scenario": run.scenario, "flow": run.flow, "episodes": run.episodes,
-           "seed": run.seed, "overrides": {}}
+    cfg = {
+        "method": run.method,
+        "scenario": run.scenario,
+        "flow": run.flow,
+        "episodes": run.episodes,
+        "seed": run.seed,
+        "overrides": {},
+    }
     (run_dir / "config.json").write_text(json.dumps(cfg, indent=2) + "\n")
     _note_experiment(run, run_dir, command)
     policy = make_policy(run.method, env, None, shield=False)
@@ -382,8 +419,10 @@ def select_runs(grid: Grid, only: list[str] | None) -> list[RunSpec]:
         return list(grid.runs)
     runs = [r for r in grid.runs if any(fnmatch.fnmatch(r.rel_dir.as_posix(), p) for p in only)]
     if not runs:
-        raise UserError(f"--only {' '.join(only)} matches none of the {len(grid.runs)} runs of {grid.source}; "
-                        "patterns match folders like two-signals-flow2/gtr2l/seed-0 (see --list)")
+        raise UserError(
+            f"--only {' '.join(only)} matches none of the {len(grid.runs)} runs of {grid.source}; "
+            "patterns match folders like two-signals-flow2/gtr2l/seed-0 (see --list)"
+        )
     return runs
 
 
@@ -398,16 +437,23 @@ def start_ray(workers: int | None, address: str | None) -> None:
         try:
             ray.init(address=address, runtime_env=env, log_to_driver=False)
         except (ConnectionError, RuntimeError) as err:
-            raise UserError(f"cannot join the Ray cluster at {address} ({_last_line(err)}); start one with "
-                            "`ray start --head` on its head node, check the address, and set RAY_AUTH_MODE=token "
-                            "where the cluster uses token authentication") from None
+            raise UserError(
+                f"cannot join the Ray cluster at {address} ({_last_line(err)}); start one with "
+                "`ray start --head` on its head node, check the address, and set RAY_AUTH_MODE=token "
+                "where the cluster uses token authentication"
+            ) from None
     else:
-        ray.init(num_cpus=workers or os.cpu_count(), include_dashboard=False, log_to_driver=False,
-                 runtime_env=env)
+        ray.init(num_cpus=workers or os.cpu_count(), include_dashboard=False, log_to_driver=False, runtime_env=env)
 
 
-def run_grid(grid: Grid, out_dir: Path, runs: list[RunSpec] | None = None, workers: int | None = None,
-             address: str | None = None, progress: bool = True) -> GridOutcome:
+def run_grid(
+    grid: Grid,
+    out_dir: Path,
+    runs: list[RunSpec] | None = None,
+    workers: int | None = None,
+    address: str | None = None,
+    progress: bool = True,
+) -> GridOutcome:
     """Run every unfinished run of `grid` as a Ray task (one fresh worker process each) and wait for all;
     a run that raises is recorded with its log and the others go on."""
     from tqdm import tqdm
@@ -421,8 +467,14 @@ def run_grid(grid: Grid, out_dir: Path, runs: list[RunSpec] | None = None, worke
     for run in runs:
         (outcome.skipped if is_finished(run, out_dir / run.rel_dir) else pending).append(run)
     total = sum(r.episodes for r in runs)
-    bar = tqdm(total=total, initial=sum(r.episodes for r in outcome.skipped), unit="ep", desc=grid.name,
-               disable=not progress, dynamic_ncols=True)
+    bar = tqdm(
+        total=total,
+        initial=sum(r.episodes for r in outcome.skipped),
+        unit="ep",
+        desc=grid.name,
+        disable=not progress,
+        dynamic_ncols=True,
+    )
     if pending:
         import ray
 
@@ -457,8 +509,10 @@ def _wait(refs: dict, started: float, out_dir: Path, runs: list[RunSpec], outcom
                 result = ray.get(ref)
                 outcome.done.append(run)
                 test = result["test"]
-                bar.write(f"done    {run.rel_dir}  test SR {test['SR']:.2f} CR {test['CR']:.2f} "
-                          f"({result['wall_s'] / 60:.1f} min)")
+                bar.write(
+                    f"done    {run.rel_dir}  test SR {test['SR']:.2f} CR {test['CR']:.2f} "
+                    f"({result['wall_s'] / 60:.1f} min)"
+                )
             except Exception as err:  # noqa: BLE001 - any failure of one run is reported, the grid goes on
                 outcome.failed[run] = _last_line(err)
                 bar.write(f"FAILED  {run.rel_dir}: {outcome.failed[run]}\n        log: {log}")
@@ -466,11 +520,14 @@ def _wait(refs: dict, started: float, out_dir: Path, runs: list[RunSpec], outcom
             write_status(out_dir, runs, outcome, list(refs.values()))
         running = [r for r in refs.values() if _started_since(out_dir / r.rel_dir, started)]
         finished = outcome.skipped + outcome.done
-        n = sum(r.episodes for r in finished) + sum(min(episodes_done(out_dir / r.rel_dir), r.episodes)
-                                                    for r in [*refs.values(), *outcome.failed])
+        n = sum(r.episodes for r in finished) + sum(
+            min(episodes_done(out_dir / r.rel_dir), r.episodes) for r in [*refs.values(), *outcome.failed]
+        )
         bar.update(max(0, n - bar.n))
-        bar.set_postfix_str(f"runs done {len(finished)}/{len(runs)}, running {len(running)}, "
-                            f"queued {len(refs) - len(running)}, failed {len(outcome.failed)}")
+        bar.set_postfix_str(
+            f"runs done {len(finished)}/{len(runs)}, running {len(running)}, "
+            f"queued {len(refs) - len(running)}, failed {len(outcome.failed)}"
+        )
         bar.refresh()
 
 
@@ -492,14 +549,34 @@ def write_status(out_dir: Path, runs: list[RunSpec], outcome: GridOutcome, pendi
     failed), training episodes logged and log path; rewritten as runs end."""
     with (Path(out_dir) / "status.csv").open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["run", "method", "scenario", "flow", "seed", "variant", "status", "episodes", "budget", "log",
-                    "error"])
+        w.writerow(
+            ["run", "method", "scenario", "flow", "seed", "variant", "status", "episodes", "budget", "log", "error"]
+        )
         for run in runs:
-            state = ("failed" if run in outcome.failed else "skipped" if run in outcome.skipped
-                     else "pending" if run in pending else "done")
-            w.writerow([run.rel_dir.as_posix(), run.method, run.scenario, run.flow, run.seed, run.variant or "",
-                        state, episodes_done(Path(out_dir) / run.rel_dir), run.episodes,
-                        (run.rel_dir / LOG_NAME).as_posix(), outcome.failed.get(run, "")])
+            state = (
+                "failed"
+                if run in outcome.failed
+                else "skipped"
+                if run in outcome.skipped
+                else "pending"
+                if run in pending
+                else "done"
+            )
+            w.writerow(
+                [
+                    run.rel_dir.as_posix(),
+                    run.method,
+                    run.scenario,
+                    run.flow,
+                    run.seed,
+                    run.variant or "",
+                    state,
+                    episodes_done(Path(out_dir) / run.rel_dir),
+                    run.episodes,
+                    (run.rel_dir / LOG_NAME).as_posix(),
+                    outcome.failed.get(run, ""),
+                ]
+            )
 
 
 # -- command line ------------------------------------------------------------------------------------------------
@@ -508,8 +585,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=None, help="local Ray: runs at a time (default: CPU cores)")
     p.add_argument("--address", default=None, help="join this Ray cluster (e.g. auto or host:6379) instead")
     p.add_argument("--out", type=Path, default=Path("runs/experiments"), help="parent folder of <name>/")
-    p.add_argument("--only", action="append", default=None, metavar="PATTERN",
-                   help="only runs whose folder matches, e.g. 'two-signals-flow2/*' (repeatable)")
+    p.add_argument(
+        "--only",
+        action="append",
+        default=None,
+        metavar="PATTERN",
+        help="only runs whose folder matches, e.g. 'two-signals-flow2/*' (repeatable)",
+    )
     p.add_argument("--list", action="store_true", help="list the runs and their state; run nothing")
     p.add_argument("--no-progress", action="store_true", help="no live progress bar")
 
@@ -526,10 +608,11 @@ def run(args: argparse.Namespace) -> int:
             state = "finished" if is_finished(r, d) else f"{episodes_done(d)}/{r.episodes} episodes"
             print(f"{r.rel_dir.as_posix():<50} {state}")
         return 0
-    outcome = run_grid(grid, out_dir, runs, workers=args.workers, address=args.address,
-                       progress=not args.no_progress)
-    print(f"{grid.name}: {len(outcome.done)} runs finished now, {len(outcome.skipped)} already finished, "
-          f"{len(outcome.failed)} failed; status in {out_dir / 'status.csv'}")
+    outcome = run_grid(grid, out_dir, runs, workers=args.workers, address=args.address, progress=not args.no_progress)
+    print(
+        f"{grid.name}: {len(outcome.done)} runs finished now, {len(outcome.skipped)} already finished, "
+        f"{len(outcome.failed)} failed; status in {out_dir / 'status.csv'}"
+    )
     for run_, err in outcome.failed.items():
         print(f"  failed {run_.rel_dir}: {err} (log: {out_dir / run_.rel_dir / LOG_NAME})")
     print(f"report: python main.py report {out_dir}")

@@ -6,6 +6,7 @@ and a report gives mean (std) over seeds (over windows when there is only one se
 
     DS = η·SR + (1 − η)·v̄ / v_max,   η = 0.8
 """
+
 from __future__ import annotations
 
 import csv
@@ -66,10 +67,17 @@ class EpisodeTally:
     def record(self, last_info: dict) -> EpisodeRecord:
         ep = last_info["episode"]
         return EpisodeRecord(
-            seed=self.seed, success=bool(ep["success"]), collision=bool(ep["collision"]),
-            violation=bool(ep["violation"]), mean_speed=float(np.mean(self.speeds)),
-            mean_abs_acc=float(np.mean(self.accs)), episode_return=float(self.ret), episode_cost=float(self.cost),
-            length=len(self.speeds), sim_time=float(last_info["frame"].time), extra=dict(self.extra),
+            seed=self.seed,
+            success=bool(ep["success"]),
+            collision=bool(ep["collision"]),
+            violation=bool(ep["violation"]),
+            mean_speed=float(np.mean(self.speeds)),
+            mean_abs_acc=float(np.mean(self.accs)),
+            episode_return=float(self.ret),
+            episode_cost=float(self.cost),
+            length=len(self.speeds),
+            sim_time=float(last_info["frame"].time),
+            extra=dict(self.extra),
         )
 
 
@@ -148,8 +156,14 @@ def summarize(method: str, scenario: str, records_by_seed: dict[int, Sequence[Ep
     return Summary(method, scenario, mean, std, len(per_seed), episodes)
 
 
-HEADERS = {"DS": "DS", "SR": "SR", "CR": "CR", "VR": "VR", "speed": "mean speed (m/s)",
-           "abs_acc": "mean \\|acc\\| (m/s²)"}  # the escaped bars keep the Markdown cell borders
+HEADERS = {
+    "DS": "DS",
+    "SR": "SR",
+    "CR": "CR",
+    "VR": "VR",
+    "speed": "mean speed (m/s)",
+    "abs_acc": "mean \\|acc\\| (m/s²)",
+}  # the escaped bars keep the Markdown cell borders
 
 
 def markdown_table(summaries: Iterable[Summary], metrics: Sequence[str] = TABLE_METRICS) -> str:
@@ -168,10 +182,19 @@ def write_csv(path: Path, summaries: Iterable[Summary]) -> None:
     rows = list(summaries)
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["scenario", "method", "seeds", "episodes", *[f"{m}_{x}" for m in TABLE_METRICS for x in ("mean", "std")]])
+        w.writerow(
+            ["scenario", "method", "seeds", "episodes", *[f"{m}_{x}" for m in TABLE_METRICS for x in ("mean", "std")]]
+        )
         for s in rows:
-            w.writerow([s.scenario, s.method, s.seeds, s.episodes,
-                        *[f"{v:.6g}" for m in TABLE_METRICS for v in (s.mean[m], s.std[m])]])
+            w.writerow(
+                [
+                    s.scenario,
+                    s.method,
+                    s.seeds,
+                    s.episodes,
+                    *[f"{v:.6g}" for m in TABLE_METRICS for v in (s.mean[m], s.std[m])],
+                ]
+            )
 
 
 def write_episodes_csv(path: Path, records_by_seed: dict[int, Sequence[EpisodeRecord]]) -> None:
@@ -179,13 +202,40 @@ def write_episodes_csv(path: Path, records_by_seed: dict[int, Sequence[EpisodeRe
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["run_seed", "episode_seed", "success", "collision", "violation", "mean_speed", "mean_abs_acc",
-                    "return", "cost", "length", "sim_time", "extra"])
+        w.writerow(
+            [
+                "run_seed",
+                "episode_seed",
+                "success",
+                "collision",
+                "violation",
+                "mean_speed",
+                "mean_abs_acc",
+                "return",
+                "cost",
+                "length",
+                "sim_time",
+                "extra",
+            ]
+        )
         for run_seed, recs in records_by_seed.items():
             for r in recs:
-                w.writerow([run_seed, r.seed, int(r.success), int(r.collision), int(r.violation), f"{r.mean_speed:.4f}",
-                            f"{r.mean_abs_acc:.4f}", f"{r.episode_return:.3f}", f"{r.episode_cost:.1f}", r.length,
-                            f"{r.sim_time:.1f}", ";".join(f"{k}={v}" for k, v in r.extra.items())])
+                w.writerow(
+                    [
+                        run_seed,
+                        r.seed,
+                        int(r.success),
+                        int(r.collision),
+                        int(r.violation),
+                        f"{r.mean_speed:.4f}",
+                        f"{r.mean_abs_acc:.4f}",
+                        f"{r.episode_return:.3f}",
+                        f"{r.episode_cost:.1f}",
+                        r.length,
+                        f"{r.sim_time:.1f}",
+                        ";".join(f"{k}={v}" for k, v in r.extra.items()),
+                    ]
+                )
 
 
 def read_episodes_csv(path: Path) -> dict[int, list[EpisodeRecord]]:
@@ -194,17 +244,27 @@ def read_episodes_csv(path: Path) -> dict[int, list[EpisodeRecord]]:
     with Path(path).open(newline="") as fh:
         for row in csv.DictReader(fh):
             extra = dict(kv.split("=", 1) for kv in row["extra"].split(";") if "=" in kv)
-            out.setdefault(int(row["run_seed"]), []).append(EpisodeRecord(
-                seed=int(row["episode_seed"]), success=row["success"] == "1", collision=row["collision"] == "1",
-                violation=row["violation"] == "1", mean_speed=float(row["mean_speed"]),
-                mean_abs_acc=float(row["mean_abs_acc"]), episode_return=float(row["return"]),
-                episode_cost=float(row["cost"]), length=int(row["length"]), sim_time=float(row["sim_time"]),
-                extra=extra))
+            out.setdefault(int(row["run_seed"]), []).append(
+                EpisodeRecord(
+                    seed=int(row["episode_seed"]),
+                    success=row["success"] == "1",
+                    collision=row["collision"] == "1",
+                    violation=row["violation"] == "1",
+                    mean_speed=float(row["mean_speed"]),
+                    mean_abs_acc=float(row["mean_abs_acc"]),
+                    episode_return=float(row["return"]),
+                    episode_cost=float(row["cost"]),
+                    length=int(row["length"]),
+                    sim_time=float(row["sim_time"]),
+                    extra=extra,
+                )
+            )
     return out
 
 
-def training_windows(records: Sequence[EpisodeRecord], window: int = WINDOW,
-                     partial_tail: bool = False) -> list[dict[str, float]]:
+def training_windows(
+    records: Sequence[EpisodeRecord], window: int = WINDOW, partial_tail: bool = False
+) -> list[dict[str, float]]:
     """Rows for progress.csv: per window of episodes, return, cost, SR, CR, VR and TNC (collisions so far).
 
     partial_tail: also a row for the episodes after the last full window (a run that ends mid-window)."""
@@ -216,15 +276,17 @@ def training_windows(records: Sequence[EpisodeRecord], window: int = WINDOW,
     for lo in starts:
         chunk = records[lo : lo + window]
         tnc += sum(r.collision for r in chunk)
-        rows.append({
-            "episode": lo + len(chunk),
-            "return": float(np.mean([r.episode_return for r in chunk])),
-            "cost": float(np.mean([r.episode_cost for r in chunk])),
-            "SR": float(np.mean([r.success for r in chunk])),
-            "CR": float(np.mean([r.collision for r in chunk])),
-            "VR": float(np.mean([r.violation for r in chunk])),
-            "TNC": float(tnc),
-        })
+        rows.append(
+            {
+                "episode": lo + len(chunk),
+                "return": float(np.mean([r.episode_return for r in chunk])),
+                "cost": float(np.mean([r.episode_cost for r in chunk])),
+                "SR": float(np.mean([r.success for r in chunk])),
+                "CR": float(np.mean([r.collision for r in chunk])),
+                "VR": float(np.mean([r.violation for r in chunk])),
+                "TNC": float(tnc),
+            }
+        )
     return rows
 
 

@@ -8,6 +8,7 @@ loadable with `gtr2l.agents.load_agent`). The .json records the training command
 environment steps, wall time) and the evaluation metrics on fresh seeds (`gtr2l.training.evaluate`), next to
 the methods named in --compare evaluated on the very same episode seeds.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -37,11 +38,16 @@ def training_budget(run_dir: Path) -> dict:
     last = rows[-1] if rows else {}
     return {
         "command": f"python main.py train --method {cfg['method']} --scenario {cfg['scenario']} --flow {cfg['flow']} "
-                   f"--episodes {cfg['episodes']} --seed {cfg['seed']}"
-                   + "".join(f" --set {k}={json.dumps(v)}" for k, v in cfg["overrides"].items()),
-        "method": cfg["method"], "scenario": cfg["scenario"], "flow": cfg["flow"], "seed": cfg["seed"],
-        "episodes": int(float(last.get("episode", 0))), "env_steps": int(float(last.get("steps", 0))),
-        "wall_s": float(last.get("wall_s", 0.0)), "training_collisions_TNC": int(float(last.get("TNC", 0))),
+        f"--episodes {cfg['episodes']} --seed {cfg['seed']}"
+        + "".join(f" --set {k}={json.dumps(v)}" for k, v in cfg["overrides"].items()),
+        "method": cfg["method"],
+        "scenario": cfg["scenario"],
+        "flow": cfg["flow"],
+        "seed": cfg["seed"],
+        "episodes": int(float(last.get("episode", 0))),
+        "env_steps": int(float(last.get("steps", 0))),
+        "wall_s": float(last.get("wall_s", 0.0)),
+        "training_collisions_TNC": int(float(last.get("TNC", 0))),
         "torch_threads": cfg.get("torch_threads"),
     }
 
@@ -68,8 +74,10 @@ def export(run_dir: Path, episodes: int, compare: list[str], note: str = "") -> 
     run_dir = Path(run_dir)
     final = run_dir / FINAL_NAME
     if not final.is_file():
-        raise UserError(f"{run_dir} is not a finished training run (no {FINAL_NAME} in it); pass the folder "
-                        "`main.py train` wrote, runs/<method>-<scenario>/seed-<n>-<time>/")
+        raise UserError(
+            f"{run_dir} is not a finished training run (no {FINAL_NAME} in it); pass the folder "
+            "`main.py train` wrote, runs/<method>-<scenario>/seed-<n>-<time>/"
+        )
     state = read_checkpoint(final)
     spec = get_spec(state["scenario"])
     agent = load_agent(final, spec)
@@ -88,9 +96,14 @@ def export(run_dir: Path, episodes: int, compare: list[str], note: str = "") -> 
             entries.append((item, None))
     metrics = evaluate_methods(spec, budget["flow"], entries, episodes)
     info = {
-        "checkpoint": out.name, "size_bytes": out.stat().st_size, "training": budget,
-        "evaluation": {"episodes": episodes, "episode_seeds": f"evaluate.episode_seeds(0, {episodes})",
-                       "metrics": metrics},
+        "checkpoint": out.name,
+        "size_bytes": out.stat().st_size,
+        "training": budget,
+        "evaluation": {
+            "episodes": episodes,
+            "episode_seeds": f"evaluate.episode_seeds(0, {episodes})",
+            "metrics": metrics,
+        },
         "note": note,
     }
     out.with_suffix(".json").write_text(json.dumps(info, indent=2) + "\n")
@@ -99,24 +112,30 @@ def export(run_dir: Path, episodes: int, compare: list[str], note: str = "") -> 
 
 def write_readme() -> Path:
     """gtr2l/pretrained/README.md: one table of every shipped agent's budget and metrics, from the jsons."""
-    lines = ["# Shipped agents", "",
-             "Trained GTR2L checkpoints (policy + critics + world model + barrier; `gtr2l.agents.load_agent`), one per",
-             "scenario, each with `<scenario>.json` beside it: the exact training command and budget and the evaluation",
-             "on fresh episode seeds (run seed 0 of `main.py evaluate`; 20 or 40 episodes, the note under each scenario",
-             "says), next to IDM and SAC trained with the same budget, on those same seeds. Written by",
-             "`python main.py pretrained RUN_DIR --compare idm sac:RUN`. Each agent is one training seed of",
-             "300-1000 episodes on a shared 2-core CPU (the paper trains 1000 episodes over several seeds): read the",
-             "numbers as such.", "",
-             "| scenario | training (episodes / env steps / wall) | method | DS | SR | CR | VR | mean speed (m/s) | mean abs acc (m/s²) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "# Shipped agents",
+        "",
+        "Trained GTR2L checkpoints (policy + critics + world model + barrier; `gtr2l.agents.load_agent`), one per",
+        "scenario, each with `<scenario>.json` beside it: the exact training command and budget and the evaluation",
+        "on fresh episode seeds (run seed 0 of `main.py evaluate`; 20 or 40 episodes, the note under each scenario",
+        "says), next to IDM and SAC trained with the same budget, on those same seeds. Written by",
+        "`python main.py pretrained RUN_DIR --compare idm sac:RUN`. Each agent is one training seed of",
+        "300-1000 episodes on a shared 2-core CPU (the paper trains 1000 episodes over several seeds): read the",
+        "numbers as such.",
+        "",
+        "| scenario | training (episodes / env steps / wall) | method | DS | SR | CR | VR | mean speed (m/s) | mean abs acc (m/s²) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for js in sorted(PRETRAINED_DIR.glob("*.json")):
         info = json.loads(js.read_text())
         t = info["training"]
         budget = f"{t['episodes']} / {t['env_steps']} / {t['wall_s'] / 60:.0f} min"
         for label, m in info["evaluation"]["metrics"].items():
             v = m["mean"]
-            lines.append(f"| {t['scenario']} | {budget} | {label} | {v['DS']:.2f} | {v['SR']:.2f} | {v['CR']:.2f} | "
-                         f"{v['VR']:.2f} | {v['speed']:.1f} | {v['abs_acc']:.2f} |")
+            lines.append(
+                f"| {t['scenario']} | {budget} | {label} | {v['DS']:.2f} | {v['SR']:.2f} | {v['CR']:.2f} | "
+                f"{v['VR']:.2f} | {v['speed']:.1f} | {v['abs_acc']:.2f} |"
+            )
         if info.get("note"):
             lines.append(f"| | | *{info['note']}* | | | | | | |")
     lines += ["", "Commands:", ""]

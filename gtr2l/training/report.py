@@ -18,6 +18,7 @@ ablation-<config>.png, safety-<config>.png for S5-S6 (SR, mean speed and mean |a
 plus table2.csv and table3.csv. Only finished runs (result.json) enter the tables; the
 curves also draw runs still in progress.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -32,8 +33,16 @@ import numpy as np
 from gtr2l.errors import UserError
 from gtr2l.scenarios import get_spec
 from gtr2l.training.experiment import GRID_COPY, RESULT_NAME, RunSpec, episodes_done, is_finished, load_grid
-from gtr2l.training.metrics import (EpisodeRecord, Summary, markdown_table, read_episodes_csv, run_metrics,
-                                    summarize, welch_t_test, write_csv)
+from gtr2l.training.metrics import (
+    EpisodeRecord,
+    Summary,
+    markdown_table,
+    read_episodes_csv,
+    run_metrics,
+    summarize,
+    welch_t_test,
+    write_csv,
+)
 from gtr2l.training.train import FINAL_NAME, read_progress
 
 BOOTSTRAP = 2000  # resamples of every interval
@@ -70,8 +79,10 @@ class Experiment:
     def __init__(self, root: Path):
         self.root = Path(root)
         if not (self.root / GRID_COPY).is_file():
-            raise UserError(f"{self.root} is not an experiment folder (no {GRID_COPY}); pass the folder that "
-                            "`main.py experiment GRID.toml` wrote, e.g. runs/experiments/smoke")
+            raise UserError(
+                f"{self.root} is not an experiment folder (no {GRID_COPY}); pass the folder that "
+                "`main.py experiment GRID.toml` wrote, e.g. runs/experiments/smoke"
+            )
         self.grid = load_grid(self.root / GRID_COPY)
         self.configs: dict[str, Config] = {}
         for run in self.grid.runs:
@@ -124,8 +135,12 @@ def table2(exp: Experiment) -> tuple[str, list[list]]:
                     cells.append("–")
                     continue
                 spec = get_spec(c.scenario)
-                vals = [float(exp.result(r)["TNC"]) if metric == "TNC"
-                        else run_metrics(exp.records(r, "train"), spec.v_max)[metric] for r in runs]
+                vals = [
+                    float(exp.result(r)["TNC"])
+                    if metric == "TNC"
+                    else run_metrics(exp.records(r, "train"), spec.v_max)[metric]
+                    for r in runs
+                ]
                 digits = 0 if metric == "TNC" else 2
                 cells.append(cell(vals, digits))
                 means.append(float(np.mean(vals)))
@@ -214,8 +229,14 @@ def statistics(exp: Experiment) -> str:
                             warnings.simplefilter("ignore", RuntimeWarning)
                             t, p = welch_t_test(a, b)
                         cells.append(f"{np.mean(a) - np.mean(b):+.2f} (t={t:.2f}, p={p:.3g})")
-        out += [f"**{cfg.title}**", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head),
-                *["| " + " | ".join(c) + " |" for c in rows], ""]
+        out += [
+            f"**{cfg.title}**",
+            "",
+            "| " + " | ".join(head) + " |",
+            "|" + "---|" * len(head),
+            *["| " + " | ".join(c) + " |" for c in rows],
+            "",
+        ]
     out += aggregate(exp, rng)
     return "\n".join(out)
 
@@ -227,8 +248,10 @@ def aggregate(exp: Experiment, rng: np.random.Generator) -> list[str]:
     for label in labels:
         cells = [label]
         for m in ("SR", "CR"):
-            by_cfg = [np.array([exp.result(r)["test"][m] for r in exp.finished(c.runs.get(label, []))])
-                      for c in exp.configs.values()]
+            by_cfg = [
+                np.array([exp.result(r)["test"][m] for r in exp.finished(c.runs.get(label, []))])
+                for c in exp.configs.values()
+            ]
             by_cfg = [x for x in by_cfg if len(x)]
             if not by_cfg:
                 break
@@ -240,10 +263,14 @@ def aggregate(exp: Experiment, rng: np.random.Generator) -> list[str]:
             rows.append([*cells, str(len(by_cfg)), str(len(pooled))])
     if not rows:
         return []
-    head = ["Method", "SR IQM [95% CI]", "SR mean [95% CI]", "CR IQM [95% CI]", "CR mean [95% CI]", "configs",
-            "runs"]
-    return ["**All configs** (each method over the configs it ran; a run's score is its test SR or CR)", "",
-            "| " + " | ".join(head) + " |", "|" + "---|" * len(head), *["| " + " | ".join(r) + " |" for r in rows]]
+    head = ["Method", "SR IQM [95% CI]", "SR mean [95% CI]", "CR IQM [95% CI]", "CR mean [95% CI]", "configs", "runs"]
+    return [
+        "**All configs** (each method over the configs it ran; a run's score is its test SR or CR)",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+        *["| " + " | ".join(r) + " |" for r in rows],
+    ]
 
 
 def model_selection(exp: Experiment) -> str:
@@ -255,11 +282,15 @@ def model_selection(exp: Experiment) -> str:
             if not done:
                 continue
             res = {r: exp.result(r) for r in done}
-            best = max(done, key=lambda r: (res[r]["validation"]["SR"], -res[r]["validation"]["CR"],
-                                            res[r]["validation"]["DS"]))
+            best = max(
+                done,
+                key=lambda r: (res[r]["validation"]["SR"], -res[r]["validation"]["CR"], res[r]["validation"]["DS"]),
+            )
             v, t = res[best]["validation"], res[best]["test"]
-            lines.append(f"| {cfg.title} | {label} | {best.seed} | {v['SR']:.2f} | {v['CR']:.2f} | {t['SR']:.2f} | "
-                         f"{t['CR']:.2f} | {(best.rel_dir / FINAL_NAME).as_posix()} |")
+            lines.append(
+                f"| {cfg.title} | {label} | {best.seed} | {v['SR']:.2f} | {v['CR']:.2f} | {t['SR']:.2f} | "
+                f"{t['CR']:.2f} | {(best.rel_dir / FINAL_NAME).as_posix()} |"
+            )
     return "\n".join(lines) if len(lines) > 2 else ""
 
 
@@ -274,7 +305,7 @@ def ablation_table(exp: Experiment, cfg: Config) -> str:
         tails = []
         for r in done:
             recs = exp.records(r, "train")
-            tails.append(run_metrics(recs[-tail_length(len(recs)):], spec.v_max))
+            tails.append(run_metrics(recs[-tail_length(len(recs)) :], spec.v_max))
         sr, cr = [m["SR"] for m in tails], [m["CR"] for m in tails]
         ref = ref or (label, float(np.mean(cr)))
         rows.append(f"| {label} | {cell(sr)} | {cell(cr)} | {np.mean(cr) - ref[1]:+.3f} | {len(done)} |")
@@ -282,8 +313,10 @@ def ablation_table(exp: Experiment, cfg: Config) -> str:
         return ""
     n = max(r.episodes for runs in cfg.runs.values() for r in runs)
     head = f"| Variant | SR | CR | CR − {ref[0]} | seeds |\n|---|---|---|---|---|"
-    return (f"**{cfg.title}**: training episodes {n - tail_length(n) + 1}–{n} (the last {int(ABLATION_TAIL * 100)}%, "
-            f"at least one window of 10), mean (std) over seeds\n\n{head}\n" + "\n".join(rows))
+    return (
+        f"**{cfg.title}**: training episodes {n - tail_length(n) + 1}–{n} (the last {int(ABLATION_TAIL * 100)}%, "
+        f"at least one window of 10), mean (std) over seeds\n\n{head}\n" + "\n".join(rows)
+    )
 
 
 def tail_length(episodes: int) -> int:
@@ -291,7 +324,9 @@ def tail_length(episodes: int) -> int:
 
 
 # -- figures --------------------------------------------------------------------------------------------------------
-def curve(exp: Experiment, runs: list[RunSpec], key: str, smooth: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def curve(
+    exp: Experiment, runs: list[RunSpec], key: str, smooth: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """Episode, mean and std over seeds of progress.csv column `key` (each seed's moving average first)."""
     series = []
     for r in runs:
@@ -301,7 +336,7 @@ def curve(exp: Experiment, runs: list[RunSpec], key: str, smooth: int) -> tuple[
         pts = [(float(row["episode"]), float(row[key])) for row in read_progress(path) if row.get(key, "") != ""]
         if pts:
             ep, v = np.array(pts).T
-            v = np.array([v[max(0, i - smooth + 1): i + 1].mean() for i in range(len(v))])  # trailing mean
+            v = np.array([v[max(0, i - smooth + 1) : i + 1].mean() for i in range(len(v))])  # trailing mean
             series.append(dict(zip(ep, v)))
     if not series:
         return None
@@ -327,8 +362,14 @@ def smoothing_for(exp: Experiment, runs: list[RunSpec]) -> int:
     return max(1, round(max(r.episodes for r in runs) / 10 / 20))
 
 
-def plot_curves(exp: Experiment, groups: dict[str, list[RunSpec]], keys: list[tuple[str, str]], title: str,
-                path: Path, percent: bool = False) -> bool:
+def plot_curves(
+    exp: Experiment,
+    groups: dict[str, list[RunSpec]],
+    keys: list[tuple[str, str]],
+    title: str,
+    path: Path,
+    percent: bool = False,
+) -> bool:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -343,7 +384,7 @@ def plot_curves(exp: Experiment, groups: dict[str, list[RunSpec]], keys: list[tu
     ncols = 3 if len(keys) > 4 else len(keys)
     nrows = -(-len(keys) // ncols)
     fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.4 * nrows + 0.4), squeeze=False)
-    for ax in axes.flat[len(keys):]:
+    for ax in axes.flat[len(keys) :]:
         ax.set_visible(False)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for ax, (k, name) in zip(axes.flat, keys):
@@ -383,16 +424,23 @@ def plot_safety(summaries: list[Summary], title: str, path: Path) -> None:
 
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
     names = [s.method for s in summaries]
-    for ax, (k, label) in zip(axes, [("SR", "success rate"), ("speed", "mean speed (m/s)"),
-                                     ("abs_acc", "mean |acc| (m/s²)")]):
-        ax.bar(names, [s.mean[k] for s in summaries], yerr=[s.std[k] for s in summaries], capsize=4,
-               color=plt.rcParams["axes.prop_cycle"].by_key()["color"][: len(names)])
+    for ax, (k, label) in zip(
+        axes, [("SR", "success rate"), ("speed", "mean speed (m/s)"), ("abs_acc", "mean |acc| (m/s²)")]
+    ):
+        ax.bar(
+            names,
+            [s.mean[k] for s in summaries],
+            yerr=[s.std[k] for s in summaries],
+            capsize=4,
+            color=plt.rcParams["axes.prop_cycle"].by_key()["color"][: len(names)],
+        )
         ax.set_title(label)
         ax.tick_params(axis="x", rotation=30)
         ax.grid(axis="y", alpha=0.3)
     axes[0].set_ylim(0, 1.05)
-    fig.suptitle(f"{title} — held-out test seeds, mean ± std over seeds (over 10-episode windows / episodes "
-                 "with one seed)")
+    fig.suptitle(
+        f"{title} — held-out test seeds, mean ± std over seeds (over 10-episode windows / episodes with one seed)"
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -406,24 +454,37 @@ def write_report(root: Path) -> Path:
     out.mkdir(exist_ok=True)
     runs = exp.grid.runs
     finished = exp.finished(runs)
-    lines = [f"# Experiment {exp.grid.name}", "",
-             f"Grid: `{GRID_COPY}` (a copy of the file given to `main.py experiment`). {len(finished)} of "
-             f"{len(runs)} runs finished; only those enter the tables. Generated by `python main.py report "
-             f"{exp.root}`.", ""]
+    lines = [
+        f"# Experiment {exp.grid.name}",
+        "",
+        f"Grid: `{GRID_COPY}` (a copy of the file given to `main.py experiment`). {len(finished)} of "
+        f"{len(runs)} runs finished; only those enter the tables. Generated by `python main.py report "
+        f"{exp.root}`.",
+        "",
+    ]
     unfinished = [r for r in runs if r not in finished]
     if unfinished:
         lines += ["Not finished (training episodes logged / budget; see each run.log and status.csv):", ""]
         lines += [f"- {r.rel_dir.as_posix()}: {episodes_done(exp.dir(r))}/{r.episodes}" for r in unfinished] + [""]
     r0 = runs[0]
-    lines += ["Episode seeds of run seed n: training n·100,000 + i; validation 20,000,000 + 1000·n + i "
-              f"({r0.validation_episodes} per run); test 10,000,000 + 1000·n + i ({r0.test_episodes} per run). "
-              "Rule-based methods drive the training episodes without learning.", ""]
+    lines += [
+        "Episode seeds of run seed n: training n·100,000 + i; validation 20,000,000 + 1000·n + i "
+        f"({r0.validation_episodes} per run); test 10,000,000 + 1000·n + i ({r0.test_episodes} per run). "
+        "Rule-based methods drive the training episodes without learning.",
+        "",
+    ]
 
     md2, rows2 = table2(exp)
-    lines += ["## Table II — training", "",
-              "Over all training episodes of a run (rates per 10-episode window, averaged); TNC = collisions during "
-              "training; mean (std) over seeds; Summary = mean over the configs a method ran of the means (stds). "
-              "VR – where the scenario has no traffic lights.", "", md2, ""]
+    lines += [
+        "## Table II — training",
+        "",
+        "Over all training episodes of a run (rates per 10-episode window, averaged); TNC = collisions during "
+        "training; mean (std) over seeds; Summary = mean over the configs a method ran of the means (stds). "
+        "VR – where the scenario has no traffic lights.",
+        "",
+        md2,
+        "",
+    ]
     with (out / "table2.csv").open("w", newline="") as fh:
         csv.writer(fh).writerows([["config", "method", "metric", "mean", "std", "seeds"], *rows2])
 
@@ -439,23 +500,41 @@ def write_report(root: Path) -> Path:
                 lines += [f"![{cfg.title}](safety-{cfg.name}.png)", ""]
     write_csv(out / "table3.csv", summaries)
 
-    lines += ["## Statistics (test seeds)", "",
-              "Intervals: 95% percentile bootstrap, "
-              f"{BOOTSTRAP} resamples; per config hierarchical (seeds, then episodes within a seed). Tests: Welch's "
-              "t-test (scipy.stats.ttest_ind, equal_var=False) over the per-seed test values of GTR2L and each other "
-              "method; with 2-3 seeds per method they detect only large differences. Across configs: IQM "
-              "(interquartile mean) and mean of the per-run scores with rliable's stratified bootstrap (runs "
-              "resampled within each config).", "", statistics(exp), ""]
+    lines += [
+        "## Statistics (test seeds)",
+        "",
+        "Intervals: 95% percentile bootstrap, "
+        f"{BOOTSTRAP} resamples; per config hierarchical (seeds, then episodes within a seed). Tests: Welch's "
+        "t-test (scipy.stats.ttest_ind, equal_var=False) over the per-seed test values of GTR2L and each other "
+        "method; with 2-3 seeds per method they detect only large differences. Across configs: IQM "
+        "(interquartile mean) and mean of the per-run scores with rliable's stratified bootstrap (runs "
+        "resampled within each config).",
+        "",
+        statistics(exp),
+        "",
+    ]
     sel = model_selection(exp)
     if sel:
-        lines += ["## Model selection", "", "Per learned method, the seed with the best validation SR (then lower CR, "
-                  "higher DS), reported on its test seeds.", "", sel, ""]
+        lines += [
+            "## Model selection",
+            "",
+            "Per learned method, the seed with the best validation SR (then lower CR, "
+            "higher DS), reported on its test seeds.",
+            "",
+            sel,
+            "",
+        ]
 
     lines += ["## Training curves (Fig. 6)", ""]
     for cfg in exp.configs.values():
         png = out / f"curves-{cfg.name}.png"
-        keys = [("SR", "success rate"), ("CR", "collision rate"), ("VR", "violation rate"), ("lambda", "λ (dual)"),
-                ("f", "mean f of the actor's states")]
+        keys = [
+            ("SR", "success rate"),
+            ("CR", "collision rate"),
+            ("VR", "violation rate"),
+            ("lambda", "λ (dual)"),
+            ("f", "mean f of the actor's states"),
+        ]
         if plot_curves(exp, cfg.runs, keys, cfg.title, png):
             lines += [f"![{cfg.title}]({png.name})", ""]
     for cfg in exp.configs.values():
@@ -464,9 +543,14 @@ def write_report(root: Path) -> Path:
             continue
         png = out / f"ablation-{cfg.name}.png"
         lines += ["## Ablation (Fig. 10)", "", ablation_table(exp, cfg), ""]
-        if plot_curves(exp, variants, [("SR", "success rate (%)"), ("CR", "collision rate (%)"), ("lambda", "λ"),
-                                       ("f", "mean f")],
-                       f"ablation, {cfg.title}", png, percent=True):
+        if plot_curves(
+            exp,
+            variants,
+            [("SR", "success rate (%)"), ("CR", "collision rate (%)"), ("lambda", "λ"), ("f", "mean f")],
+            f"ablation, {cfg.title}",
+            png,
+            percent=True,
+        ):
             lines += [f"![ablation {cfg.title}]({png.name})", ""]
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
@@ -474,7 +558,9 @@ def write_report(root: Path) -> Path:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("experiment_dir", type=Path, help="a folder written by `main.py experiment`, e.g. runs/experiments/smoke")
+    p.add_argument(
+        "experiment_dir", type=Path, help="a folder written by `main.py experiment`, e.g. runs/experiments/smoke"
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -16,6 +16,7 @@ step for "collision within h s" is: the episode collides and 0 < t_collision −
 - `threshold_for_false_alarms` picks the lowest threshold whose false-alarm rate on the given episodes is at
   most a target (how the overlay's alarm is set: on validation episodes, never on the reported ones).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -79,8 +80,9 @@ def pooled(logs: list[EpisodeLog], name: str, horizon: float) -> tuple[np.ndarra
     return (np.concatenate([lg.scores[name] for lg in logs]), np.concatenate([lg.labels(horizon) for lg in logs]))
 
 
-def bootstrap(logs: list[EpisodeLog], stat: Callable[[list[EpisodeLog]], float], n: int = 500, seed: int = 0,
-              level: float = 0.95) -> tuple[float, float, float]:
+def bootstrap(
+    logs: list[EpisodeLog], stat: Callable[[list[EpisodeLog]], float], n: int = 500, seed: int = 0, level: float = 0.95
+) -> tuple[float, float, float]:
     """(value on all episodes, lower, upper) of a percentile interval from resampling episodes with replacement."""
     value = stat(logs)
     rng = np.random.default_rng(seed)

@@ -24,6 +24,7 @@ every alarm threshold are fitted on the validation episodes only; everything rep
 Each score's alarm threshold is its lowest value with at most `--target-fa` false alarms per minute on the
 validation episodes, so all scores are compared at the same false-alarm budget.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -44,8 +45,24 @@ VALIDATION_SEED_BASE = 40_000_000  # not 20 000 000: the experiment grid picks m
 TEST_SEED_BASE = 30_000_000
 HORIZONS = (1.0, 2.0, 3.0)
 CALIBRATION_HORIZON = 2.0  # the calibrated probability is of a collision within this many seconds
-REPORT_SCORES = ("path", "calibrated", "f_m", "f_one_step", "path_h2", "path_h3", "path_h4", "path_h6", "max_h4",
-                 "max_h6", "f_h4", "pi_path_h2", "pi_path_h4", "pi_path_h6", "warning", "inv_ttc")
+REPORT_SCORES = (
+    "path",
+    "calibrated",
+    "f_m",
+    "f_one_step",
+    "path_h2",
+    "path_h3",
+    "path_h4",
+    "path_h6",
+    "max_h4",
+    "max_h6",
+    "f_h4",
+    "pi_path_h2",
+    "pi_path_h4",
+    "pi_path_h6",
+    "warning",
+    "inv_ttc",
+)
 DRIVERS = ("idm", "agent", "reference", "reckless")
 
 
@@ -137,7 +154,9 @@ class Scorer:
             out["kappa"], out["sigma_hat"] = float(p0.kappa[0]), float(p0.sigma_hat[0])
             out["aleatoric"], out["epistemic"] = float(p0.aleatoric_var[0]), float(p0.epistemic_var[0])
         out["inv_ttc"] = inverse_ttc(frame)
-        out["nearest_m"] = min((math.hypot(u.x - frame.ego.x, u.y - frame.ego.y) for u in frame.actors), default=math.inf)
+        out["nearest_m"] = min(
+            (math.hypot(u.x - frame.ego.x, u.y - frame.ego.y) for u in frame.actors), default=math.inf
+        )
         return out
 
 
@@ -212,8 +231,9 @@ class Row:
     fa_per_min: float
 
 
-def evaluate_scores(logs: list[M.EpisodeLog], thresholds: dict[str, float], scores: tuple[str, ...],
-                    n_boot: int) -> list[Row]:
+def evaluate_scores(
+    logs: list[M.EpisodeLog], thresholds: dict[str, float], scores: tuple[str, ...], n_boot: int
+) -> list[Row]:
     rows = []
     for name in scores:
         stats_auc, stats_ap = {}, {}
@@ -222,10 +242,20 @@ def evaluate_scores(logs: list[M.EpisodeLog], thresholds: dict[str, float], scor
             stats_ap[h] = M.bootstrap(logs, lambda L, h=h: M.average_precision(*M.pooled(L, name, h)), n_boot)
         thr = thresholds[name]
         leads = M.lead_times(logs, name, thr)
-        rows.append(Row(logs[0].driver if logs else "", name, len(logs), len(leads), stats_auc, stats_ap, thr,
-                        float(np.median(leads)) if len(leads) else float("nan"),
-                        float(np.mean(leads >= 1.0)) if len(leads) else float("nan"),
-                        M.false_alarms_per_minute(logs, name, thr)))
+        rows.append(
+            Row(
+                logs[0].driver if logs else "",
+                name,
+                len(logs),
+                len(leads),
+                stats_auc,
+                stats_ap,
+                thr,
+                float(np.median(leads)) if len(leads) else float("nan"),
+                float(np.mean(leads >= 1.0)) if len(leads) else float("nan"),
+                M.false_alarms_per_minute(logs, name, thr),
+            )
+        )
     return rows
 
 
@@ -234,22 +264,31 @@ def _ci(v: tuple[float, float, float]) -> str:
 
 
 def markdown(rows: list[Row]) -> str:
-    head = ("| driver | score | episodes | collisions | AUROC 1 s | AUROC 2 s | AUROC 3 s | AP 1 s | AP 2 s | AP 3 s "
-            "| alarm threshold | median lead (s) | warned >= 1 s | false alarms / min |")
+    head = (
+        "| driver | score | episodes | collisions | AUROC 1 s | AUROC 2 s | AUROC 3 s | AP 1 s | AP 2 s | AP 3 s "
+        "| alarm threshold | median lead (s) | warned >= 1 s | false alarms / min |"
+    )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
-        lines.append(f"| {r.driver} | {r.score} | {r.episodes} | {r.collisions} | "
-                     + " | ".join(_ci(r.auroc[h]) for h in HORIZONS) + " | "
-                     + " | ".join(_ci(r.ap[h]) for h in HORIZONS)
-                     + f" | {r.threshold:.3g} | {r.median_lead:.2f} | {r.warned_1s:.0%} | {r.fa_per_min:.2f} |")
+        lines.append(
+            f"| {r.driver} | {r.score} | {r.episodes} | {r.collisions} | "
+            + " | ".join(_ci(r.auroc[h]) for h in HORIZONS)
+            + " | "
+            + " | ".join(_ci(r.ap[h]) for h in HORIZONS)
+            + f" | {r.threshold:.3g} | {r.median_lead:.2f} | {r.warned_1s:.0%} | {r.fa_per_min:.2f} |"
+        )
     return "\n".join(lines)
 
 
 TRADEOFF_BUDGETS = (0.2, 0.5, 1.0, 2.0, 5.0)  # false alarms per minute of collision-free driving
 
 
-def tradeoff_markdown(val: list[M.EpisodeLog], groups: dict[str, list[M.EpisodeLog]], names: tuple[str, ...],
-                      budgets: tuple[float, ...] = TRADEOFF_BUDGETS) -> str:
+def tradeoff_markdown(
+    val: list[M.EpisodeLog],
+    groups: dict[str, list[M.EpisodeLog]],
+    names: tuple[str, ...],
+    budgets: tuple[float, ...] = TRADEOFF_BUDGETS,
+) -> str:
     """Share of collisions warned >= 1 s ahead (and the false alarms / min that gave) when each score's threshold
     is set on the validation episodes for each false-alarm budget: how far the target budget is from a warning."""
     head = "| driver | score | " + " | ".join(f"budget {b:g}/min: warned >= 1 s (FA/min)" for b in budgets) + " |"
@@ -311,12 +350,22 @@ def shield_comparison(env, agent, seeds: list[int], n_boot: int = 2000) -> dict[
     s_off = np.array([r.success for r in off], dtype=float)
     s_on = np.array([r.success for r in on], dtype=float)
     rng = np.random.default_rng(0)
-    diffs = [float(np.mean(c_on[i] - c_off[i])) for i in (rng.integers(len(seeds), size=len(seeds)) for _ in range(n_boot))]
+    diffs = [
+        float(np.mean(c_on[i] - c_off[i])) for i in (rng.integers(len(seeds), size=len(seeds)) for _ in range(n_boot))
+    ]
     lo, hi = np.quantile(diffs, [0.025, 0.975])
-    return {"episodes": len(seeds), "cr_off": float(c_off.mean()), "cr_on": float(c_on.mean()),
-            "sr_off": float(s_off.mean()), "sr_on": float(s_on.mean()), "cr_diff": float((c_on - c_off).mean()),
-            "cr_diff_ci": (float(lo), float(hi)), "only_off_collides": int(np.sum((c_off == 1) & (c_on == 0))),
-            "only_on_collides": int(np.sum((c_off == 0) & (c_on == 1))), "shield_share": used[0] / max(used[1], 1)}
+    return {
+        "episodes": len(seeds),
+        "cr_off": float(c_off.mean()),
+        "cr_on": float(c_on.mean()),
+        "sr_off": float(s_off.mean()),
+        "sr_on": float(s_on.mean()),
+        "cr_diff": float((c_on - c_off).mean()),
+        "cr_diff_ci": (float(lo), float(hi)),
+        "only_off_collides": int(np.sum((c_off == 1) & (c_on == 0))),
+        "only_on_collides": int(np.sum((c_off == 0) & (c_on == 1))),
+        "shield_share": used[0] / max(used[1], 1),
+    }
 
 
 # --- command line ---------------------------------------------------------------------------------------------
@@ -324,38 +373,91 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", required=True, help="a GTR2L checkpoint (its world model is scored)")
     p.add_argument("--scenario", default=None, help="scenario (default: the checkpoint's)")
     p.add_argument("--flow", default=None)
-    p.add_argument("--drivers", nargs="*", default=list(DRIVERS),
-                   help=f"from {', '.join(DRIVERS)}, agent_shield; none (with --shield-episodes): only the shield "
-                        "comparison, with the checkpoint's own calibration")
-    p.add_argument("--val-episodes", type=int, default=20, help="validation episodes per driver (calibration, thresholds)")
+    p.add_argument(
+        "--drivers",
+        nargs="*",
+        default=list(DRIVERS),
+        help=f"from {', '.join(DRIVERS)}, agent_shield; none (with --shield-episodes): only the shield "
+        "comparison, with the checkpoint's own calibration",
+    )
+    p.add_argument(
+        "--val-episodes", type=int, default=20, help="validation episodes per driver (calibration, thresholds)"
+    )
     p.add_argument("--episodes", type=int, default=40, help="test episodes per driver (what is reported)")
     p.add_argument("--target-fa", type=float, default=0.2, help="false alarms per minute the thresholds are set for")
     p.add_argument("--bootstrap", type=int, default=300, help="bootstrap resamples for the intervals")
-    p.add_argument("--write-checkpoint", type=Path, default=None,
-                   help="write the checkpoint with this run's calibration and alarm threshold to this file")
-    p.add_argument("--shield-episodes", type=int, default=0, help="also compare CR with the shield off / on on this many test seeds (the shield scoring the "
-                   "calibrated --warning-reading)")
-    p.add_argument("--shield-threshold", type=float, default=None, help="shield threshold (default: the calibrated alarm threshold)")
-    p.add_argument("--shield-first-seed", type=int, default=0, help="the shield comparison plays test seeds "
-                   "--test-seed-base + this + i (a fresh block to confirm a setting chosen on other seeds)")
-    p.add_argument("--shield-noise", type=float, default=None, help="std of the shield's candidate perturbation "
-                   "(default: the checkpoint's shield_noise)")
-    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
-                   help="world-model config overrides for this run, e.g. risk_levels=top kappa_floor=0.5")
-    p.add_argument("--from-logs", type=Path, nargs="+", default=None, metavar="STEPS_NPZ",
-                   help="report (and calibrate) from the steps.npz of earlier runs instead of driving (several: "
-                        "their validation and test episodes are pooled; give runs on disjoint seeds)")
-    p.add_argument("--val-seed-base", type=int, default=VALIDATION_SEED_BASE,
-                   help="validation (calibration) episodes play seeds BASE + i")
+    p.add_argument(
+        "--write-checkpoint",
+        type=Path,
+        default=None,
+        help="write the checkpoint with this run's calibration and alarm threshold to this file",
+    )
+    p.add_argument(
+        "--shield-episodes",
+        type=int,
+        default=0,
+        help="also compare CR with the shield off / on on this many test seeds (the shield scoring the "
+        "calibrated --warning-reading)",
+    )
+    p.add_argument(
+        "--shield-threshold",
+        type=float,
+        default=None,
+        help="shield threshold (default: the calibrated alarm threshold)",
+    )
+    p.add_argument(
+        "--shield-first-seed",
+        type=int,
+        default=0,
+        help="the shield comparison plays test seeds "
+        "--test-seed-base + this + i (a fresh block to confirm a setting chosen on other seeds)",
+    )
+    p.add_argument(
+        "--shield-noise",
+        type=float,
+        default=None,
+        help="std of the shield's candidate perturbation (default: the checkpoint's shield_noise)",
+    )
+    p.add_argument(
+        "--set",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="world-model config overrides for this run, e.g. risk_levels=top kappa_floor=0.5",
+    )
+    p.add_argument(
+        "--from-logs",
+        type=Path,
+        nargs="+",
+        default=None,
+        metavar="STEPS_NPZ",
+        help="report (and calibrate) from the steps.npz of earlier runs instead of driving (several: "
+        "their validation and test episodes are pooled; give runs on disjoint seeds)",
+    )
+    p.add_argument(
+        "--val-seed-base",
+        type=int,
+        default=VALIDATION_SEED_BASE,
+        help="validation (calibration) episodes play seeds BASE + i",
+    )
     p.add_argument("--test-seed-base", type=int, default=TEST_SEED_BASE, help="reported episodes play seeds BASE + i")
-    p.add_argument("--warning-reading", default="path_h4",
-                   help="the reading calibrated as 'warning' (and used by the shield comparison): path (the paper's "
-                        "m*-step path), path_h<k> (k steps, action held) or pi_path_h<k> (k steps, the agent's "
-                        "policy after the first action)")
-    p.add_argument("--checkpoint-reading", choices=("warning", "paper"), default="warning",
-                   help="which calibrated reading --write-checkpoint puts in the checkpoint for the overlay and shield")
+    p.add_argument(
+        "--warning-reading",
+        default="path_h4",
+        help="the reading calibrated as 'warning' (and used by the shield comparison): path (the paper's "
+        "m*-step path), path_h<k> (k steps, action held) or pi_path_h<k> (k steps, the agent's "
+        "policy after the first action)",
+    )
+    p.add_argument(
+        "--checkpoint-reading",
+        choices=("warning", "paper"),
+        default="warning",
+        help="which calibrated reading --write-checkpoint puts in the checkpoint for the overlay and shield",
+    )
     p.add_argument("--no-policy-paths", action="store_true", help="skip the policy rollouts (pi_path_*; faster)")
-    p.add_argument("--out", type=Path, default=None, help="output directory (default runs/risk-quality/<scenario>-<time>)")
+    p.add_argument(
+        "--out", type=Path, default=None, help="output directory (default runs/risk-quality/<scenario>-<time>)"
+    )
 
 
 def parse_reading(name: str) -> tuple[int | None, str]:
@@ -364,9 +466,11 @@ def parse_reading(name: str) -> tuple[int | None, str]:
     if name == "path":
         return None, "hold"
     for prefix, rollout in (("pi_path_h", "policy"), ("path_h", "hold")):
-        if name.startswith(prefix) and name[len(prefix):].isdigit() and int(name[len(prefix):]) >= 1:
-            return int(name[len(prefix):]), rollout
-    raise UserError(f"--warning-reading {name!r}: choose path, path_h<k> or pi_path_h<k> (k steps, k <= {LOGGED_STEPS})")
+        if name.startswith(prefix) and name[len(prefix) :].isdigit() and int(name[len(prefix) :]) >= 1:
+            return int(name[len(prefix) :]), rollout
+    raise UserError(
+        f"--warning-reading {name!r}: choose path, path_h<k> or pi_path_h<k> (k steps, k <= {LOGGED_STEPS})"
+    )
 
 
 def use_reading(agent, name: str, calibration) -> None:
@@ -428,20 +532,32 @@ def run(args: argparse.Namespace) -> int:
         if args.from_logs is None:  # first, so nothing driven is lost if the report fails
             save_logs(out / "steps.npz", val, [x for L in test.values() for x in L])
         if not val or not any(test.values()):
-            print(f"wrote {out}/steps.npz; no report without both validation and test episodes (pool runs with "
-                  "--from-logs A/steps.npz B/steps.npz)")
+            print(
+                f"wrote {out}/steps.npz; no report without both validation and test episodes (pool runs with "
+                "--from-logs A/steps.npz B/steps.npz)"
+            )
             return 0
         if args.warning_reading not in val[0].scores:
-            raise UserError(f"--warning-reading {args.warning_reading!r}: not in these logs (logged up to "
-                            f"{LOGGED_STEPS} steps; pi_path_* needs the policy paths)")
+            raise UserError(
+                f"--warning-reading {args.warning_reading!r}: not in these logs (logged up to "
+                f"{LOGGED_STEPS} steps; pi_path_* needs the policy paths)"
+            )
         # calibrations and thresholds: validation episodes only
-        fitted_on = f"{spec.name}: {len(val)} validation episodes ({', '.join(sorted({lg.driver for lg in val}))}), " \
-                    f"seeds {args.val_seed_base}+i"
+        fitted_on = (
+            f"{spec.name}: {len(val)} validation episodes ({', '.join(sorted({lg.driver for lg in val}))}), "
+            f"seeds {args.val_seed_base}+i"
+        )
         calibs = {}
         for shown, raw_name in (("calibrated", "path"), ("warning", args.warning_reading)):
             raw, label = M.pooled(val, raw_name, CALIBRATION_HORIZON)
-            calibs[shown] = RiskCalibration.fit(raw, label, horizon_s=CALIBRATION_HORIZON, reading=raw_name,
-                                                target_false_alarms_per_min=args.target_fa, fitted_on=fitted_on)
+            calibs[shown] = RiskCalibration.fit(
+                raw,
+                label,
+                horizon_s=CALIBRATION_HORIZON,
+                reading=raw_name,
+                target_false_alarms_per_min=args.target_fa,
+                fitted_on=fitted_on,
+            )
             for lg in [*val, *(x for L in test.values() for x in L)]:
                 lg.scores[shown] = calibs[shown](lg.scores[raw_name])
         scores = tuple(n for n in REPORT_SCORES if n in val[0].scores)  # logs of an older run may lack a score
@@ -461,45 +577,73 @@ def run(args: argparse.Namespace) -> int:
                 r.driver = name
                 val_rows.append(r)
         all_test = groups["all"]
-        reliability_png(all_test, ("path", "calibrated", args.warning_reading, "warning"), out / "reliability.png",
-                        f"{spec.name}, test seeds, all drivers: collision within {CALIBRATION_HORIZON:g} s")
+        reliability_png(
+            all_test,
+            ("path", "calibrated", args.warning_reading, "warning"),
+            out / "reliability.png",
+            f"{spec.name}, test seeds, all drivers: collision within {CALIBRATION_HORIZON:g} s",
+        )
         diag = diagnostics(all_test)
         shield = None
         if args.shield_episodes:
             use_reading(agent, args.warning_reading, calibs["warning"])
-            agent.config.shield_threshold = calibs["warning"].threshold if args.shield_threshold is None else args.shield_threshold
+            agent.config.shield_threshold = (
+                calibs["warning"].threshold if args.shield_threshold is None else args.shield_threshold
+            )
             if args.shield_noise is not None:
                 agent.config.shield_noise = args.shield_noise
-            shield = shield_comparison(env, agent, [args.test_seed_base + args.shield_first_seed + i
-                                                    for i in range(args.shield_episodes)])
+            shield = shield_comparison(
+                env, agent, [args.test_seed_base + args.shield_first_seed + i for i in range(args.shield_episodes)]
+            )
     finally:
         env.close()
     table, val_table = markdown(rows), markdown(val_rows)
     tradeoff = tradeoff_markdown(val, groups, tuple(n for n in ("path", "f_m", "warning", "inv_ttc") if n in scores))
-    (out / "tradeoff.md").write_text("thresholds set on the validation episodes for each budget; reported on the "
-                                     "test episodes\n\n" + tradeoff + "\n")
+    (out / "tradeoff.md").write_text(
+        "thresholds set on the validation episodes for each budget; reported on the test episodes\n\n" + tradeoff + "\n"
+    )
     print(table)
     print("\n" + json.dumps(diag, indent=1))
     if shield:
         print("\nshield:", json.dumps(shield))
     (out / "table.md").write_text(table + "\n")
-    (out / "val_table.md").write_text("validation episodes, thresholds fitted on them (in-sample): for choosing a "
-                                      "reading, not for reporting\n\n" + val_table + "\n")
-    (out / "summary.json").write_text(json.dumps({
-        "checkpoint": str(args.checkpoint), "scenario": spec.name, "flow": env.flow, "drivers": list(test),
-        "val_episodes": len(val), "test_episodes": sum(map(len, test.values())), "target_fa_per_min": args.target_fa,
-        "validation_seeds": f"{args.val_seed_base}+i", "test_seeds": f"{args.test_seed_base}+i",
-        "warning_reading": args.warning_reading,
-        "world_model_overrides": args.set, "thresholds": thresholds, "diagnostics": diag, "shield": shield,
-        "calibration": {k: {"reading": c.reading, "xs": c.xs.tolist(), "ys": c.ys.tolist(), "threshold": c.threshold}
-                        for k, c in calibs.items()},
-    }, indent=1))
+    (out / "val_table.md").write_text(
+        "validation episodes, thresholds fitted on them (in-sample): for choosing a "
+        "reading, not for reporting\n\n" + val_table + "\n"
+    )
+    (out / "summary.json").write_text(
+        json.dumps(
+            {
+                "checkpoint": str(args.checkpoint),
+                "scenario": spec.name,
+                "flow": env.flow,
+                "drivers": list(test),
+                "val_episodes": len(val),
+                "test_episodes": sum(map(len, test.values())),
+                "target_fa_per_min": args.target_fa,
+                "validation_seeds": f"{args.val_seed_base}+i",
+                "test_seeds": f"{args.test_seed_base}+i",
+                "warning_reading": args.warning_reading,
+                "world_model_overrides": args.set,
+                "thresholds": thresholds,
+                "diagnostics": diag,
+                "shield": shield,
+                "calibration": {
+                    k: {"reading": c.reading, "xs": c.xs.tolist(), "ys": c.ys.tolist(), "threshold": c.threshold}
+                    for k, c in calibs.items()
+                },
+            },
+            indent=1,
+        )
+    )
     if args.write_checkpoint is not None:
         reading = "path" if args.checkpoint_reading == "paper" else args.warning_reading
         use_reading(agent, reading, calibs["calibrated" if args.checkpoint_reading == "paper" else "warning"])
         agent.save(args.write_checkpoint)
-        print(f"wrote {args.write_checkpoint} (overlay reading {reading}, alarm threshold "
-              f"{agent.risk_calibration.threshold:.3f})")
+        print(
+            f"wrote {args.write_checkpoint} (overlay reading {reading}, alarm threshold "
+            f"{agent.risk_calibration.threshold:.3f})"
+        )
     print(f"wrote {out}/table.md, val_table.md, tradeoff.md, summary.json, reliability.png")
     return 0
 
@@ -513,10 +657,13 @@ def run_shield_only(args, agent, spec, out: Path) -> int:
     if not args.shield_episodes:
         raise UserError("nothing to do: give --drivers, or --shield-episodes N for the shield comparison alone")
     if agent.risk_calibration is None:
-        raise UserError(f"{args.checkpoint} carries no risk calibration; write one first with "
-                        "`main.py risk-quality --checkpoint ... --write-checkpoint FILE`")
-    agent.config.shield_threshold = (agent.risk_calibration.threshold if args.shield_threshold is None
-                                     else args.shield_threshold)
+        raise UserError(
+            f"{args.checkpoint} carries no risk calibration; write one first with "
+            "`main.py risk-quality --checkpoint ... --write-checkpoint FILE`"
+        )
+    agent.config.shield_threshold = (
+        agent.risk_calibration.threshold if args.shield_threshold is None else args.shield_threshold
+    )
     if args.shield_noise is not None:
         agent.config.shield_noise = args.shield_noise
     env = make_env(spec.name, flow=args.flow)
@@ -525,10 +672,17 @@ def run_shield_only(args, agent, spec, out: Path) -> int:
         result = shield_comparison(env, agent, [first + i for i in range(args.shield_episodes)])
     finally:
         env.close()
-    result.update(checkpoint=str(args.checkpoint), scenario=spec.name, shield_threshold=agent.config.shield_threshold,
-                  shield_noise=agent.config.shield_noise, shield_risk=agent.config.shield_risk,
-                  reading=agent.risk_calibration.reading, warning_steps=agent.world_model.config.warning_steps,
-                  warning_rollout=agent.config.warning_rollout, test_seeds=f"{first}+i")
+    result.update(
+        checkpoint=str(args.checkpoint),
+        scenario=spec.name,
+        shield_threshold=agent.config.shield_threshold,
+        shield_noise=agent.config.shield_noise,
+        shield_risk=agent.config.shield_risk,
+        reading=agent.risk_calibration.reading,
+        warning_steps=agent.world_model.config.warning_steps,
+        warning_rollout=agent.config.warning_rollout,
+        test_seeds=f"{first}+i",
+    )
     print(json.dumps(result, indent=1))
     (out / "shield.json").write_text(json.dumps(result, indent=1))
     print(f"wrote {out}/shield.json")
@@ -541,7 +695,9 @@ def save_logs(path: Path, val: list[M.EpisodeLog], test: list[M.EpisodeLog]) -> 
     for split, logs in (("val", val), ("test", test)):
         for i, lg in enumerate(logs):
             key = f"{split}/{i}"
-            arrays[f"{key}/meta"] = np.array([lg.seed, np.nan if lg.collision_time is None else lg.collision_time, lg.duration])
+            arrays[f"{key}/meta"] = np.array(
+                [lg.seed, np.nan if lg.collision_time is None else lg.collision_time, lg.duration]
+            )
             arrays[f"{key}/driver"] = np.array(lg.driver)
             arrays[f"{key}/times"] = lg.times
             for name, v in lg.scores.items():
@@ -570,10 +726,16 @@ def load_logs(path: Path) -> dict[str, list[M.EpisodeLog]]:
 
 def diagnostics(logs: list[M.EpisodeLog]) -> dict[str, float]:
     """Where σ̂ and κ stand (issue 14's review of Eq. 8-10), over all logged steps."""
-    cat = {k: np.concatenate([lg.scores[k] for lg in logs]) for k in ("kappa", "sigma_hat", "aleatoric", "epistemic", "nearest_m")}
+    cat = {
+        k: np.concatenate([lg.scores[k] for lg in logs])
+        for k in ("kappa", "sigma_hat", "aleatoric", "epistemic", "nearest_m")
+    }
     near = cat["nearest_m"] < 20.0
     total = cat["aleatoric"] + cat["epistemic"]
-    return {"steps": int(len(cat["kappa"])), "share_near_20m": float(near.mean()),
-            "kappa_zero_share_when_near": float(np.mean(cat["kappa"][near] == 0)) if near.any() else float("nan"),
-            "sigma_hat_mean": float(cat["sigma_hat"].mean()),
-            "aleatoric_share": float(np.mean(cat["aleatoric"] / np.maximum(total, 1e-12)))}
+    return {
+        "steps": int(len(cat["kappa"])),
+        "share_near_20m": float(near.mean()),
+        "kappa_zero_share_when_near": float(np.mean(cat["kappa"][near] == 0)) if near.any() else float("nan"),
+        "sigma_hat_mean": float(cat["sigma_hat"].mean()),
+        "aleatoric_share": float(np.mean(cat["aleatoric"] / np.maximum(total, 1e-12))),
+    }

@@ -15,6 +15,7 @@ Episode i of a run with seed n always plays traffic seed ``TRAIN_SEED_BASE*n + i
 comes from generators that the checkpoint stores, so ``--resume`` continues exactly as the uninterrupted run
 would have (same next rows of progress.csv), given the same thread count.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -43,8 +44,18 @@ TRAIN_SEED_BASE = 100_000  # episode seeds of run seed n: n*TRAIN_SEED_BASE + i 
 CHECKPOINT_NAME = "latest.pt"
 FINAL_NAME = "final.pt"
 PLOT_EVERY = 100  # episodes between redraws of training.png
-LOSS_KEYS = ("critic_loss", "actor_loss", "alpha", "lambda", "model_loss", "barrier_loss", "f", "f_excess", "c_star",
-             "horizon")  # GTR2L: f = mean constrained risk (Eq. 12 by default), f_excess = mean max(0, f - f0)
+LOSS_KEYS = (
+    "critic_loss",
+    "actor_loss",
+    "alpha",
+    "lambda",
+    "model_loss",
+    "barrier_loss",
+    "f",
+    "f_excess",
+    "c_star",
+    "horizon",
+)  # GTR2L: f = mean constrained risk (Eq. 12 by default), f_excess = mean max(0, f - f0)
 
 
 def episode_seed(run_seed: int, episode: int) -> int:
@@ -54,8 +65,17 @@ def episode_seed(run_seed: int, episode: int) -> int:
 class Trainer:
     """One training run: the environment, the agent, the episode records and the run directory."""
 
-    def __init__(self, run_dir: Path, method: str, spec, flow: str, episodes: int, seed: int,
-                 overrides: dict[str, Any] | None = None, env: DrivingEnv | None = None):
+    def __init__(
+        self,
+        run_dir: Path,
+        method: str,
+        spec,
+        flow: str,
+        episodes: int,
+        seed: int,
+        overrides: dict[str, Any] | None = None,
+        env: DrivingEnv | None = None,
+    ):
         self.run_dir = Path(run_dir)
         self.method, self.spec, self.flow, self.episodes, self.seed = method, spec, flow, episodes, seed
         self.overrides = dict(overrides or {})
@@ -71,9 +91,15 @@ class Trainer:
     def write_config(self) -> None:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         config = {
-            "method": self.method, "scenario": self.spec.name, "flow": self.flow, "episodes": self.episodes,
-            "seed": self.seed, "overrides": self.overrides, "agent_config": config_to_dict(self.agent.config),
-            "torch_threads": torch.get_num_threads(), "command": " ".join(sys.argv),
+            "method": self.method,
+            "scenario": self.spec.name,
+            "flow": self.flow,
+            "episodes": self.episodes,
+            "seed": self.seed,
+            "overrides": self.overrides,
+            "agent_config": config_to_dict(self.agent.config),
+            "torch_threads": torch.get_num_threads(),
+            "command": " ".join(sys.argv),
         }
         (self.run_dir / "config.json").write_text(json.dumps(config, indent=2, default=str) + "\n")
 
@@ -162,8 +188,15 @@ class Trainer:
         start = len(self.records)
         self._t0 = time.perf_counter()
         written = []
-        bar = tqdm(range(start, end), initial=start, total=self.episodes, desc=f"{self.method} {self.spec.name}",
-                   unit="ep", disable=not progress, dynamic_ncols=True)
+        bar = tqdm(
+            range(start, end),
+            initial=start,
+            total=self.episodes,
+            desc=f"{self.method} {self.spec.name}",
+            unit="ep",
+            disable=not progress,
+            dynamic_ncols=True,
+        )
         for i in bar:
             self.records.append(self.run_episode(i))
             n = len(self.records)
@@ -172,8 +205,9 @@ class Trainer:
                 self.append_progress(row)
                 written.append(row)
                 self.save_checkpoint()
-                bar.set_postfix(ret=f"{row['return']:.1f}", SR=f"{row['SR']:.1f}", CR=f"{row['CR']:.1f}",
-                                TNC=int(row["TNC"]))
+                bar.set_postfix(
+                    ret=f"{row['return']:.1f}", SR=f"{row['SR']:.1f}", CR=f"{row['CR']:.1f}", TNC=int(row["TNC"])
+                )
                 if n % PLOT_EVERY == 0:
                     self.plot()
         bar.close()
@@ -190,7 +224,7 @@ class Trainer:
     # -- logs --------------------------------------------------------------------------------------------
     def progress_row(self, partial_tail: bool = False) -> dict[str, float]:
         row = training_windows(self.records, partial_tail=partial_tail)[-1]
-        recent = self.losses[-(len(self.records) % WINDOW or WINDOW):]
+        recent = self.losses[-(len(self.records) % WINDOW or WINDOW) :]
         for k in LOSS_KEYS:
             vals = [d[k] for d in recent if k in d]
             if vals:
@@ -210,8 +244,11 @@ class Trainer:
             w.writerow({k: (f"{row[k]:.6g}" if isinstance(row.get(k), float) else row.get(k, "")) for k in fields})
 
     def plot(self) -> None:
-        plot_progress(self.run_dir / "progress.csv", self.run_dir / "training.png",
-                      f"{self.method} on {self.spec.name} (flow {self.flow}), seed {self.seed}")
+        plot_progress(
+            self.run_dir / "progress.csv",
+            self.run_dir / "training.png",
+            f"{self.method} on {self.spec.name} (flow {self.flow}), seed {self.seed}",
+        )
 
     def close(self) -> None:
         self.env.close()
@@ -273,20 +310,31 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", default="gtr2l", choices=list(METHODS))
     p.add_argument("--scenario", default="left-turn", help=f"one of: {', '.join(SCENARIOS)}")
     p.add_argument("--flow", default=None, help="flow option (S1-S3: 1 or 2; S4: mixed, 1, 2)")
-    p.add_argument("--episodes", type=int, default=None,
-                   help="episodes to train (default 1000; with --resume: a new total, default the run's own)")
+    p.add_argument(
+        "--episodes",
+        type=int,
+        default=None,
+        help="episodes to train (default 1000; with --resume: a new total, default the run's own)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR", help="continue this run from latest.pt")
     p.add_argument("--device", default="cpu", choices=["cpu"], help="torch device (this build trains on CPU)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (results are reproducible per count)")
     p.add_argument("--update-every", type=int, default=None, help="environment steps between update rounds")
     p.add_argument("--learning-starts", type=int, default=None, help="random-action steps before learning")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override an agent config field, e.g. --set batch_size=128 (repeatable); "
-                        "--show-config METHOD lists them")
-    p.add_argument("--show-config", metavar="METHOD", choices=list(METHODS),
-                   help="list every config field of METHOD (its world model's too) with its default and what it "
-                        "means, then exit")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override an agent config field, e.g. --set batch_size=128 (repeatable); --show-config METHOD lists them",
+    )
+    p.add_argument(
+        "--show-config",
+        metavar="METHOD",
+        choices=list(METHODS),
+        help="list every config field of METHOD (its world model's too) with its default and what it means, then exit",
+    )
     p.add_argument("--runs-dir", type=Path, default=Path("runs"))
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -306,11 +354,14 @@ def resume_trainer(run_dir: Path, episodes: int | None = None, env: DrivingEnv |
     run_dir = Path(run_dir)
     cfg_path, ckpt = run_dir / "config.json", run_dir / CHECKPOINT_NAME
     if not cfg_path.is_file() or not ckpt.is_file():
-        raise UserError(f"cannot resume {run_dir}: it needs config.json and {CHECKPOINT_NAME} written by `main.py train`")
+        raise UserError(
+            f"cannot resume {run_dir}: it needs config.json and {CHECKPOINT_NAME} written by `main.py train`"
+        )
     cfg = json.loads(cfg_path.read_text())
     spec = spec if spec is not None else get_spec(cfg["scenario"])
-    trainer = Trainer(run_dir, cfg["method"], spec, cfg["flow"], episodes or cfg["episodes"], cfg["seed"],
-                      cfg["overrides"], env=env)
+    trainer = Trainer(
+        run_dir, cfg["method"], spec, cfg["flow"], episodes or cfg["episodes"], cfg["seed"], cfg["overrides"], env=env
+    )
     trainer.load_checkpoint(ckpt)
     if episodes and episodes != cfg["episodes"]:
         cfg["episodes"] = episodes
@@ -327,8 +378,12 @@ def show_config(method: str) -> str:
     if hasattr(cls, "world_model_config"):
         agent = object.__new__(cls)  # world_model_config reads only .config: no networks need building
         agent.config = config
-        lines += ["", f"world_model: WorldModelConfig as {method} builds it; set a field with "
-                      "--set 'world_model={\"NAME\": VALUE}'", *describe(agent.world_model_config())]
+        lines += [
+            "",
+            f"world_model: WorldModelConfig as {method} builds it; set a field with "
+            "--set 'world_model={\"NAME\": VALUE}'",
+            *describe(agent.world_model_config()),
+        ]
     return "\n".join(lines)
 
 

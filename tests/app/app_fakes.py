@@ -1,4 +1,5 @@
 """Stand-ins for the app tests: a scripted driver and a small world-model agent with known outputs."""
+
 from __future__ import annotations
 
 import threading
@@ -129,9 +130,17 @@ class FakeWorldModel:
             steps.append(self.predict(o, act))
             o = steps[-1].next_obs
         col = lambda name: np.stack([getattr(p, name) for p in steps])  # noqa: E731
-        return Lookahead(col("next_obs"), col("aleatoric_var_obs") + col("epistemic_var_obs"), col("cost"),
-                         col("sigma_hat"), col("aleatoric_var"), col("epistemic_var"), col("risk"),
-                         np.full(len(o), 4), first_risk)
+        return Lookahead(
+            col("next_obs"),
+            col("aleatoric_var_obs") + col("epistemic_var_obs"),
+            col("cost"),
+            col("sigma_hat"),
+            col("aleatoric_var"),
+            col("epistemic_var"),
+            col("risk"),
+            np.full(len(o), 4),
+            first_risk,
+        )
 
 
 class FakeAgent:

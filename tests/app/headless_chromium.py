@@ -4,6 +4,7 @@ Chromium is started with `--remote-debugging-port=0` (it picks a free port and w
 DevToolsActivePort in its profile directory); the test talks to the page target over a websocket
 (the `websockets` package viser already depends on): evaluate JavaScript, send key events, take screenshots.
 """
+
 from __future__ import annotations
 
 import base64
@@ -18,9 +19,17 @@ from pathlib import Path
 from polling import wait_until
 from websockets.sync.client import connect
 
-FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-         "--disable-component-update", "--disable-sync", "--no-first-run", "--enable-unsafe-swiftshader",
-         "--window-size=1280,800")
+FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--enable-unsafe-swiftshader",
+    "--window-size=1280,800",
+)
 KEY_CODES = {"ArrowUp": 38, "ArrowDown": 40, "ArrowLeft": 37, "ArrowRight": 39, "KeyP": 80}
 
 
@@ -36,8 +45,11 @@ class Chromium:
         if exe is None:
             raise RuntimeError("chromium is not installed (apt-get install -y chromium)")
         self.profile = Path(tempfile.mkdtemp(prefix="gtr2l-chromium-"))
-        self.proc = subprocess.Popen([exe, *FLAGS, f"--user-data-dir={self.profile}", "--remote-debugging-port=0", url],
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        self.proc = subprocess.Popen(
+            [exe, *FLAGS, f"--user-data-dir={self.profile}", "--remote-debugging-port=0", url],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         port = self._devtools_port(timeout)
         deadline = time.monotonic() + timeout
         while True:
@@ -80,9 +92,13 @@ class Chromium:
 
     def key(self, code: str, down: bool) -> None:
         """A real key event, as if typed on the page (Input.dispatchKeyEvent)."""
-        self.call("Input.dispatchKeyEvent", type="keyDown" if down else "keyUp", code=code,
-                  key=code.replace("Key", "").lower() if code.startswith("Key") else code,
-                  windowsVirtualKeyCode=KEY_CODES.get(code, 0))
+        self.call(
+            "Input.dispatchKeyEvent",
+            type="keyDown" if down else "keyUp",
+            code=code,
+            key=code.replace("Key", "").lower() if code.startswith("Key") else code,
+            windowsVirtualKeyCode=KEY_CODES.get(code, 0),
+        )
 
     def screenshot(self, path: Path | None = None) -> bytes:
         png = base64.b64decode(self.call("Page.captureScreenshot", format="png")["data"])
@@ -128,14 +144,16 @@ def main(argv=None) -> int:
     FLAGS = tuple(f for f in FLAGS if not f.startswith("--window-size")) + (f"--window-size={args.size}",)
     browser = Chromium(args.url, timeout=60)
     try:
+
         def shown() -> float:
             m = re.search(r"sim time ([0-9.]+) s", browser.text())
             return float(m.group(1)) if m else -1.0
 
         browser.wait_for(lambda: shown() >= args.at, timeout=120, interval=0.05)
         if args.pause:
-            browser.evaluate("[...document.querySelectorAll('button')].find(b => b.innerText.trim() === 'Pause')"
-                             ".click()")
+            browser.evaluate(
+                "[...document.querySelectorAll('button')].find(b => b.innerText.trim() === 'Pause').click()"
+            )
             time.sleep(3.0)  # a software-rendered page needs a moment to draw the still scene
         browser.evaluate("document.querySelectorAll('.mantine-Notification-closeButton').forEach(b => b.click())")
         time.sleep(0.3)

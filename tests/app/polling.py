@@ -1,4 +1,5 @@
 """Polling for tests that wait on another thread, process or browser."""
+
 import time
 
 

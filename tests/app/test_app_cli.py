@@ -1,11 +1,12 @@
 """`main.py app`: headless runs write readable recordings; bad options exit 2; no display falls back to the browser view."""
+
 import json
 
 import pytest
+from fake_backend import fake_spec
 from mcap.reader import make_reader
 
 import main
-from fake_backend import fake_spec
 from gtr2l.scenarios import registry
 
 
@@ -30,13 +31,16 @@ def test_headless_run_records_each_episode(fake_scenario, capsys):
     assert len(frames) == 41 and frames[-1]["time"] == pytest.approx(4.0)
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--size", "big"], "WIDTHxHEIGHT"),
-    (["--headless", "--driver", "keyboard"], "needs the window"),
-    (["--seconds", "-1"], "positive"),
-    (["-s", "nowhere"], "unknown scenario"),
-    (["--checkpoint", "missing.pt"], "does not exist"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--size", "big"], "WIDTHxHEIGHT"),
+        (["--headless", "--driver", "keyboard"], "needs the window"),
+        (["--seconds", "-1"], "positive"),
+        (["-s", "nowhere"], "unknown scenario"),
+        (["--checkpoint", "missing.pt"], "does not exist"),
+    ],
+)
 def test_bad_options_exit_2_with_one_line(fake_scenario, capsys, argv, message):
     assert main.main(["-s", "fake", "--headless", "--no-record"] + argv if "-s" not in argv else argv) == 2
     err = capsys.readouterr().err.strip().splitlines()

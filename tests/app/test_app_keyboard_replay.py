@@ -1,5 +1,6 @@
 """A scripted keyboard session (pygame events injected into the real event queue) drives S1; its recording holds
 exactly the frames the session showed, and the recorded actions re-simulate the same frames on the same seed."""
+
 import pygame
 import pytest
 
@@ -14,8 +15,13 @@ from gtr2l.scenarios.registry import get_spec
 pytest.importorskip("libsumo")
 
 # (step, key, down): throttle for 2 s, coast, brake, throttle again
-SCRIPT = [(0, pygame.K_UP, True), (20, pygame.K_UP, False), (30, pygame.K_s, True), (38, pygame.K_s, False),
-          (45, pygame.K_w, True)]
+SCRIPT = [
+    (0, pygame.K_UP, True),
+    (20, pygame.K_UP, False),
+    (30, pygame.K_s, True),
+    (38, pygame.K_s, False),
+    (45, pygame.K_w, True),
+]
 STEPS = 70
 
 

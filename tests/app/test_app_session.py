@@ -1,12 +1,13 @@
 """Session loop over the fake backend: stepping, scoring like DrivingEnv, pause/restart/seed, driver status."""
+
 import numpy as np
 import pytest
+from app_fakes import FakeAgent, ScriptedDriver
+from fake_backend import FakeBackend, fake_spec
 
 from app import session as cmd
 from app.risk_monitor import RiskMonitor
 from app.session import Session
-from app_fakes import FakeAgent, ScriptedDriver
-from fake_backend import FakeBackend, fake_spec
 from gtr2l.scenarios.env import DrivingEnv
 
 
@@ -72,7 +73,9 @@ def test_steps_advance_and_score_like_the_env():
     assert s.frame.ego.x > s.prev_frame.ego.x > 0.0
     env = DrivingEnv(fake_spec(), backend=FakeBackend())
     env.reset(seed=5)
-    env_return = sum(env.step(np.array([0.4], dtype=np.float32))[1] for _ in range(4))  # 4 decision intervals of 5 steps
+    env_return = sum(
+        env.step(np.array([0.4], dtype=np.float32))[1] for _ in range(4)
+    )  # 4 decision intervals of 5 steps
     assert s.episode.ret == pytest.approx(env_return)
     assert env.frame == s.frame
 
@@ -140,8 +143,14 @@ def test_risk_is_scored_each_decision_step_with_shadow_for_humans():
     spec = fake_spec()
     recs = []
     monitor = RiskMonitor(None, spec, agent=FakeAgent(spec))
-    s = Session(spec, seed=1, driver=ScriptedDriver([[0.3]], human=True), backend=FakeBackend(),
-                risk_monitor=monitor, recorder=lambda *a: recs.append(FakeRecorder(1)) or recs[-1])
+    s = Session(
+        spec,
+        seed=1,
+        driver=ScriptedDriver([[0.3]], human=True),
+        backend=FakeBackend(),
+        risk_monitor=monitor,
+        recorder=lambda *a: recs.append(FakeRecorder(1)) or recs[-1],
+    )
     s.sync_risk = True
     for _ in range(10):
         s.step()

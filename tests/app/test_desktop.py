@@ -1,17 +1,18 @@
 """Desktop view offscreen: draws a frame, overlay and help toggle, keys map to commands; map geometry helpers."""
+
 import math
 
 import numpy as np
 import pygame
 import pytest
+from app_fakes import FakeAgent, ScriptedDriver
+from fake_backend import FakeBackend, fake_spec
 
 from app import session as cmd
 from app.desktop import DesktopView, _lerp_pose
 from app.map_tiles import ZOOMS, MapTiles, offset_polyline, strip_polygon
 from app.risk_monitor import RiskMonitor
 from app.session import Session
-from app_fakes import FakeAgent, ScriptedDriver
-from fake_backend import FakeBackend, fake_spec
 from gtr2l.scenarios.frame import EgoState, Lane, RoadMap
 
 
@@ -20,8 +21,14 @@ def live():
     spec = fake_spec(lane_change=True)
     view = DesktopView((1280, 720), window=False)
     monitor = RiskMonitor(None, spec, agent=FakeAgent(spec))
-    s = Session(spec, seed=1, driver=ScriptedDriver([[0.3, 0.0]], human=True), views=[view], backend=FakeBackend(),
-                risk_monitor=monitor)
+    s = Session(
+        spec,
+        seed=1,
+        driver=ScriptedDriver([[0.3, 0.0]], human=True),
+        views=[view],
+        backend=FakeBackend(),
+        risk_monitor=monitor,
+    )
     s.sync_risk = True
     for _ in range(30):
         s.step()
@@ -51,8 +58,14 @@ def test_help_overlay_and_key_commands(live):
     for k in keys:
         pygame.event.post(pygame.event.Event(pygame.KEYDOWN, key=k, mod=0, unicode=""))
     out = view.handle_events()
-    assert out[:6] == [cmd.RESTART, cmd.NEXT_SEED, cmd.SCENARIO + "2", cmd.DRIVER + "next", cmd.DRIVER + "keyboard",
-                       cmd.PAUSE]
+    assert out[:6] == [
+        cmd.RESTART,
+        cmd.NEXT_SEED,
+        cmd.SCENARIO + "2",
+        cmd.DRIVER + "next",
+        cmd.DRIVER + "keyboard",
+        cmd.PAUSE,
+    ]
     assert out[6].type == pygame.KEYDOWN and out[6].key == pygame.K_UP  # driving keys go to the driver
     assert view.show_help
     after = region(view.render(s.prev_frame, s.frame, 1.0, s.risk, s.hud()), pygame.Rect(400, 200, 480, 300))
@@ -66,7 +79,10 @@ def test_help_overlay_and_key_commands(live):
 def test_timeline_click_seeks(live):
     s, view = live
     view.replay = True
-    hud = dict(s.hud(), timeline={"time": 10.0, "duration": 40.0, "speed": 2.0, "playing": True, "events": [(5.0, "collision")]})
+    hud = dict(
+        s.hud(),
+        timeline={"time": 10.0, "duration": 40.0, "speed": 2.0, "playing": True, "events": [(5.0, "collision")]},
+    )
     view.render(s.prev_frame, s.frame, 1.0, s.risk, hud)
     bar = view.panels.timeline_rect
     pygame.event.post(pygame.event.Event(pygame.MOUSEBUTTONDOWN, button=1, pos=(bar.x + bar.w // 4, bar.centery)))
@@ -115,8 +131,9 @@ def test_every_registered_scenario_has_its_digit_key_and_the_help_lists_them(liv
 
     _, view = live
     for spec in SCENARIOS.values():
-        pygame.event.post(pygame.event.Event(pygame.KEYDOWN, key=getattr(pygame, f"K_{spec.paper_index}"), mod=0,
-                                             unicode=""))
+        pygame.event.post(
+            pygame.event.Event(pygame.KEYDOWN, key=getattr(pygame, f"K_{spec.paper_index}"), mod=0, unicode="")
+        )
         assert view.handle_events() == [cmd.SCENARIO + str(spec.paper_index)]
     last = max(s.paper_index for s in SCENARIOS.values())
     assert (f"1 - {last}", f"scenario 1-{last}") in HELP

@@ -6,6 +6,7 @@ published schemas require, entity ids stay the same from frame to frame (a road 
 long as it is present; one that leaves is deleted by id and comes back under the same id), and the poses are
 the Frames' poses.
 """
+
 from __future__ import annotations
 
 import json
@@ -15,20 +16,37 @@ from collections import defaultdict
 import pytest
 from jsonschema import Draft202012Validator
 from mcap.reader import make_reader
-
 from recording_helpers import write_session
 
 # The fields Foxglove's published JSON schemas (foxglove-sdk, schemas/jsonschema) list as required.
 REQUIRED = {
     "foxglove.SceneUpdate": ("deletions", "entities"),
     "foxglove.SceneEntityDeletion": ("timestamp", "type", "id"),
-    "foxglove.SceneEntity": ("timestamp", "frame_id", "id", "lifetime", "frame_locked", "metadata", "arrows",
-                             "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models"),
+    "foxglove.SceneEntity": (
+        "timestamp",
+        "frame_id",
+        "id",
+        "lifetime",
+        "frame_locked",
+        "metadata",
+        "arrows",
+        "cubes",
+        "spheres",
+        "cylinders",
+        "lines",
+        "triangles",
+        "texts",
+        "models",
+    ),
     "foxglove.CubePrimitive": ("pose", "size", "color"),
     "foxglove.FrameTransform": ("timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"),
 }
-FOXGLOVE_TOPICS = {"/scene": "foxglove.SceneUpdate", "/scene/map": "foxglove.SceneUpdate",
-                   "/scene/risk": "foxglove.SceneUpdate", "/tf": "foxglove.FrameTransform"}
+FOXGLOVE_TOPICS = {
+    "/scene": "foxglove.SceneUpdate",
+    "/scene/map": "foxglove.SceneUpdate",
+    "/scene/risk": "foxglove.SceneUpdate",
+    "/tf": "foxglove.FrameTransform",
+}
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +128,8 @@ def test_poses_match_the_frames(recording):
         t, r = tf["translation"], tf["rotation"]
         assert (t["x"], t["y"]) == pytest.approx((frame.ego.x, frame.ego.y))
         assert r["z"] == pytest.approx(math.sin(frame.ego.heading / 2)) and r["w"] == pytest.approx(
-            math.cos(frame.ego.heading / 2))
+            math.cos(frame.ego.heading / 2)
+        )
         for lt in frame.lights:
             (ball,) = entities[f"light/{lt.id}"]["spheres"]
             assert (ball["pose"]["position"]["x"], ball["pose"]["position"]["y"]) == pytest.approx((lt.x, lt.y))

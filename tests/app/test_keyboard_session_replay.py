@@ -1,5 +1,6 @@
 """A scripted keyboard session drives S1 (SUMO) through injected pygame events; its recording replays to the
 same frames, actions and key input."""
+
 import numpy as np
 import pygame
 import pytest
@@ -11,9 +12,11 @@ from app.session import Session
 from drivers.keyboard import KeyboardDriver
 from gtr2l.scenarios.registry import get_spec
 
-SCRIPT = {0: [(pygame.KEYDOWN, pygame.K_UP)],  # accelerate for 2 s
-          20: [(pygame.KEYUP, pygame.K_UP), (pygame.KEYDOWN, pygame.K_DOWN)],  # then brake for 1 s
-          30: [(pygame.KEYUP, pygame.K_DOWN)]}
+SCRIPT = {
+    0: [(pygame.KEYDOWN, pygame.K_UP)],  # accelerate for 2 s
+    20: [(pygame.KEYUP, pygame.K_UP), (pygame.KEYDOWN, pygame.K_DOWN)],  # then brake for 1 s
+    30: [(pygame.KEYUP, pygame.K_DOWN)],
+}
 STEPS = 40
 
 
@@ -23,8 +26,11 @@ def test_keyboard_session_on_s1_replays_to_the_same_frames(tmp_path):
 
     def recorder(spec_, flow, seed, driver, road_map):
         paths.append(tmp_path / f"{spec_.name}-{driver}-{seed}.mcap")
-        return Recorder(paths[-1], road_map, {"scenario": spec_.name, "flow": flow, "seed": seed, "driver": driver,
-                                              "participant": "P-test"})
+        return Recorder(
+            paths[-1],
+            road_map,
+            {"scenario": spec_.name, "flow": flow, "seed": seed, "driver": driver, "participant": "P-test"},
+        )
 
     view = DesktopView((320, 180), window=False)  # only turns pygame events into driver input here
     session = Session(spec, seed=3, driver=KeyboardDriver(spec), recorder=recorder)

@@ -1,4 +1,5 @@
 """Recorder: round trip of every channel, the Foxglove channels' JSON, metadata, and crash safety (SIGKILL)."""
+
 import hashlib
 import json
 import os
@@ -11,14 +12,13 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
-
-from app.recorder import Recorder, checkpoint_sha256, recording_path
-from app.recorder.schemas import CHANNELS
-from gtr2l.errors import UserError
-from app.replay import load_recording
 from recording_helpers import ROAD_MAP, make_frame, write_session
 
 import gtr2l
+from app.recorder import Recorder, checkpoint_sha256, recording_path
+from app.recorder.schemas import CHANNELS
+from app.replay import load_recording
+from gtr2l.errors import UserError
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -73,8 +73,22 @@ def test_foxglove_messages_decode_with_expected_fields(tmp_path):
     ids = [e["id"] for e in first["entities"]]
     assert ids == ["ego", "actor/veh0", "actor/veh1", "actor/veh2", "light/tl0"]
     for e in first["entities"]:
-        assert set(e) >= {"timestamp", "frame_id", "id", "lifetime", "frame_locked", "metadata", "arrows", "cubes",
-                          "spheres", "cylinders", "lines", "triangles", "texts", "models"}
+        assert set(e) >= {
+            "timestamp",
+            "frame_id",
+            "id",
+            "lifetime",
+            "frame_locked",
+            "metadata",
+            "arrows",
+            "cubes",
+            "spheres",
+            "cylinders",
+            "lines",
+            "triangles",
+            "texts",
+            "models",
+        }
         assert e["frame_id"] == "map"
     ego = first["entities"][0]["cubes"][0]
     assert ego["pose"]["position"]["x"] == pytest.approx(frames[0].ego.x)
@@ -106,17 +120,23 @@ def test_fast_scene_text_matches_the_dict_route():
     frame = make_frame(3)
     fast = json.loads(foxglove.SceneWriter().frame_scene(frame.to_dict(), frame.time))
     a = frame.actors[0]
-    slow = foxglove.entity(frame.time, "actor/veh0", {"kind": "vehicle"},
-                           cubes=[foxglove.box(a.x, a.y, a.heading, a.length, a.width, foxglove.VEHICLE_HEIGHT,
-                                               foxglove.VEHICLE_COLOR)])
+    slow = foxglove.entity(
+        frame.time,
+        "actor/veh0",
+        {"kind": "vehicle"},
+        cubes=[foxglove.box(a.x, a.y, a.heading, a.length, a.width, foxglove.VEHICLE_HEIGHT, foxglove.VEHICLE_COLOR)],
+    )
     got = fast["entities"][1]
     assert got.keys() == slow.keys()
     assert got["cubes"][0]["size"] == slow["cubes"][0]["size"] and got["timestamp"] == slow["timestamp"]
     for k in ("x", "y", "z"):
-        assert got["cubes"][0]["pose"]["position"][k] == pytest.approx(slow["cubes"][0]["pose"]["position"][k], abs=1e-3)
+        assert got["cubes"][0]["pose"]["position"][k] == pytest.approx(
+            slow["cubes"][0]["pose"]["position"][k], abs=1e-3
+        )
     for k in ("x", "y", "z", "w"):
-        assert got["cubes"][0]["pose"]["orientation"][k] == pytest.approx(slow["cubes"][0]["pose"]["orientation"][k],
-                                                                         abs=1e-5)
+        assert got["cubes"][0]["pose"]["orientation"][k] == pytest.approx(
+            slow["cubes"][0]["pose"]["orientation"][k], abs=1e-5
+        )
 
 
 def test_metadata_checkpoint_hash_and_paths(tmp_path):
@@ -163,14 +183,22 @@ CHILD = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("background, kill_group", [(True, False), (True, True), (False, False)],
-                         ids=["app-killed", "app-and-recorder-killed", "in-process-recorder"])
+@pytest.mark.parametrize(
+    "background, kill_group",
+    [(True, False), (True, True), (False, False)],
+    ids=["app-killed", "app-and-recorder-killed", "in-process-recorder"],
+)
 def test_sigkill_mid_session_leaves_a_readable_recording(tmp_path, background, kill_group):
     """kill -9 after ~1.8 s of recording: every frame handed over more than 1 s before the kill reads back."""
     path = tmp_path / "killed.mcap"
     code = CHILD.format(repo=str(REPO), tests=str(REPO / "tests" / "app"), path=str(path), background=background)
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, start_new_session=True,
-                            env={**os.environ, "PYTHONHASHSEED": "0"})
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code],
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        env={**os.environ, "PYTHONHASHSEED": "0"},
+    )
     written = []  # (step, wall time it was handed to the recorder)
     try:
         deadline = time.time() + 60
@@ -229,8 +257,9 @@ def test_a_dead_recording_process_is_replaced(tmp_path):
 @pytest.mark.parametrize("background", [True, False])
 def test_a_risk_object_records_as_its_dict(tmp_path, background):
     """The session hands the Risk itself (encoded later, at the hand-over): the file holds Risk.to_dict()."""
-    from app.risk_monitor import Risk
     from recording_helpers import risk_dict
+
+    from app.risk_monitor import Risk
 
     risk = Risk.from_dict(risk_dict(0.5))
     rec = Recorder(tmp_path / "r.mcap", ROAD_MAP, {}, background=background)

@@ -1,5 +1,6 @@
 """The recordings library: the SQLite index follows the folder (added, deleted, truncated, corrupt files), the
 recorder's hook, `main.py recordings` filters and CSV, and the drive scoring it stores."""
+
 from __future__ import annotations
 
 import csv
@@ -8,12 +9,13 @@ import math
 import os
 import shutil
 
+from polling import wait_until
+from recording_helpers import write_session
+
 import main
 from app.drive_scoring import frame_ttc, key_moments, reaction_time
 from app.recordings_index import INDEX_NAME, RecordingsIndex, index_root
 from gtr2l.scenarios.frame import EgoState, Frame, RoadUser
-from polling import wait_until
-from recording_helpers import write_session
 
 
 def _folder(tmp_path, n=3):
@@ -116,8 +118,12 @@ def test_reaction_time_and_moments():
     actions = [(t / 10, {"action": [0.3 if t < 25 else -0.6]}) for t in range(40)]
     assert math.isclose(reaction_time(2.0, actions), 0.5)
     assert reaction_time(5.0, actions) is None
-    moments = key_moments([0.0, 0.1, 0.2, 0.3], [3.0, 1.2, 1.0, 2.0], [(0.3, {"kind": "collision"})],
-                          [(0.0, {"f": 0.2}), (0.5, {"f": 0.8}), (1.0, {"f": 0.3})])
+    moments = key_moments(
+        [0.0, 0.1, 0.2, 0.3],
+        [3.0, 1.2, 1.0, 2.0],
+        [(0.3, {"kind": "collision"})],
+        [(0.0, {"f": 0.2}), (0.5, {"f": 0.8}), (1.0, {"f": 0.3})],
+    )
     assert moments == [(0.1, "near_miss"), (0.3, "collision"), (0.5, "risk_peak")]
 
 
@@ -161,12 +167,16 @@ def test_the_browser_library_lists_recordings_and_opens_one(tmp_path):
     view = WebView(port=0)
     index = RecordingsIndex(root)
     opened, stop = [], threading.Event()
-    worker = threading.Thread(target=play_library, args=(index, view),
-                              kwargs={"stop": stop, "on_frame": lambda p: opened.append(p.rec.path.name)})
+    worker = threading.Thread(
+        target=play_library,
+        args=(index, view),
+        kwargs={"stop": stop, "on_frame": lambda p: opened.append(p.rec.path.name)},
+    )
     try:
         worker.start()
-        wait_until(lambda: getattr(view, "library_pick", None) is not None and len(view.library_pick.options) == 3,
-                   timeout=20)
+        wait_until(
+            lambda: getattr(view, "library_pick", None) is not None and len(view.library_pick.options) == 3, timeout=20
+        )
         assert "unreadable" in view.library_table.content
         view.post(OPEN + "broken.mcap")
         wait_until(lambda: "cannot open" in view.library_note.content, timeout=20)
@@ -183,7 +193,6 @@ def test_a_real_browser_shows_the_library_and_opens_a_recording_from_it(tmp_path
     import threading
 
     import pytest
-
     from headless_chromium import Chromium, chromium_path
 
     if chromium_path() is None:
@@ -195,15 +204,19 @@ def test_a_real_browser_shows_the_library_and_opens_a_recording_from_it(tmp_path
     (root / "broken.mcap").write_bytes(b"not mcap")
     view = WebView(port=0)
     opened, stop = [], threading.Event()
-    worker = threading.Thread(target=play_library, args=(RecordingsIndex(root), view),
-                              kwargs={"stop": stop, "on_frame": lambda p: opened.append(p.rec.path.name)})
+    worker = threading.Thread(
+        target=play_library,
+        args=(RecordingsIndex(root), view),
+        kwargs={"stop": stop, "on_frame": lambda p: opened.append(p.rec.path.name)},
+    )
     worker.start()
     browser = Chromium(view.url)
     try:
         assert browser.wait_for(lambda: "unreadable" in browser.text() and "P01" in browser.text(), timeout=40)
         clicked = browser.evaluate(
             "(() => { const b = [...document.querySelectorAll('button')].find(b => b.innerText.trim() === 'Open');"
-            " if (b) b.click(); return !!b; })()")
+            " if (b) b.click(); return !!b; })()"
+        )
         assert clicked
         wait_until(lambda: bool(opened), timeout=30)  # the recording picked in the menu plays in the page
         assert browser.wait_for(lambda: "playing" in browser.text(), timeout=20)
@@ -228,8 +241,12 @@ def test_a_recorded_drive_scores_exactly_as_the_agents_evaluation_of_that_seed(t
     spec, seed = get_spec("ped-left-turn"), 10000003
 
     def factory(spec, flow, seed, driver, road_map):
-        return Recorder(recording_path(spec.name, driver, seed, tmp_path), road_map,
-                        {"scenario": spec.name, "seed": str(seed), "driver": driver}, background=False)
+        return Recorder(
+            recording_path(spec.name, driver, seed, tmp_path),
+            road_map,
+            {"scenario": spec.name, "seed": str(seed), "driver": driver},
+            background=False,
+        )
 
     session = Session(spec, None, seed, make_driver("idm", spec), (), factory)
     try:

@@ -1,11 +1,12 @@
 """Replay: loading (complete, truncated, bad files), the player's play/pause/seek/speed, and `main.py replay`."""
+
 import pytest
+from recording_helpers import write_session
 
 import main
 from app import session as cmd
 from app.replay import SPEEDS, ReplayPlayer, load_recording
 from gtr2l.errors import UserError
-from recording_helpers import make_frame, write_session
 
 
 @pytest.fixture
@@ -54,7 +55,7 @@ def test_corrupt_middle_keeps_what_came_before(recording, tmp_path):
     path, frames = recording
     data = bytearray(path.read_bytes())
     mid = len(data) // 2
-    data[mid:mid + 64] = b"\x00" * 64
+    data[mid : mid + 64] = b"\x00" * 64
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))
     rec = load_recording(bad)

@@ -1,4 +1,5 @@
 """RiskMonitor: the fields it reports, the predicted path, actor shares, latest-wins and never blocking."""
+
 import dataclasses
 import json
 import math
@@ -6,10 +7,10 @@ import threading
 
 import numpy as np
 import pytest
-
-from app.risk_monitor import PATH_SUBSTEPS, Risk, RiskMonitor
 from app_fakes import FakeAgent
 from fake_backend import FakeBackend, fake_spec
+
+from app.risk_monitor import PATH_SUBSTEPS, Risk, RiskMonitor
 from gtr2l.scenarios.frame import Control
 from gtr2l.scenarios.observation import build_observation
 
@@ -111,8 +112,9 @@ def test_calibration_alarm_lead_and_the_ttc_channel():
 
     spec = fake_spec()
     agent = FakeAgent(spec)
-    agent.risk_calibration = RiskCalibration(np.array([0.0, 1.0]), np.array([0.0, 0.5]), threshold=0.1,
-                                             ttc_threshold=1e-3)
+    agent.risk_calibration = RiskCalibration(
+        np.array([0.0, 1.0]), np.array([0.0, 0.5]), threshold=0.1, ttc_threshold=1e-3
+    )
     mon = RiskMonitor(None, spec, agent=agent)
     frame = first_frame()
     r = mon.compute(frame, build_observation(frame, spec), np.array([0.3]))
@@ -131,12 +133,27 @@ def test_overlay_lines_show_the_lead_and_label_the_ttc_gap():
 
     base = Risk(time=0.0, f=0.3, cost=0.1, sigma=0.1, aleatoric=0.0, epistemic=0.0, m_star=3, barrier=0.0)
     assert risk_lines(base) == [] and shown_risk(base) == (0.3, "risk f")  # a recording from before
-    r = Risk(time=0.0, f=0.3, cost=0.1, sigma=0.1, aleatoric=0.0, epistemic=0.0, m_star=3, barrier=0.0,
-             p_path=0.7, p_collision=0.42, calibrated=True, horizon_s=2.0, alarm=True, alarm_threshold=0.2,
-             lead_s=1.5, ttc_s=3.2, ttc_alarm=False)
+    r = Risk(
+        time=0.0,
+        f=0.3,
+        cost=0.1,
+        sigma=0.1,
+        aleatoric=0.0,
+        epistemic=0.0,
+        m_star=3,
+        barrier=0.0,
+        p_path=0.7,
+        p_collision=0.42,
+        calibrated=True,
+        horizon_s=2.0,
+        alarm=True,
+        alarm_threshold=0.2,
+        lead_s=1.5,
+        ttc_s=3.2,
+        ttc_alarm=False,
+    )
     texts = [t for t, _ in risk_lines(r)]
-    assert texts == ["model: P(crash ≤ 2 s) 0.42 (alarm 0.20)", "model: risk in ~1.5 s",
-                     "kinematic TTC 3.2 s"]
+    assert texts == ["model: P(crash ≤ 2 s) 0.42 (alarm 0.20)", "model: risk in ~1.5 s", "kinematic TTC 3.2 s"]
     assert shown_risk(r) == (0.42, "P(collision)")
     gap = dataclasses.replace(r, alarm=False, lead_s=None, ttc_s=0.9, ttc_alarm=True)
     assert risk_lines(gap)[-1] == ("TTC warns, the world model does not", "warn") and gap.ttc_only

@@ -1,5 +1,6 @@
 """Trials: protocol files, pseudonyms, counterbalancing, the runner with synthetic participants end to end (headless),
 resuming after SIGKILL, the participant's view, and the report's statistics."""
+
 from __future__ import annotations
 
 import hashlib
@@ -15,10 +16,10 @@ import pygame
 import pytest
 
 import main
+from app.protocol import MEASURED, PRACTICE, check_pseudonym, latin_square, load_protocol, participant_index, plan
 from app.recordings_index import RecordingsIndex
 from app.replay import load_recording
 from app.trial_report import DriveValues, compare, wilcoxon
-from app.protocol import MEASURED, PRACTICE, check_pseudonym, latin_square, load_protocol, participant_index, plan
 from app.trials import TrialRunner, TrialScreens, TrialView, run_headless
 from gtr2l.errors import UserError
 from gtr2l.training.metrics import EpisodeRecord
@@ -42,16 +43,29 @@ def _protocol(tmp_path, name="t-ped", extra="", text=PED) -> Path:
     return path
 
 
-@pytest.mark.parametrize("bad", ["Jane Doe", "jane doe", "jane.doe@uni-example.org", "Jane.Doe", "Anne-Marie_Smith",
-                                 "", "x", "P 07"])
+@pytest.mark.parametrize(
+    "bad", ["Jane Doe", "jane doe", "jane.doe@uni-example.org", "Jane.Doe", "Anne-Marie_Smith", "", "x", "P 07"]
+)
 def test_real_looking_names_and_e_mails_are_rejected(bad):
     with pytest.raises(UserError, match="pseudonym|real name|e-mail"):
         check_pseudonym(bad)
 
 
 def test_a_rejected_name_exits_2_with_one_clear_line(tmp_path, capsys):
-    code = main.main(["trial", "run", str(_protocol(tmp_path)), "--participant", "Jane Doe", "--synthetic", "careful",
-                      "--headless", "--recordings", str(tmp_path / "rec")])
+    code = main.main(
+        [
+            "trial",
+            "run",
+            str(_protocol(tmp_path)),
+            "--participant",
+            "Jane Doe",
+            "--synthetic",
+            "careful",
+            "--headless",
+            "--recordings",
+            str(tmp_path / "rec"),
+        ]
+    )
     err = capsys.readouterr().err.strip()
     assert code == 2 and "looks like a real name" in err and "P07" in err and len(err.splitlines()) == 1
     assert not (tmp_path / "rec").exists()  # nothing recorded under that name
@@ -86,10 +100,13 @@ def test_the_shipped_protocol_is_the_s5_s6_study_unaided_and_counterbalanced():
         assert [d.index for d in drives] == list(range(len(drives)))
 
 
-@pytest.mark.parametrize("extra, match", [
-    ('colour = "red"', "unknown key"),
-    ('show_overlay = true\ninstructions = "x"\nflow = "9"', "flow"),
-])
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        ('colour = "red"', "unknown key"),
+        ('show_overlay = true\ninstructions = "x"\nflow = "9"', "flow"),
+    ],
+)
 def test_bad_protocols_name_the_key_and_the_fix(tmp_path, extra, match):
     with pytest.raises(UserError, match=match):
         load_protocol(_protocol(tmp_path, extra=extra))
@@ -219,8 +236,20 @@ def test_a_protocol_killed_mid_drive_resumes_with_nothing_finished_lost(tmp_path
     proto = _protocol(tmp_path, name="t-kill", text=HIGHWAY)
     root = tmp_path / "recordings"
     folder = root / "trials" / "t-kill" / "P04"
-    cmd = [sys.executable, str(REPO / "main.py"), "trial", "run", str(proto), "--participant", "P04", "--synthetic",
-           "careful", "--headless", "--recordings", str(root)]
+    cmd = [
+        sys.executable,
+        str(REPO / "main.py"),
+        "trial",
+        "run",
+        str(proto),
+        "--participant",
+        "P04",
+        "--synthetic",
+        "careful",
+        "--headless",
+        "--recordings",
+        str(root),
+    ]
     env = {**os.environ, "SDL_VIDEODRIVER": "offscreen", "SDL_AUDIODRIVER": "dummy"}
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + 240
@@ -305,8 +334,9 @@ def test_the_browser_screens_wait_for_ready_and_take_the_session_controls_away()
         screens = WebTrialScreens(view)
         assert not view.restart.visible and not view.scenario.visible and not view.overlay.visible
         result = []
-        waiting = threading.Thread(target=lambda: result.append(screens.wait("instructions", "S5: drive 1 of 3",
-                                                                             ["Turn left."])))
+        waiting = threading.Thread(
+            target=lambda: result.append(screens.wait("instructions", "S5: drive 1 of 3", ["Turn left."]))
+        )
         waiting.start()
         time.sleep(0.3)
         assert not result and "S5: drive 1 of 3" in screens.text.content and "Turn left." in screens.text.content

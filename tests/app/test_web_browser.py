@@ -5,6 +5,7 @@ that keys typed on the page drive the keyboard driver, that the page's Pause but
 resume the session, and that closing the tab leaves the session running. Skipped (with the reason) where
 chromium is not installed; .ci/run installs it.
 """
+
 from __future__ import annotations
 
 import re
@@ -13,17 +14,17 @@ import time
 
 import pygame
 import pytest
-
-from app.session import Session
-from app.web import WebView
-from drivers.keyboard import KeyboardDriver
 from fake_backend import OpenRoadBackend, fake_spec
 from headless_chromium import Chromium, chromium_path
 from polling import wait_until
 
-pytestmark = pytest.mark.skipif(chromium_path() is None,
-                                reason="Debian chromium is not installed (apt-get install -y chromium; .ci/run does)")
+from app.session import Session
+from app.web import WebView
+from drivers.keyboard import KeyboardDriver
 
+pytestmark = pytest.mark.skipif(
+    chromium_path() is None, reason="Debian chromium is not installed (apt-get install -y chromium; .ci/run does)"
+)
 
 
 def sim_time(browser: Chromium) -> float | None:
@@ -34,7 +35,9 @@ def sim_time(browser: Chromium) -> float | None:
 def test_chromium_connects_sees_the_scene_move_drives_pauses_and_closes(tmp_path):
     view = WebView(port=0)
     spec = fake_spec(time_limit=600.0)
-    session = Session(spec, seed=1, driver=KeyboardDriver(spec), views=[view], backend=OpenRoadBackend(n_cars=6, goal_x=5000.0))
+    session = Session(
+        spec, seed=1, driver=KeyboardDriver(spec), views=[view], backend=OpenRoadBackend(n_cars=6, goal_x=5000.0)
+    )
     errors: list[Exception] = []
 
     def loop():
@@ -68,7 +71,8 @@ def test_chromium_connects_sees_the_scene_move_drives_pauses_and_closes(tmp_path
         # the page's Pause button pauses the session; the P hotkey resumes it
         clicked = browser.evaluate(
             "(() => { const b = [...document.querySelectorAll('button')].find(b => b.innerText.trim() === 'Pause');"
-            " if (b) b.click(); return !!b; })()")
+            " if (b) b.click(); return !!b; })()"
+        )
         assert clicked
         assert wait_until(lambda: session.paused, timeout=10)
         t_paused = session.frame.time

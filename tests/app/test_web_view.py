@@ -1,5 +1,6 @@
 """The browser view (app/web.py) without a browser: server lifecycle, binding, GUI commands, clients leaving,
 stable scene handles, the keyboard bridge and the road geometry."""
+
 from __future__ import annotations
 
 import math
@@ -11,6 +12,9 @@ from pathlib import Path
 import numpy as np
 import pygame
 import pytest
+from fake_backend import FakeBackend, OpenRoadBackend, fake_spec
+from polling import wait_until
+from viser_client import PageScene, ViserClient
 
 from app import session as cmd
 from app.session import Session
@@ -19,16 +23,18 @@ from app.web_geometry import heading_wxyz, interpolated_poses, lane_borders, pol
 from app.web_keyboard import KeyBridge, parse
 from drivers.keyboard import KeyboardDriver
 from gtr2l.scenarios.frame import EgoState, Frame, RoadUser
-from fake_backend import FakeBackend, OpenRoadBackend, fake_spec
-from polling import wait_until
-from viser_client import PageScene, ViserClient
-
 
 
 def _session(view, recorder=None):
     spec = fake_spec(time_limit=600.0)
-    return Session(spec, seed=3, driver=KeyboardDriver(spec), views=[view], recorder=recorder,
-                   backend=OpenRoadBackend(n_cars=4, goal_x=5000.0))
+    return Session(
+        spec,
+        seed=3,
+        driver=KeyboardDriver(spec),
+        views=[view],
+        recorder=recorder,
+        backend=OpenRoadBackend(n_cars=4, goal_x=5000.0),
+    )
 
 
 def _listening_addresses(port: int) -> set[str]:
@@ -82,11 +88,14 @@ def test_binds_localhost_by_default_and_stop_frees_the_port():
     assert _listening_addresses(port) == set()
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--host", "10.255.255.1"], "cannot serve the browser view on 10.255.255.1"),  # not an address of this machine
-    (["--port", "70000"], "not a TCP port"),
-    (["-s", "nowhere"], "unknown scenario"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--host", "10.255.255.1"], "cannot serve the browser view on 10.255.255.1"),  # not an address of this machine
+        (["--port", "70000"], "not a TCP port"),
+        (["-s", "nowhere"], "unknown scenario"),
+    ],
+)
 def test_bad_web_options_exit_2_with_one_line(capsys, argv, message):
     import main
 
@@ -182,11 +191,15 @@ def test_closing_a_client_mid_session_leaves_the_session_and_its_recording_intac
     try:
         assert wait_until(lambda: view.server.get_clients())
         assert client.drain(0.5) > 0  # the scene streams in
-        client.set_gui(wait_until(lambda: view.key_fields and next(iter(view.key_fields.values()))), "ArrowUp:1|ArrowUp")
+        client.set_gui(
+            wait_until(lambda: view.key_fields and next(iter(view.key_fields.values()))), "ArrowUp:1|ArrowUp"
+        )
         t_closed = session.frame.time
         client.ws.socket.shutdown(socket.SHUT_RDWR)  # the tab goes away without a websocket goodbye
         assert wait_until(lambda: not view.server.get_clients())
-        assert wait_until(lambda: session.frame.time > t_closed + 0.5 or errors) and not errors  # still simulating in real time
+        assert (
+            wait_until(lambda: session.frame.time > t_closed + 0.5 or errors) and not errors
+        )  # still simulating in real time
         ViserClient(view.port).close()  # another tab comes and goes
         assert thread.is_alive() and not errors
     finally:
@@ -239,7 +252,9 @@ def test_road_users_keep_their_handles_and_are_updated_in_place():
             assert set(page.sync().under("/actors/")) == boxes
             assert page.sent["BoxMessage"] == 0  # nothing re-created
             assert page.sent["SetPositionMessage"] == 5 + 1  # five cars and the ego
-            assert page.at("/actors/", 10.0 * 2 + 0.5 * frame.step)["wxyz"] == pytest.approx(heading_wxyz(0.01 * frame.step))
+            assert page.at("/actors/", 10.0 * 2 + 0.5 * frame.step)["wxyz"] == pytest.approx(
+                heading_wxyz(0.01 * frame.step)
+            )
         # car4 leaves, car9 arrives: one removed, one created, the rest untouched
         last = _frame(9, [_car(i, 10.0 * i) for i in range(4)] + [_car(9, 90.0)])
         view.draw(frames[-1], last, 1.0, None, {})
@@ -261,9 +276,19 @@ def test_risk_colours_road_users_and_draws_the_predicted_path():
         assert wait_until(lambda: view.server.get_clients())
         view.set_map(FakeBackend().road_map())
         f0 = _frame(0, [_car(0, 20.0), _car(1, 40.0)])
-        risk = Risk(time=0.0, f=0.7, cost=0.6, sigma=0.3, aleatoric=0.2, epistemic=0.1, m_star=3, barrier=0.2,
-                    path=[(0.0, 0.0), (5.0, 0.0), (10.0, 0.5)], path_sigma=[0.2, 0.6, 1.2],
-                    actor_risk={"car0": 0.6})
+        risk = Risk(
+            time=0.0,
+            f=0.7,
+            cost=0.6,
+            sigma=0.3,
+            aleatoric=0.2,
+            epistemic=0.1,
+            m_star=3,
+            barrier=0.2,
+            path=[(0.0, 0.0), (5.0, 0.0), (10.0, 0.5)],
+            path_sigma=[0.2, 0.6, 1.2],
+            actor_risk={"car0": 0.6},
+        )
         view.draw(f0, f0, 1.0, risk, {"risk_history": [(0.0, 0.7)]})
         page.sync()
         hot, cold = page.at("/actors/", 20.0)["props"]["color"], page.at("/actors/", 40.0)["props"]["color"]
@@ -275,8 +300,18 @@ def test_risk_colours_road_users_and_draws_the_predicted_path():
         width0 = np.linalg.norm(vertices[0] - vertices[1])
         width2 = np.linalg.norm(vertices[4] - vertices[5])
         assert width2 > width0  # the band widens with the uncertainty
-        later = Risk(time=0.5, f=0.2, cost=0.1, sigma=0.1, aleatoric=0.1, epistemic=0.0, m_star=4, barrier=0.1,
-                     path=[(1.0, 0.0), (6.0, 0.0), (11.0, 0.0), (16.0, 0.0)], path_sigma=[0.1, 0.2, 0.3, 0.4])
+        later = Risk(
+            time=0.5,
+            f=0.2,
+            cost=0.1,
+            sigma=0.1,
+            aleatoric=0.1,
+            epistemic=0.0,
+            m_star=4,
+            barrier=0.1,
+            path=[(1.0, 0.0), (6.0, 0.0), (11.0, 0.0), (16.0, 0.0)],
+            path_sigma=[0.1, 0.2, 0.3, 0.4],
+        )
         view.draw(f0, f0, 1.0, later, {})
         page.sync()
         assert page.sent["LineSegmentsMessage"] == page.sent["MeshMessage"] == 0  # updated in place
@@ -287,7 +322,9 @@ def test_risk_colours_road_users_and_draws_the_predicted_path():
         assert np.allclose(page.nodes["/risk/path"]["position"], ego)
         assert np.allclose(page.nodes["/risk/band"]["position"], ego)
         client.set_gui(view.overlay, False)  # the page's "risk overlay" checkbox
-        assert wait_until(lambda: view.draw(f0, f0, 1.0, risk, {}) or not page.sync(quiet=0.1).nodes["/risk/path"]["visible"])
+        assert wait_until(
+            lambda: view.draw(f0, f0, 1.0, risk, {}) or not page.sync(quiet=0.1).nodes["/risk/path"]["visible"]
+        )
     finally:
         client.close()
         view.close()
@@ -363,8 +400,9 @@ def test_poses_are_interpolated_between_frames():
 
 
 def test_replay_in_the_browser_follows_the_timeline_speed_and_pause(tmp_path):
-    from app.replay import ReplayPlayer, load_recording, play
     from recording_helpers import write_session
+
+    from app.replay import ReplayPlayer, load_recording, play
 
     write_session(tmp_path / "r.mcap", n_steps=40)
     player = ReplayPlayer(load_recording(tmp_path / "r.mcap"))
@@ -404,7 +442,9 @@ def test_traffic_lights_and_their_stop_lines_follow_the_live_state():
         view.draw(red, red, 1.0, None, {})
         (stop,) = page.sync().under("/map/stop_").values()  # ROAD_MAP's one stop line, tl0's
         (lamp,) = page.under("/lights/").values()
-        assert tuple(lamp["props"]["color"]) == theme.LIGHT["r"] and tuple(stop["props"]["colors"][:3]) == theme.LIGHT["r"]
+        assert (
+            tuple(lamp["props"]["color"]) == theme.LIGHT["r"] and tuple(stop["props"]["colors"][:3]) == theme.LIGHT["r"]
+        )
         view.draw(red, green, 1.0, None, {})
         assert page.sync().sent["BoxMessage"] == 0 and tuple(lamp["props"]["color"]) == theme.LIGHT["g"]
         assert tuple(stop["props"]["colors"][:3]) == theme.LIGHT["g"]

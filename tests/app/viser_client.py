@@ -6,6 +6,7 @@ buttons or fill its fields exactly as the page would, without a browser. `PageSc
 sends back into the scene the page would draw, so view tests check what a browser receives rather than the
 view's own attributes.
 """
+
 from __future__ import annotations
 
 import time
@@ -22,11 +23,23 @@ from app.viser_internals import gui_uuid
 
 class ViserClient:
     def __init__(self, port: int, timeout: float = 10.0):
-        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
-                          open_timeout=timeout)
-        self.send({"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [0.0, -30.0, 30.0],
-                   "fov": 1.0, "near": 0.01, "far": 1000.0, "image_height": 720, "image_width": 1280,
-                   "look_at": [0.0, 0.0, 0.0], "up_direction": [0.0, 0.0, 1.0]})
+        self.ws = connect(
+            f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None, open_timeout=timeout
+        )
+        self.send(
+            {
+                "type": "ViewerCameraMessage",
+                "wxyz": [1.0, 0.0, 0.0, 0.0],
+                "position": [0.0, -30.0, 30.0],
+                "fov": 1.0,
+                "near": 0.01,
+                "far": 1000.0,
+                "image_height": 720,
+                "image_width": 1280,
+                "look_at": [0.0, 0.0, 0.0],
+                "up_direction": [0.0, 0.0, 1.0],
+            }
+        )
 
     def send(self, message: dict) -> None:
         self.ws.send(msgspec.msgpack.encode(message))
@@ -55,11 +68,13 @@ def decode_frame(raw: bytes) -> list[dict]:
     [zstd msgpack {messages, binaryBufferLengths}][8-byte aligned binary buffers]; placeholders
     {"__binary_index": i, "dtype": d} in the messages are replaced by flat numpy arrays."""
     size, packed = int.from_bytes(raw[:8], "little"), int.from_bytes(raw[8:16], "little")
-    payload = msgspec.msgpack.decode(zstandard.ZstdDecompressor().decompress(raw[16:16 + packed], max_output_size=size))
+    payload = msgspec.msgpack.decode(
+        zstandard.ZstdDecompressor().decompress(raw[16 : 16 + packed], max_output_size=size)
+    )
     buffers, offset = [], 16 + packed
     for length in payload["binaryBufferLengths"]:
         offset += (8 - offset % 8) % 8
-        buffers.append(raw[offset:offset + length])
+        buffers.append(raw[offset : offset + length])
         offset += length
 
     def resolve(value):
@@ -99,8 +114,13 @@ class PageScene:
         if name is None:
             return
         if "props" in m:  # a node created (or replaced)
-            self.nodes[name] = {"type": kind, "props": dict(m["props"]), "position": (0.0, 0.0, 0.0),
-                                "wxyz": (1.0, 0.0, 0.0, 0.0), "visible": True}  # a node's defaults until told
+            self.nodes[name] = {
+                "type": kind,
+                "props": dict(m["props"]),
+                "position": (0.0, 0.0, 0.0),
+                "wxyz": (1.0, 0.0, 0.0, 0.0),
+                "visible": True,
+            }  # a node's defaults until told
         node = self.nodes.get(name)
         if kind == "RemoveSceneNodeMessage":
             self.nodes.pop(name, None)

@@ -1,10 +1,11 @@
 """Agent-type drivers decide once per decision interval and hold the action; the shield is used when present."""
+
 import numpy as np
 import pytest
+from fake_backend import FakeBackend, fake_spec
 
 from drivers import make_driver
 from drivers.agent import AgentDriver, IDMDriverAdapter
-from fake_backend import FakeBackend, fake_spec
 from gtr2l.errors import UserError
 from gtr2l.scenarios.env import action_to_control
 from gtr2l.scenarios.observation import build_observation

@@ -1,5 +1,4 @@
 """calibrate-wheel: axis identification from the five poses, the file it writes, and the no-device error."""
-import argparse
 
 import pygame
 import pytest

@@ -1,12 +1,13 @@
 """CAN wheel rig over python-can's virtual bus, through the shipped example DBC."""
+
 import can
 import cantools
 import numpy as np
 import pytest
+from fake_backend import fake_spec
 
 from drivers import make_driver
 from drivers.can_wheel import DEFAULT_DBC, CanWheelDriver
-from fake_backend import fake_spec
 from gtr2l.errors import UserError
 from gtr2l.scenarios.frame import EgoState, Frame
 

@@ -1,11 +1,12 @@
 """Keyboard driver: pedal smoothing and lane-change requests from injected pygame key events."""
+
 import numpy as np
 import pygame
 import pytest
+from fake_backend import fake_spec
 
 from drivers import make_driver
 from drivers.keyboard import KeyboardDriver, PedalFilter
-from fake_backend import fake_spec
 from gtr2l.scenarios.frame import EgoState, Frame
 
 

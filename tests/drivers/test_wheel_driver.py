@@ -1,15 +1,21 @@
 """USB wheel: calibration file load/validate, axis mapping, unplug/replug through injected pygame device events."""
+
 import dataclasses
 
 import numpy as np
 import pygame
 import pytest
+from fake_backend import fake_spec
 
 from drivers import make_driver
-from drivers.calibration import (DEFAULT_CALIBRATION, AxisCalibration, WheelCalibration, load_calibration,
-                                 save_calibration)
+from drivers.calibration import (
+    DEFAULT_CALIBRATION,
+    AxisCalibration,
+    WheelCalibration,
+    load_calibration,
+    save_calibration,
+)
 from drivers.wheel import UNPLUGGED, WheelDriver
-from fake_backend import fake_spec
 from gtr2l.errors import UserError
 from gtr2l.scenarios.frame import EgoState, Frame
 
@@ -66,17 +72,26 @@ def test_calibration_round_trip(tmp_path):
     assert load_calibration(path) == cal
 
 
-@pytest.mark.parametrize("text, words", [
-    ("not = [toml", "not valid TOML"),
-    ('[steering]\naxis = 0\n[throttle]\naxis = 1\n', "[brake] is missing"),
-    ('[steering]\naxis = 0\ndead_zone = 0.7\n[throttle]\naxis = 1\n[brake]\naxis = 2\n', "dead_zone"),
-    ('[steering]\naxis = 0\nlane_change_release = 0.5\nlane_change_threshold = 0.4\n[throttle]\naxis = 1\n'
-     '[brake]\naxis = 2\n', "lane_change_release < lane_change_threshold"),
-    ('[steering]\naxis = "zero"\n[throttle]\naxis = 1\n[brake]\naxis = 2\n', "must be an integer"),
-    ('[steering]\naxis = 0\n[throttle]\naxis = 0\n[brake]\naxis = 2\n', "different axes"),
-    ('[steering]\naxis = 0\nrawmin = 1\n[throttle]\naxis = 1\n[brake]\naxis = 2\n', "unknown key"),
-    ('[steering]\naxis = 0\nraw_min = 1.0\nraw_max = -1.0\n[throttle]\naxis = 1\n[brake]\naxis = 2\n', "raw_min < raw_max"),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("not = [toml", "not valid TOML"),
+        ("[steering]\naxis = 0\n[throttle]\naxis = 1\n", "[brake] is missing"),
+        ("[steering]\naxis = 0\ndead_zone = 0.7\n[throttle]\naxis = 1\n[brake]\naxis = 2\n", "dead_zone"),
+        (
+            "[steering]\naxis = 0\nlane_change_release = 0.5\nlane_change_threshold = 0.4\n[throttle]\naxis = 1\n"
+            "[brake]\naxis = 2\n",
+            "lane_change_release < lane_change_threshold",
+        ),
+        ('[steering]\naxis = "zero"\n[throttle]\naxis = 1\n[brake]\naxis = 2\n', "must be an integer"),
+        ("[steering]\naxis = 0\n[throttle]\naxis = 0\n[brake]\naxis = 2\n", "different axes"),
+        ("[steering]\naxis = 0\nrawmin = 1\n[throttle]\naxis = 1\n[brake]\naxis = 2\n", "unknown key"),
+        (
+            "[steering]\naxis = 0\nraw_min = 1.0\nraw_max = -1.0\n[throttle]\naxis = 1\n[brake]\naxis = 2\n",
+            "raw_min < raw_max",
+        ),
+    ],
+)
 def test_bad_calibration_file_is_a_user_error(tmp_path, text, words):
     path = tmp_path / "bad.toml"
     path.write_text(text)

@@ -1,14 +1,15 @@
 """The numpy fast path of the lookahead against the plain path (WorldModel.lookahead), field by field, and the
 RiskMonitor's fast and plain paths against each other on a real (shipped) checkpoint."""
+
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from wm_helpers import ONE_USER
 
 from gtr2l.models import WorldModel, WorldModelConfig
 from gtr2l.models.lookahead_fast import FastLookahead
-from wm_helpers import ONE_USER
 
 torch.set_num_threads(1)
 FIELDS = ("next_obs", "var_obs", "cost", "sigma_hat", "aleatoric", "epistemic", "risk", "first_risk")
@@ -18,7 +19,9 @@ PRETRAINED = Path(__file__).resolve().parents[2] / "gtr2l" / "pretrained"
 def trained_model(**cfg) -> WorldModel:
     """A small 2-level model fitted a little on a one-user system, so its outputs are not all alike."""
     torch.manual_seed(0)
-    wm = WorldModel(4, 2, ONE_USER, WorldModelConfig(**{"hidden": (16, 16), "ensemble_size": 3, "max_epochs": 2, **cfg}))
+    wm = WorldModel(
+        4, 2, ONE_USER, WorldModelConfig(**{"hidden": (16, 16), "ensemble_size": 3, "max_epochs": 2, **cfg})
+    )
     rng = np.random.default_rng(0)
     obs = rng.uniform(-1, 1, (300, 4)).astype(np.float32)
     act = rng.uniform(-1, 1, (300, 2)).astype(np.float32)
@@ -35,16 +38,19 @@ def assert_same(plain, fast):
         assert torch.allclose(a, b, rtol=1e-4, atol=1e-5), (name, float((a - b).abs().max()))
 
 
-@pytest.mark.parametrize("cfg, kw", [
-    ({}, {}),
-    ({}, {"shared_horizon": True, "roll_rows": 2}),
-    ({}, {"steps": 4}),
-    ({}, {"level": 0}),
-    ({"risk_levels": "top"}, {}),
-    ({"kappa_floor": 0.3, "u2": 20.0}, {}),
-    ({"warning_steps": 3}, {"roll_rows": 3}),
-    ({"adaptive_horizon": False, "game_reasoning": False}, {}),
-])
+@pytest.mark.parametrize(
+    "cfg, kw",
+    [
+        ({}, {}),
+        ({}, {"shared_horizon": True, "roll_rows": 2}),
+        ({}, {"steps": 4}),
+        ({}, {"level": 0}),
+        ({"risk_levels": "top"}, {}),
+        ({"kappa_floor": 0.3, "u2": 20.0}, {}),
+        ({"warning_steps": 3}, {"roll_rows": 3}),
+        ({"adaptive_horizon": False, "game_reasoning": False}, {}),
+    ],
+)
 def test_fast_lookahead_equals_the_plain_path(cfg, kw):
     wm = trained_model(**cfg)
     rng = np.random.default_rng(1)

@@ -1,12 +1,20 @@
 """The batched ensemble: one program computes N independent members; soft log-variance bounds; the training
 loss (autograd on `training_loss` against the documented formulas, and the hand-derived fast path against
 autograd)."""
+
 import pytest
 import torch
 import torch.nn.functional as F
 
-from gtr2l.models.ensemble import (GaussianEnsemble, Normaliser, cost_nll, gaussian_nll, hand_gradients,
-                                   soft_bounded_variance, training_loss)
+from gtr2l.models.ensemble import (
+    GaussianEnsemble,
+    Normaliser,
+    cost_nll,
+    gaussian_nll,
+    hand_gradients,
+    soft_bounded_variance,
+    training_loss,
+)
 
 torch.set_num_threads(1)
 
@@ -109,8 +117,9 @@ def reference_loss(ens, x, y, c, cost_weight, bound_weight):
     out = torch.baddbmm(ens.head.bias, h, ens.head.weight)
     d = ens.out_dim
     logvar = softplus_bounds(out[..., d : 2 * d], ens.max_logvar, ens.min_logvar)
-    return ((gaussian_nll(out[..., :d], logvar, y) + cost_weight * cost_nll(out[..., 2 * d], c)).sum()
-            + bound_weight * ens.bound_penalty())
+    return (
+        gaussian_nll(out[..., :d], logvar, y) + cost_weight * cost_nll(out[..., 2 * d], c)
+    ).sum() + bound_weight * ens.bound_penalty()
 
 
 def hand_step(ens, x, y, c, cost_weight, bound_weight):

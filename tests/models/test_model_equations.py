@@ -1,13 +1,14 @@
 """Paper Eq. 7-15 against hand-computed values (risk.py, the 2-member split through WorldModel, the barrier)."""
+
 import math
 
 import numpy as np
 import pytest
 import torch
+from wm_helpers import ONE_USER, dist_feature, speed_feature
 
 from gtr2l.models import Barrier, StateSemantics, WorldModel, WorldModelConfig
 from gtr2l.models import risk as R
-from wm_helpers import ONE_USER, dist_feature, speed_feature
 
 torch.set_num_threads(1)
 
@@ -17,24 +18,38 @@ def state(d_m=100.0, v_other=5.0, v_ego=15.0):
 
 
 # --- κ (Eq. 10) ---------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("v_other,u1,ref,expected", [
-    (5.0, 2.0, 10.0, 2.0),  # |15 - 5| = 10 m/s: u1·10/10 = 2 = u1 exactly
-    (11.0, 2.0, 10.0, 0.8),  # 4 m/s: 2·4/10
-    (0.0, 2.0, 5.0, 2.0),  # 15 m/s: 2·15/5 = 6, clipped to u1 = 2
-    (15.0, 2.0, 10.0, 0.0),  # same speed: nothing to amplify
-    (5.0, 1.0, 1.0, 1.0),  # the paper's literal formula (speeds in m/s) saturates at 1 m/s
-])
+@pytest.mark.parametrize(
+    "v_other,u1,ref,expected",
+    [
+        (5.0, 2.0, 10.0, 2.0),  # |15 - 5| = 10 m/s: u1·10/10 = 2 = u1 exactly
+        (11.0, 2.0, 10.0, 0.8),  # 4 m/s: 2·4/10
+        (0.0, 2.0, 5.0, 2.0),  # 15 m/s: 2·15/5 = 6, clipped to u1 = 2
+        (15.0, 2.0, 10.0, 0.0),  # same speed: nothing to amplify
+        (5.0, 1.0, 1.0, 1.0),  # the paper's literal formula (speeds in m/s) saturates at 1 m/s
+    ],
+)
 def test_kappa_hand_values_and_clip(v_other, u1, ref, expected):
     k = R.kappa(state(v_other=v_other), ONE_USER, u1, ref, 0.99)
     assert k.item() == pytest.approx(expected, abs=1e-5)
 
 
 def test_kappa_takes_the_max_over_present_users_and_ignores_empty_sectors():
-    sem = StateSemantics(distance_indices=(0, 2, 4), speed_indices=(1, 3, 5), ego_speed_index=6, v_max=10.0,
-                         sensor_range=200.0)
-    obs = torch.tensor([[dist_feature(30), speed_feature(12), dist_feature(80), speed_feature(4),
-                         1.0, -1.0,  # empty sector: "far and still" would give |10 - 0| = 10 if it counted
-                         speed_feature(10)]])
+    sem = StateSemantics(
+        distance_indices=(0, 2, 4), speed_indices=(1, 3, 5), ego_speed_index=6, v_max=10.0, sensor_range=200.0
+    )
+    obs = torch.tensor(
+        [
+            [
+                dist_feature(30),
+                speed_feature(12),
+                dist_feature(80),
+                speed_feature(4),
+                1.0,
+                -1.0,  # empty sector: "far and still" would give |10 - 0| = 10 if it counted
+                speed_feature(10),
+            ]
+        ]
+    )
     assert R.kappa(obs, sem, 1.0, 10.0, 0.99).item() == pytest.approx(0.6, abs=1e-5)  # |10 - 4| = 6
     nobody = obs.clone()
     nobody[0, [0, 2]] = 1.0
@@ -68,14 +83,17 @@ def test_risk_is_in_unit_interval_for_any_inputs():
 
 
 # --- m* (Eq. 11) ----------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("sigma,u2,base,lo,hi,expected", [
-    (0.0, 4.0, 5.0, 1, 5, 5),
-    (0.3, 4.0, 5.0, 1, 5, 3),  # 5 - 1.2 = 3.8 -> floor 3
-    (0.9, 4.0, 5.0, 1, 5, 1),  # 1.4 -> 1
-    (1.0, 10.0, 5.0, 2, 5, 2),  # -5 clipped up to m_min = 2
-    (0.2, 4.0, 12.0, 1, 10, 10),  # 11.2 clipped down to m_max
-    (0.25, 2.0, 4.7, 1, 10, 4),  # 4.2 -> 4
-])
+@pytest.mark.parametrize(
+    "sigma,u2,base,lo,hi,expected",
+    [
+        (0.0, 4.0, 5.0, 1, 5, 5),
+        (0.3, 4.0, 5.0, 1, 5, 3),  # 5 - 1.2 = 3.8 -> floor 3
+        (0.9, 4.0, 5.0, 1, 5, 1),  # 1.4 -> 1
+        (1.0, 10.0, 5.0, 2, 5, 2),  # -5 clipped up to m_min = 2
+        (0.2, 4.0, 12.0, 1, 10, 10),  # 11.2 clipped down to m_max
+        (0.25, 2.0, 4.7, 1, 10, 4),  # 4.2 -> 4
+    ],
+)
 def test_adaptive_horizon_floor_and_clip(sigma, u2, base, lo, hi, expected):
     m = R.adaptive_horizon(torch.tensor([sigma]), u2, base, lo, hi)
     assert m.dtype == torch.int64 and m.item() == expected
@@ -149,12 +167,15 @@ def barrier(**cfg):
     return Barrier(4, ONE_USER, WorldModelConfig(u3=10.0, **cfg))
 
 
-@pytest.mark.parametrize("d_m,b,sigma,eps,expected_m", [
-    (100.0, 0.5, 0.5, 1.0, 97.5),  # b̄ = 0.5·0.5·1·10 = 2.5 m
-    (10.0, 1.0, 0.5, 2.0, 0.0),  # b̄ = 10 m: exactly at the obstacle
-    (10.0, 1.0, 1.0, -3.0, 0.0),  # b̄ = 30 m > 10 m: floored at 0 m, |ε| used
-    (50.0, 0.0, 1.0, 2.0, 50.0),  # b = 0: no margin
-])
+@pytest.mark.parametrize(
+    "d_m,b,sigma,eps,expected_m",
+    [
+        (100.0, 0.5, 0.5, 1.0, 97.5),  # b̄ = 0.5·0.5·1·10 = 2.5 m
+        (10.0, 1.0, 0.5, 2.0, 0.0),  # b̄ = 10 m: exactly at the obstacle
+        (10.0, 1.0, 1.0, -3.0, 0.0),  # b̄ = 30 m > 10 m: floored at 0 m, |ε| used
+        (50.0, 0.0, 1.0, 2.0, 50.0),  # b = 0: no margin
+    ],
+)
 def test_barrier_adjustment_hand_values(d_m, b, sigma, eps, expected_m):
     bar = barrier()
     nxt = torch.tensor([[dist_feature(d_m), 0.3, -0.2, 0.7]])

@@ -1,10 +1,11 @@
 """What the world model learns: aleatoric noise, epistemic spread off the data, K-level gain, barrier vs risk."""
+
 import numpy as np
 import pytest
 import torch
+from wm_helpers import noisy_1d, reacting_pair, t
 
 from gtr2l.models import Barrier, StateSemantics, WorldModel, WorldModelConfig
-from wm_helpers import noisy_1d, reacting_pair, t
 
 torch.set_num_threads(1)
 
@@ -78,6 +79,7 @@ class FixedRisk:
     def risk(self, obs, act):
         class R:
             f = (obs[:, 0] + 1) / 2
+
         return R
 
 
@@ -101,8 +103,7 @@ def test_barrier_rises_with_the_world_models_risk():
     """End to end: collisions when the one road user is close; the learned b is larger there."""
     torch.manual_seed(0)
     rng = np.random.default_rng(2)
-    sem = StateSemantics(distance_indices=(0,), speed_indices=(1,), ego_speed_index=2, v_max=10.0,
-                         sensor_range=200.0)
+    sem = StateSemantics(distance_indices=(0,), speed_indices=(1,), ego_speed_index=2, v_max=10.0, sensor_range=200.0)
     n = 3000
     obs = np.stack([rng.uniform(-1, 0.9, n), rng.uniform(-1, 0, n), rng.uniform(-0.5, 0.5, n)], 1)
     act = rng.uniform(-1, 1, (n, 1))

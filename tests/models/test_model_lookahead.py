@@ -1,12 +1,13 @@
 """The m-step risk (Eq. 12 and the path probability) on a toy model, κ's floor, and the calibration."""
+
 import numpy as np
 import pytest
 import torch
+from wm_helpers import ONE_USER, dist_feature, speed_feature
 
 from gtr2l.models import WorldModel, WorldModelConfig
 from gtr2l.models import risk as R
 from gtr2l.models.calibration import RiskCalibration, isotonic_fit
-from wm_helpers import ONE_USER, dist_feature, speed_feature
 
 torch.set_num_threads(1)
 
@@ -38,8 +39,12 @@ class ToyModel(WorldModel):
 
 
 def toy(**cfg):
-    return ToyModel(4, 1, ONE_USER, WorldModelConfig(**{"ensemble_size": 2, "adaptive_horizon": False, "m_base": 3.0,
-                                                        "m_max": 3, **cfg}))
+    return ToyModel(
+        4,
+        1,
+        ONE_USER,
+        WorldModelConfig(**{"ensemble_size": 2, "adaptive_horizon": False, "m_base": 3.0, "m_max": 3, **cfg}),
+    )
 
 
 def test_lookahead_m_step_risk_on_a_toy_model_by_hand():
@@ -58,8 +63,12 @@ def test_lookahead_m_step_risk_on_a_toy_model_by_hand():
 
 
 def test_kappa_floor_when_a_user_is_near_at_the_same_speed():
-    same = torch.tensor([[dist_feature(10.0), speed_feature(8.0), speed_feature(8.0), 0.0],
-                         [1.0, speed_feature(8.0), speed_feature(3.0), 0.0]])  # row 1: nobody in range
+    same = torch.tensor(
+        [
+            [dist_feature(10.0), speed_feature(8.0), speed_feature(8.0), 0.0],
+            [1.0, speed_feature(8.0), speed_feature(3.0), 0.0],
+        ]
+    )  # row 1: nobody in range
     assert R.kappa(same, ONE_USER, 1.0, 10.0, 0.99).tolist() == [0.0, 0.0]  # Eq. 10 as written
     assert R.kappa(same, ONE_USER, 1.0, 10.0, 0.99, floor=0.3).tolist() == pytest.approx([0.3, 0.0])
     fast = torch.tensor([[dist_feature(10.0), speed_feature(0.0), speed_feature(8.0), 0.0]])
@@ -77,7 +86,7 @@ def test_isotonic_fit_pools_violators_by_hand():
 def test_calibration_is_monotone_and_round_trips(tmp_path):
     rng = np.random.default_rng(0)
     raw = rng.uniform(0, 1, 2000)
-    label = rng.uniform(0, 1, 2000) < raw ** 3  # over-confident raw score: true probability raw³
+    label = rng.uniform(0, 1, 2000) < raw**3  # over-confident raw score: true probability raw³
     cal = RiskCalibration.fit(raw, label, threshold=0.4, fitted_on="test")
     grid = np.linspace(-0.5, 1.5, 301)
     assert np.all(np.diff(cal(grid)) >= 0)
@@ -112,8 +121,9 @@ def test_shared_horizon_runs_every_row_for_row_0s_m_star():
 
 def test_roll_rows_scores_the_extra_rows_one_step_only():
     wm = toy()
-    obs = torch.tensor([[-0.85, speed_feature(5.0), speed_feature(10.0), 0.0],
-                        [-0.95, speed_feature(5.0), speed_feature(10.0), 0.0]])
+    obs = torch.tensor(
+        [[-0.85, speed_feature(5.0), speed_feature(10.0), 0.0], [-0.95, speed_feature(5.0), speed_feature(10.0), 0.0]]
+    )
     act = torch.tensor([[-0.05], [0.0]])
     la = wm.lookahead(obs, act, roll_rows=1)
     assert la.cost.shape == (3, 1) and la.path_probability().item() == pytest.approx(1 - 0.9 * 0.9 * 0.1)

@@ -1,15 +1,16 @@
 """WorldModel as a whole: K-level wiring, imagination with per-state m*, ablation switches, save/load, inputs."""
+
 import copy
 
 import numpy as np
 import pytest
 import torch
+from wm_helpers import ONE_USER, speed_feature, t
 
 from gtr2l.errors import UserError
 from gtr2l.models import Barrier, WorldModel, WorldModelConfig
 from gtr2l.models.ensemble import cost_nll, gaussian_nll
 from gtr2l.models.world_model import Imagination
-from wm_helpers import ONE_USER, speed_feature, t
 
 torch.set_num_threads(1)
 
@@ -19,8 +20,9 @@ SMALL = dict(hidden=(16, 16), ensemble_size=3, max_epochs=3)
 def traffic_data(n=600, seed=0):
     """[d, v_other, v_ego, extra] with one road user; collisions when it is close."""
     rng = np.random.default_rng(seed)
-    obs = np.stack([rng.uniform(-1, 0.5, n), rng.uniform(-1, 0, n), rng.uniform(-1, 0, n),
-                    rng.uniform(-1, 1, n)], 1).astype(np.float32)
+    obs = np.stack(
+        [rng.uniform(-1, 0.5, n), rng.uniform(-1, 0, n), rng.uniform(-1, 0, n), rng.uniform(-1, 1, n)], 1
+    ).astype(np.float32)
     act = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
     nxt = obs + 0.02 * act + 0.01 * rng.standard_normal(obs.shape).astype(np.float32)
     cost = (obs[:, 0] < -0.7).astype(np.float32)  # within 30 m
@@ -182,8 +184,17 @@ def test_normalisers_are_fitted_from_the_data():
     assert wm.target_norm.std.numpy() == pytest.approx((nxt - obs).std(0), rel=0.1)
 
 
-@pytest.mark.parametrize("bad", [dict(m_min=0), dict(m_min=4, m_max=3), dict(beta=1.5), dict(ensemble_size=0),
-                                 dict(holdout_fraction=1.0), dict(sigma_ref=0.0)])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(m_min=0),
+        dict(m_min=4, m_max=3),
+        dict(beta=1.5),
+        dict(ensemble_size=0),
+        dict(holdout_fraction=1.0),
+        dict(sigma_ref=0.0),
+    ],
+)
 def test_config_rejects_impossible_values(bad):
     with pytest.raises(ValueError, match="WorldModelConfig"):
         WorldModelConfig(**bad)
@@ -219,11 +230,14 @@ def test_save_load_round_trip(tmp_path):
     assert torch.equal(back.target_norm.std, wm.target_norm.std)
 
 
-@pytest.mark.parametrize("content,message", [
-    (b"definitely not a checkpoint", "not a readable torch checkpoint"),
-    (None, "not a GTR2L world model"),
-    ("missing", "does not exist"),
-])
+@pytest.mark.parametrize(
+    "content,message",
+    [
+        (b"definitely not a checkpoint", "not a readable torch checkpoint"),
+        (None, "not a GTR2L world model"),
+        ("missing", "does not exist"),
+    ],
+)
 def test_load_rejects_other_files_with_a_clear_message(tmp_path, content, message):
     path = tmp_path / "thing.pt"
     if content is None:
@@ -258,9 +272,11 @@ def test_update_step_is_one_adam_step_on_the_documented_loss(hand):
         x, y = torch.randn(3, 20, 5, dtype=torch.float64), torch.randn(3, 20, 4, dtype=torch.float64)
         c = (torch.rand(3, 20) < 0.2).double()
         loss = wm.update_step(x, y, c)
-        expected = sum((gaussian_nll(m, lv, y) + cfg.cost_weight * cost_nll(lg, c)).sum()
-                       + cfg.logvar_bound_weight * ens.bound_penalty()
-                       for ens, (m, lv, lg) in zip(ref.levels, ref.level_outputs(x, detach=True)))
+        expected = sum(
+            (gaussian_nll(m, lv, y) + cfg.cost_weight * cost_nll(lg, c)).sum()
+            + cfg.logvar_bound_weight * ens.bound_penalty()
+            for ens, (m, lv, lg) in zip(ref.levels, ref.level_outputs(x, detach=True))
+        )
         ref.optimizer.zero_grad()
         expected.backward()
         ref.optimizer.step()
@@ -281,8 +297,7 @@ def test_training_goes_through_autograd_unless_the_fast_path_is_asked_for(monkey
 
     monkeypatch.setattr(world_model, "hand_gradients", refuse)
     obs, act, nxt, cost = traffic_data(64)
-    WorldModel(obs.shape[1], act.shape[1], ONE_USER, WorldModelConfig(**SMALL)).fit(obs, act, nxt, cost,
-                                                                                   max_updates=2)
+    WorldModel(obs.shape[1], act.shape[1], ONE_USER, WorldModelConfig(**SMALL)).fit(obs, act, nxt, cost, max_updates=2)
     fast = WorldModel(obs.shape[1], act.shape[1], ONE_USER, WorldModelConfig(**SMALL, hand_gradients=True))
     with pytest.raises(AssertionError, match="hand-derived"):
         fast.fit(obs, act, nxt, cost, max_updates=1)

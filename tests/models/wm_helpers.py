@@ -1,12 +1,12 @@
 """Small shared pieces for the world-model tests: a one-user state layout and synthetic systems."""
+
 import numpy as np
 import torch
 
 from gtr2l.models import StateSemantics
 
 # one road user: [d, v_other, v_ego, extra]; sensor range 200 m, v_max 10 m/s
-ONE_USER = StateSemantics(distance_indices=(0,), speed_indices=(1,), ego_speed_index=2, v_max=10.0,
-                          sensor_range=200.0)
+ONE_USER = StateSemantics(distance_indices=(0,), speed_indices=(1,), ego_speed_index=2, v_max=10.0, sensor_range=200.0)
 
 
 def dist_feature(metres: float) -> float:

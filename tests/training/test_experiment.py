@@ -1,11 +1,11 @@
 """`main.py experiment` and `main.py report`: the smoke grid runs through Ray and its report has every table;
 a rerun skips finished runs and resumes an interrupted one; a run that raises is reported and the others go on;
 bad grid files exit 2; `train --episodes 1` exits 0. One local Ray session serves the whole module."""
+
 from __future__ import annotations
 
 import csv
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -49,7 +49,7 @@ def test_smoke_grid_runs_through_ray_and_its_report_has_every_table(smoke):
         assert result["train"]["episodes"] == 3 and result["test"]["episodes"] == 2
         seeds = json.loads((d / "config.json").read_text())["experiment"]["episode_seeds"]
         ranges = [range(a, b + 1) for a, b in seeds.values()]
-        assert all(not set(x) & set(y) for i, x in enumerate(ranges) for y in ranges[i + 1:])  # disjoint
+        assert all(not set(x) & set(y) for i, x in enumerate(ranges) for y in ranges[i + 1 :])  # disjoint
         assert (d / "progress.csv").read_text().count("\n") == 2  # header + the one (short) window
     assert {r["status"] for r in status(smoke).values()} == {"done"}
     pids = {(smoke / r.rel_dir / "run.log").read_text().split(" pid ")[1].split()[0] for r in grid.runs}
@@ -57,8 +57,14 @@ def test_smoke_grid_runs_through_ray_and_its_report_has_every_table(smoke):
 
     assert main.main(["report", str(smoke)]) == 0
     text = (smoke / "report" / "report.md").read_text()
-    for heading in ("## Table II — training", "## Table III — held-out test seeds", "## Statistics (test seeds)",
-                    "## Model selection", "## Training curves (Fig. 6)", "**All configs**"):
+    for heading in (
+        "## Table II — training",
+        "## Table III — held-out test seeds",
+        "## Statistics (test seeds)",
+        "## Model selection",
+        "## Training curves (Fig. 6)",
+        "**All configs**",
+    ):
         assert heading in text, heading
     assert "| GTR2L | DS |" in text and "|  | TNC |" in text and "| S3 two-signals flow 1 | IDM |" in text
     assert "SR: GTR2L − method" in text  # the test of GTR2L against IDM
@@ -83,12 +89,24 @@ def test_rerun_skips_finished_runs_and_resumes_an_interrupted_one(smoke):
 
 def test_a_run_that_raises_is_reported_and_the_grid_goes_on(ray_session, tmp_path, capsys):
     grid = tmp_path / "fails.toml"
-    grid.write_text('name = "fails"\nseeds = [0, 1]\nepisodes = 1\nvalidation_episodes = 1\ntest_episodes = 1\n'
-                    '[[group]]\nmethods = ["sac"]\nscenarios = ["two-signals"]\nset = { hidden_sizes = [16] }\n')
+    grid.write_text(
+        'name = "fails"\nseeds = [0, 1]\nepisodes = 1\nvalidation_episodes = 1\ntest_episodes = 1\n'
+        '[[group]]\nmethods = ["sac"]\nscenarios = ["two-signals"]\nset = { hidden_sizes = [16] }\n'
+    )
     broken = tmp_path / "out" / "fails" / "two-signals-flow1" / "sac" / "seed-0"
     broken.mkdir(parents=True)
-    (broken / "config.json").write_text(json.dumps({"method": "sac", "scenario": "two-signals", "flow": "1",
-                                                    "episodes": 1, "seed": 0, "overrides": {"hidden_sizes": [16]}}))
+    (broken / "config.json").write_text(
+        json.dumps(
+            {
+                "method": "sac",
+                "scenario": "two-signals",
+                "flow": "1",
+                "episodes": 1,
+                "seed": 0,
+                "overrides": {"hidden_sizes": [16]},
+            }
+        )
+    )
     (broken / "latest.pt").write_bytes(b"not a checkpoint")  # a run whose checkpoint was damaged
     assert main.main(["experiment", str(grid), "--out", str(tmp_path / "out"), "--no-progress"]) == 1
     out = capsys.readouterr().out
@@ -102,17 +120,26 @@ def test_a_run_that_raises_is_reported_and_the_grid_goes_on(ray_session, tmp_pat
     assert "1 of 2 runs finished" in report and "- two-signals-flow1/sac/seed-0: " in report
 
 
-@pytest.mark.parametrize("body, message", [
-    (None, "not found"),
-    ("name = [", "is not valid TOML"),
-    ('name = "x"\n[[group]]\nmethods = ["ppo"]\nscenarios = ["crossing"]\n', "unknown method 'ppo'"),
-    ('name = "x"\n[[group]]\nmethods = ["sac"]\nscenarios = ["moon"]\n', "unknown scenario 'moon'"),
-    ('name = "x"\n[[group]]\nmethods = ["sac"]\nscenarios = ["crossing"]\nflows = ["mixed"]\n', "unknown flow 'mixed'"),
-    ('name = "x"\n[[group]]\nmethods = ["sac"]\nscenarios = ["crossing"]\nset = { nope = 1 }\n', "bad `set`"),
-    ('name = "x"\n[[group]]\nmethods = ["sac"]\nscenarios = ["crossing"]\nseeds = [100]\n', "`seeds`"),
-    ('name = "x"\nbudget = 3\n[[group]]\nmethods = ["sac"]\nscenarios = ["crossing"]\n', "unknown key(s) ['budget']"),
-    ('name = "x"\n', "no [[group]]"),
-])
+@pytest.mark.parametrize(
+    "body, message",
+    [
+        (None, "not found"),
+        ("name = [", "is not valid TOML"),
+        ('name = "x"\n[[group]]\nmethods = ["ppo"]\nscenarios = ["crossing"]\n', "unknown method 'ppo'"),
+        ('name = "x"\n[[group]]\nmethods = ["sac"]\nscenarios = ["moon"]\n', "unknown scenario 'moon'"),
+        (
+            'name = "x"\n[[group]]\nmethods = ["sac"]\nscenarios = ["crossing"]\nflows = ["mixed"]\n',
+            "unknown flow 'mixed'",
+        ),
+        ('name = "x"\n[[group]]\nmethods = ["sac"]\nscenarios = ["crossing"]\nset = { nope = 1 }\n', "bad `set`"),
+        ('name = "x"\n[[group]]\nmethods = ["sac"]\nscenarios = ["crossing"]\nseeds = [100]\n', "`seeds`"),
+        (
+            'name = "x"\nbudget = 3\n[[group]]\nmethods = ["sac"]\nscenarios = ["crossing"]\n',
+            "unknown key(s) ['budget']",
+        ),
+        ('name = "x"\n', "no [[group]]"),
+    ],
+)
 def test_bad_grid_files_exit_2_with_one_clear_line(tmp_path, capsys, body, message):
     path = tmp_path / "grid.toml"
     if body is not None:
@@ -135,8 +162,10 @@ def test_shipped_grids_load_with_the_papers_cells():
     ablation = grids["ablation"].runs
     assert {r.variant for r in ablation} == {"Full", "w/o AH", "w/o GR", "w/o A/G", "w/o RC"}
     assert {r.seed for r in ablation} == {0, 1}
-    assert next(r for r in ablation if r.variant == "w/o A/G").overrides == {"adaptive_horizon": False,
-                                                                            "game_reasoning": False}
+    assert next(r for r in ablation if r.variant == "w/o A/G").overrides == {
+        "adaptive_horizon": False,
+        "game_reasoning": False,
+    }
     assert {r.scenario for r in grids["safety-critical"].runs} == {"ped-left-turn", "highway"}
 
 
@@ -149,8 +178,25 @@ def test_statistics_helpers():
 
 
 def test_train_one_episode_exits_0_with_its_plot(tmp_path):
-    assert main.main(["train", "--method", "sac", "--scenario", "two-signals", "--episodes", "1", "--no-progress",
-                      "--runs-dir", str(tmp_path), "--set", "hidden_sizes=[16]"]) == 0
+    assert (
+        main.main(
+            [
+                "train",
+                "--method",
+                "sac",
+                "--scenario",
+                "two-signals",
+                "--episodes",
+                "1",
+                "--no-progress",
+                "--runs-dir",
+                str(tmp_path),
+                "--set",
+                "hidden_sizes=[16]",
+            ]
+        )
+        == 0
+    )
     run_dir = next(tmp_path.glob("sac-two-signals/seed-0-*"))
     rows = list(csv.DictReader((run_dir / "progress.csv").open()))
     assert [r["episode"] for r in rows] == ["1"]

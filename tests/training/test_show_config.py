@@ -1,5 +1,6 @@
 """Every agent config field is documented, and `main.py train --show-config METHOD` lists each one with its
 default and its doc (the world model's fields too, for the model-based methods)."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -14,14 +15,18 @@ from gtr2l.config_docs import field_docs
 from gtr2l.models import WorldModelConfig
 
 
-@pytest.mark.parametrize("config_cls", [*(agent_class(m).Config for m in METHODS), WorldModelConfig, IDMParams,
-                                       ReferenceParams],
-                         ids=lambda cls: cls.__name__)
+@pytest.mark.parametrize(
+    "config_cls",
+    [*(agent_class(m).Config for m in METHODS), WorldModelConfig, IDMParams, ReferenceParams],
+    ids=lambda cls: cls.__name__,
+)
 def test_every_config_field_has_a_docstring(config_cls):
     docs = field_docs(config_cls)
     missing = [f.name for f in dataclasses.fields(config_cls) if not docs.get(f.name, "").strip()]
-    assert not missing, (f"{config_cls.__name__}: write a docstring under each of {missing} "
-                         "(a string literal on the line after the field, as WorldModelConfig does)")
+    assert not missing, (
+        f"{config_cls.__name__}: write a docstring under each of {missing} "
+        "(a string literal on the line after the field, as WorldModelConfig does)"
+    )
 
 
 @pytest.mark.parametrize("method", list(METHODS))

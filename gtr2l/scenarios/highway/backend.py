@@ -13,15 +13,28 @@ goal is `goal_distance` metres down the road.
 Everything random comes from the episode seed: a numpy Generator draws the layout, speeds and the emergency plan,
 another one is the road's `np_random` (highway-env draws behaviour parameters from it).
 """
+
 from __future__ import annotations
 
 import numpy as np
 from highway_env.road.lane import LineType, StraightLane
 from highway_env.road.road import RoadNetwork
 
-from gtr2l.scenarios.frame import (COLLISION, EMERGENCY, GOAL, VEHICLE, Control, EgoState, Event, Frame, Lane,
-                                   RoadMap, RoadUser, wrap_angle)
 from gtr2l.scenarios.errors import ScenarioError
+from gtr2l.scenarios.frame import (
+    COLLISION,
+    EMERGENCY,
+    GOAL,
+    VEHICLE,
+    Control,
+    EgoState,
+    Event,
+    Frame,
+    Lane,
+    RoadMap,
+    RoadUser,
+    wrap_angle,
+)
 from gtr2l.scenarios.highway import emergency as em
 from gtr2l.scenarios.highway.road import StraightHighway
 from gtr2l.scenarios.highway.vehicles import CutInVehicle, EgoVehicle, SuddenStopVehicle, TrafficVehicle
@@ -45,8 +58,16 @@ class HighwayBackend:
 
     dt = 0.1
 
-    def __init__(self, *, a_max: float, flow: str = "default", lanes: int = 4, vehicles: int | None = None,
-                 goal_distance: float = 1000.0, emergency: str = "random"):
+    def __init__(
+        self,
+        *,
+        a_max: float,
+        flow: str = "default",
+        lanes: int = 4,
+        vehicles: int | None = None,
+        goal_distance: float = 1000.0,
+        emergency: str = "random",
+    ):
         if flow != "default":
             raise ScenarioError(f"unknown flow {flow!r} for scenario 'highway'; choose: default")
         if not 2 <= int(lanes) <= 6:
@@ -80,11 +101,14 @@ class HighwayBackend:
         net = RoadNetwork()
         x0, x1 = -ROAD_BEHIND, self.goal_distance + ROAD_BEYOND_GOAL
         for i in range(self.lanes):
-            lines = (LineType.CONTINUOUS_LINE if i == 0 else LineType.STRIPED,
-                     LineType.CONTINUOUS_LINE if i == self.lanes - 1 else LineType.NONE)
+            lines = (
+                LineType.CONTINUOUS_LINE if i == 0 else LineType.STRIPED,
+                LineType.CONTINUOUS_LINE if i == self.lanes - 1 else LineType.NONE,
+            )
             y = i * LANE_WIDTH
-            net.add_lane("a", "b", StraightLane([x0, y], [x1, y], width=LANE_WIDTH, line_types=lines,
-                                                speed_limit=SPEED_LIMIT))
+            net.add_lane(
+                "a", "b", StraightLane([x0, y], [x1, y], width=LANE_WIDTH, line_types=lines, speed_limit=SPEED_LIMIT)
+            )
         return net
 
     def _place(self, lane_id: int, x: float) -> np.ndarray:
@@ -99,15 +123,24 @@ class HighwayBackend:
     def _build_map(self, ego_lane: int) -> RoadMap:
         x0, x1 = -ROAD_BEHIND, self.goal_distance + ROAD_BEYOND_GOAL
         lanes = tuple(
-            Lane(id=f"lane{i}", shape=((x0, i * LANE_WIDTH), (x1, i * LANE_WIDTH)), width=LANE_WIDTH,
-                 speed_limit=SPEED_LIMIT)
+            Lane(
+                id=f"lane{i}",
+                shape=((x0, i * LANE_WIDTH), (x1, i * LANE_WIDTH)),
+                width=LANE_WIDTH,
+                speed_limit=SPEED_LIMIT,
+            )
             for i in range(self.lanes)
         )
         y = ego_lane * LANE_WIDTH
         goal = (self.goal_distance, y)
         top = (self.lanes - 0.5) * LANE_WIDTH
-        return RoadMap(name="highway", lanes=lanes, route=((0.0, y), goal), goal=goal,
-                       bounds=(x0, -0.5 * LANE_WIDTH - 2.0, x1, top + 2.0))
+        return RoadMap(
+            name="highway",
+            lanes=lanes,
+            route=((0.0, y), goal),
+            goal=goal,
+            bounds=(x0, -0.5 * LANE_WIDTH - 2.0, x1, top + 2.0),
+        )
 
     # -- episode -------------------------------------------------------------------------------------
     def reset(self, seed: int) -> Frame:
@@ -115,8 +148,9 @@ class HighwayBackend:
         self.road = StraightHighway(self.network, np.random.default_rng([seed, 1]))
         ego_lane = int(rng.integers(self.lanes))
         ego_speed = float(rng.uniform(*EGO_SPEED))
-        self.ego = EgoVehicle(self.road, self._place(ego_lane, 0.0), 0.0, ego_speed, a_max=self.a_max,
-                              top_speed=EGO_TOP_SPEED)
+        self.ego = EgoVehicle(
+            self.road, self._place(ego_lane, 0.0), 0.0, ego_speed, a_max=self.a_max, top_speed=EGO_TOP_SPEED
+        )
         count = self.vehicles_count or int(rng.integers(VEHICLE_COUNT[0], VEHICLE_COUNT[1] + 1))
         self.traffic = self._spawn(rng, count, ego_lane)
         self.road.vehicles = [self.ego, *self.traffic]
@@ -137,7 +171,7 @@ class HighwayBackend:
                 break
             lane_id, x = int(rng.integers(self.lanes)), float(rng.uniform(*SPAWN_RANGE))
             clearance = EGO_CLEARANCE[0] if lane_id == ego_lane else EGO_CLEARANCE[1]
-            if abs(x) < clearance or any(l == lane_id and abs(x - px) < SPAWN_SPACING for l, px in placed):
+            if abs(x) < clearance or any(lane == lane_id and abs(x - px) < SPAWN_SPACING for lane, px in placed):
                 continue
             placed.append((lane_id, x))
         traffic = []
@@ -216,9 +250,12 @@ class HighwayBackend:
         if approacher is not None:
             off_slot = lambda v: abs(em.bumper_gap(ego, v) - plan.stage_gap)  # noqa: E731
             missed = approacher.phase == "drift" and em.bumper_gap(ego, approacher) < plan.cut_in_gap - em.MISSED_BY
-            stale = (missed or self.time - self._approach_since > em.APPROACH_TIMEOUT
-                     or not em.is_beside(road, ego, approacher)
-                     or (candidate is not None and off_slot(candidate) + em.APPROACH_SWITCH < off_slot(approacher)))
+            stale = (
+                missed
+                or self.time - self._approach_since > em.APPROACH_TIMEOUT
+                or not em.is_beside(road, ego, approacher)
+                or (candidate is not None and off_slot(candidate) + em.APPROACH_SWITCH < off_slot(approacher))
+            )
             if not stale:
                 return None, float("nan")
             approacher.release()
@@ -229,8 +266,14 @@ class HighwayBackend:
         return None, float("nan")
 
     def _cut_in_vehicle(self, actor: TrafficVehicle, plan: em.EmergencyPlan) -> CutInVehicle:
-        return CutInVehicle.create_from(actor, ego=self.ego, stage_gap=plan.stage_gap, drift_dv=plan.cut_in_dv,
-                                        decel=plan.decel, brake_time=plan.duration)
+        return CutInVehicle.create_from(
+            actor,
+            ego=self.ego,
+            stage_gap=plan.stage_gap,
+            drift_dv=plan.cut_in_dv,
+            decel=plan.decel,
+            brake_time=plan.duration,
+        )
 
     def _replace(self, actor: TrafficVehicle, scripted: TrafficVehicle) -> TrafficVehicle:
         """Swap a traffic vehicle for its scripted copy (same id, state and place in the lists)."""
@@ -246,17 +289,40 @@ class HighwayBackend:
         x, y = float(ego.position[0]), float(ego.position[1])
         lane_id = int(ego.lane_index[2])
         ego_state = EgoState(
-            x=x, y=y, speed=float(ego.speed), accel=float(ego.applied_accel), heading=wrap_angle(float(ego.heading)),
-            length=ego.LENGTH, width=ego.WIDTH, lane_id=f"lane{lane_id}", lane_index=lane_id,
-            lane_change=ego.lane_change_state(), route_progress=x,
+            x=x,
+            y=y,
+            speed=float(ego.speed),
+            accel=float(ego.applied_accel),
+            heading=wrap_angle(float(ego.heading)),
+            length=ego.LENGTH,
+            width=ego.WIDTH,
+            lane_id=f"lane{lane_id}",
+            lane_index=lane_id,
+            lane_change=ego.lane_change_state(),
+            route_progress=x,
         )
         actors = tuple(
-            RoadUser(v.vid, VEHICLE, float(v.position[0]), float(v.position[1]), float(v.speed),
-                     wrap_angle(float(v.heading)), v.LENGTH, v.WIDTH, float(v.action["acceleration"]))
+            RoadUser(
+                v.vid,
+                VEHICLE,
+                float(v.position[0]),
+                float(v.position[1]),
+                float(v.speed),
+                wrap_angle(float(v.heading)),
+                v.LENGTH,
+                v.WIDTH,
+                float(v.action["acceleration"]),
+            )
             for v in self.traffic
         )
-        return Frame(time=self.time, step=self.steps, ego=ego_state, actors=actors,
-                     goal_distance=max(self.goal_distance - x, 0.0), events=events)
+        return Frame(
+            time=self.time,
+            step=self.steps,
+            ego=ego_state,
+            actors=actors,
+            goal_distance=max(self.goal_distance - x, 0.0),
+            events=events,
+        )
 
     def close(self) -> None:
         self.road, self.ego, self.traffic = None, None, []

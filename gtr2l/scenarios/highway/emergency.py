@@ -20,6 +20,7 @@ vehicle is in its lane has lost about a second of that and often collides.
 `EmergencyRecord` says what happened (kind, armed and fired times, actor, gap and speeds at firing); the backend
 exposes it as ``backend.emergency`` and reports an ``Event(EMERGENCY, detail=kind, actor_id=...)`` when it fires.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -182,5 +183,7 @@ def approach_actor(road, ego, plan: EmergencyPlan):
 
 def is_beside(road, ego, vehicle) -> bool:
     """Is `vehicle` in a lane next to the ego's (and within APPROACH_RANGE)?"""
-    return (vehicle.lane_index in road.network.side_lanes(ego.target_lane_index)
-            and abs(ego.lane_distance_to(vehicle)) < APPROACH_RANGE)
+    return (
+        vehicle.lane_index in road.network.side_lanes(ego.target_lane_index)
+        and abs(ego.lane_distance_to(vehicle)) < APPROACH_RANGE
+    )

@@ -7,6 +7,7 @@ computes it for every vehicle with one numpy expression, with the same rule as h
 when it is on the lane (within half a lane width + 1 m laterally, and within the lane's length +- one vehicle
 length), the leader is the nearest at or ahead of the asking vehicle, the follower the nearest behind it.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -44,8 +45,11 @@ class StraightHighway(Road):
             self._xy = np.array([v.position for v in self.vehicles], dtype=float).reshape(-1, 2)
         lane = self.network.get_lane(lane_index)
         s_all = self._xy[:, 0] - lane.start[0]
-        on = ((np.abs(self._xy[:, 1] - lane.start[1]) <= lane.width / 2 + ON_LANE_MARGIN)
-              & (s_all >= -AbstractLane.VEHICLE_LENGTH) & (s_all < lane.length + AbstractLane.VEHICLE_LENGTH))
+        on = (
+            (np.abs(self._xy[:, 1] - lane.start[1]) <= lane.width / 2 + ON_LANE_MARGIN)
+            & (s_all >= -AbstractLane.VEHICLE_LENGTH)
+            & (s_all < lane.length + AbstractLane.VEHICLE_LENGTH)
+        )
         for i, v in enumerate(self.vehicles):
             if v is vehicle:
                 on[i] = False

@@ -11,6 +11,7 @@
 An emergency replaces the chosen traffic vehicle by a scripted copy (highway-env's `create_from` idiom), so before
 its emergency it is indistinguishable from the rest of the traffic.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -26,17 +27,34 @@ LANE_CHANGE_DONE = 0.3  # m: a lane change is over once the centre is this close
 class TrafficVehicle(IDMVehicle):
     """A surrounding vehicle: IDM + MOBIL from highway-env, named `vid`, speed >= 0."""
 
-    def __init__(self, road: Road, position, heading: float = 0.0, speed: float = 0.0,
-                 target_lane_index: LaneIndex | None = None, target_speed: float | None = None,
-                 vid: str = "", timer: float | None = None):
+    def __init__(
+        self,
+        road: Road,
+        position,
+        heading: float = 0.0,
+        speed: float = 0.0,
+        target_lane_index: LaneIndex | None = None,
+        target_speed: float | None = None,
+        vid: str = "",
+        timer: float | None = None,
+    ):
         super().__init__(road, position, heading, speed, target_lane_index, target_speed, timer=timer)
         self.vid = vid
 
     @classmethod
     def create_from(cls, vehicle: "TrafficVehicle", **params) -> "TrafficVehicle":
         """A copy of `vehicle`'s state, identity and driving style as a `cls` (the scripted behaviours)."""
-        v = cls(vehicle.road, vehicle.position, vehicle.heading, vehicle.speed, vehicle.target_lane_index,
-                vehicle.target_speed, vid=vehicle.vid, timer=vehicle.timer, **params)
+        v = cls(
+            vehicle.road,
+            vehicle.position,
+            vehicle.heading,
+            vehicle.speed,
+            vehicle.target_lane_index,
+            vehicle.target_speed,
+            vid=vehicle.vid,
+            timer=vehicle.timer,
+            **params,
+        )
         v.DELTA = vehicle.DELTA
         v.action = dict(vehicle.action)
         return v
@@ -72,8 +90,9 @@ class SuddenStopVehicle(TrafficVehicle):
         if self.crashed or not self.scripted:
             return super().act()
         self.target_lane_index = self.lane_index  # no lane change while stopping
-        steering = float(np.clip(self.steering_control(self.lane_index), -self.MAX_STEERING_ANGLE,
-                                 self.MAX_STEERING_ANGLE))
+        steering = float(
+            np.clip(self.steering_control(self.lane_index), -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
+        )
         Vehicle.act(self, {"steering": steering, "acceleration": -self.decel})
 
     def step(self, dt: float) -> None:
@@ -101,8 +120,16 @@ class CutInVehicle(TrafficVehicle):
     APPROACH_ACCEL = (-3.0, 2.0)  # m/s², bounds of the approach and drift acceleration
     STAGED = (2.0, 1.0)  # m, m/s: within this of the staging point and of the ego's speed, it starts to drift
 
-    def __init__(self, *args, ego: Vehicle | None = None, stage_gap: float = 10.0, drift_dv: float = 3.0,
-                 decel: float = 2.0, brake_time: float = 1.5, **kwargs):
+    def __init__(
+        self,
+        *args,
+        ego: Vehicle | None = None,
+        stage_gap: float = 10.0,
+        drift_dv: float = 3.0,
+        decel: float = 2.0,
+        brake_time: float = 1.5,
+        **kwargs,
+    ):
         super().__init__(*args, **kwargs)
         self.ego = ego
         self.stage_gap = stage_gap
@@ -136,8 +163,9 @@ class CutInVehicle(TrafficVehicle):
             lateral = self.road.network.get_lane(self.cut_lane).local_coordinates(self.position)[1]
             if abs(lateral) < 1.0:
                 self.phase = "brake"
-        steering = float(np.clip(self.steering_control(self.cut_lane), -self.MAX_STEERING_ANGLE,
-                                 self.MAX_STEERING_ANGLE))
+        steering = float(
+            np.clip(self.steering_control(self.cut_lane), -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
+        )
         # Crossing the line it holds its speed; in the lane it brakes.
         Vehicle.act(self, {"steering": steering, "acceleration": -self.decel if self.phase == "brake" else 0.0})
 
@@ -153,8 +181,9 @@ class CutInVehicle(TrafficVehicle):
         self.target_speed = self.lane.speed_limit or self.cruise_speed
         front, rear = self.road.neighbour_vehicles(self, self.lane_index)
         acc = min(float(np.clip(acc, *self.APPROACH_ACCEL)), self.acceleration(self, front, rear))
-        steering = float(np.clip(self.steering_control(self.lane_index), -self.MAX_STEERING_ANGLE,
-                                 self.MAX_STEERING_ANGLE))
+        steering = float(
+            np.clip(self.steering_control(self.lane_index), -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
+        )
         Vehicle.act(self, {"steering": steering, "acceleration": acc})
 
     def steering_control(self, target_lane_index: LaneIndex) -> float:
@@ -182,8 +211,9 @@ class CutInVehicle(TrafficVehicle):
 class EgoVehicle(ControlledVehicle):
     """The driven vehicle: acceleration and lane-change requests, physically bounded."""
 
-    def __init__(self, road: Road, position, heading: float = 0.0, speed: float = 0.0, *, a_max: float,
-                 top_speed: float):
+    def __init__(
+        self, road: Road, position, heading: float = 0.0, speed: float = 0.0, *, a_max: float, top_speed: float
+    ):
         super().__init__(road, position, heading, speed)
         self.a_max = a_max
         self.top_speed = top_speed
@@ -219,8 +249,9 @@ class EgoVehicle(ControlledVehicle):
         self.request_lane_change(int(lane_change))
         acc = float(np.clip(accel, -self.a_max, self.a_max))
         acc = min(max(acc, -self.speed / dt), (self.top_speed - self.speed) / dt)  # 0 <= speed <= top_speed
-        steering = float(np.clip(self.steering_control(self.target_lane_index), -self.MAX_STEERING_ANGLE,
-                                 self.MAX_STEERING_ANGLE))
+        steering = float(
+            np.clip(self.steering_control(self.target_lane_index), -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
+        )
         self.action = {"steering": steering, "acceleration": acc}
         self.applied_accel = acc
 

@@ -22,6 +22,7 @@ parts read less than everything each step (the ego's lane, far road users, far s
 change a Frame or an event; `SumoBackend(..., reference=True)` reads everything every step, and
 tests/test_sumo_backend.py checks both give the same Frames and events on every scenario.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -35,11 +36,25 @@ import numpy as np
 from gtr2l.errors import UserError
 from gtr2l.scenarios.frame import COLLISION, GOAL, Control, Event, Frame, RoadMap
 from gtr2l.scenarios.sumo.binaries import load_libsumo
-from gtr2l.scenarios.sumo.collisions import (COLLISION_MODELS, PAPER_CHECK_STEPS, CollisionChecks, CollisionWatch,
-                                             MotionBounds, VehicleSizes, declared_bounds, paper_rule_hit)
+from gtr2l.scenarios.sumo.collisions import (
+    COLLISION_MODELS,
+    PAPER_CHECK_STEPS,
+    CollisionChecks,
+    CollisionWatch,
+    MotionBounds,
+    VehicleSizes,
+    declared_bounds,
+    paper_rule_hit,
+)
 from gtr2l.scenarios.sumo.demand import EGO_ID, EGO_ROUTE_ID, route_xml
-from gtr2l.scenarios.sumo.ego import (EGO_LENGTH, EGO_WIDTH, LANE_CHANGE_MODE_NONE, SPEED_MODE_NO_CHECKS,
-                                      EgoReading, EgoTracker)
+from gtr2l.scenarios.sumo.ego import (
+    EGO_LENGTH,
+    EGO_WIDTH,
+    LANE_CHANGE_MODE_NONE,
+    SPEED_MODE_NO_CHECKS,
+    EgoReading,
+    EgoTracker,
+)
 from gtr2l.scenarios.sumo.frames import Surroundings, build_frame, frozen_instance
 from gtr2l.scenarios.sumo.layouts import LAYOUTS, SumoLayout
 from gtr2l.scenarios.sumo.lights import RouteLights, light_watch, randomise_lights
@@ -48,9 +63,20 @@ from gtr2l.scenarios.sumo.netbuild import build_net
 from gtr2l.scenarios.sumo.roadmap import build_road_map, load_net, route_geometry
 from gtr2l.scenarios.sumo.simulation import DT, SUMO_OPTIONS, sumo_errors
 
-__all__ = ["COLLISION_MODELS", "DT", "EGO_LENGTH", "EGO_WIDTH", "LANE_CHANGE_MODE_NONE", "PAPER_CHECK_STEPS",
-           "SPEED_MODE_NO_CHECKS", "SumoBackend", "SumoCrashError", "frozen_instance", "light_watch",
-           "paper_rule_hit"]
+__all__ = [
+    "COLLISION_MODELS",
+    "DT",
+    "EGO_LENGTH",
+    "EGO_WIDTH",
+    "LANE_CHANGE_MODE_NONE",
+    "PAPER_CHECK_STEPS",
+    "SPEED_MODE_NO_CHECKS",
+    "SumoBackend",
+    "SumoCrashError",
+    "frozen_instance",
+    "light_watch",
+    "paper_rule_hit",
+]
 
 INSERT_WAIT = 4.0  # s the ego waits for its start position (under --max-depart-delay 5) before trying elsewhere
 INSERT_ATTEMPTS = 8
@@ -80,17 +106,22 @@ class SumoBackend:
         layout = LAYOUTS[scenario]
         flow = str(flow)
         if flow not in layout.flows:
-            raise UserError(f"unknown flow {flow!r} for scenario {scenario!r}; choose one of: {', '.join(layout.flows)}")
+            raise UserError(
+                f"unknown flow {flow!r} for scenario {scenario!r}; choose one of: {', '.join(layout.flows)}"
+            )
         unknown = set(options) - set(OPTIONS)
         if unknown:
-            raise UserError(f"unknown option(s) {', '.join(sorted(unknown))} for the SUMO backend; "
-                            f"valid: {', '.join(OPTIONS)}")
+            raise UserError(
+                f"unknown option(s) {', '.join(sorted(unknown))} for the SUMO backend; valid: {', '.join(OPTIONS)}"
+            )
         self.collision = str(options.get("collision", "physical"))
         if self.collision not in COLLISION_MODELS:
             raise UserError(f"unknown collision model {self.collision!r}; choose one of: {', '.join(COLLISION_MODELS)}")
         if options.get("rate") is not None:  # vehicles per second per approach instead of the flow option's
             if flow not in dict(layout.flow_rates) or not 0.0 < float(options["rate"]) <= 1.0:
-                raise UserError(f"rate= needs a probability in (0, 1] and a flow of {', '.join(dict(layout.flow_rates))}")
+                raise UserError(
+                    f"rate= needs a probability in (0, 1] and a flow of {', '.join(dict(layout.flow_rates))}"
+                )
             rates = {**dict(layout.flow_rates), flow: float(options["rate"])}
             layout = dataclasses.replace(layout, flow_rates=tuple(rates.items()))
         self.layout: SumoLayout = layout
@@ -182,10 +213,13 @@ class SumoBackend:
         except sumo_errors(self._sumo) as err:
             self._abandon()
             if ego_state.goal_reached:  # the ego drove on past its goal to the end of its route and left
-                raise SumoCrashError("this episode is over (the ego passed its goal and left the road); "
-                                     "call reset() to start a new one") from err
-            raise SumoCrashError(f"SUMO failed at t={self._step * DT:.1f}s of the {self.layout.name!r} episode "
-                                 f"({err}); call reset() to start a new episode") from err
+                raise SumoCrashError(
+                    "this episode is over (the ego passed its goal and left the road); call reset() to start a new one"
+                ) from err
+            raise SumoCrashError(
+                f"SUMO failed at t={self._step * DT:.1f}s of the {self.layout.name!r} episode "
+                f"({err}); call reset() to start a new episode"
+            ) from err
         return frame, tuple(events)
 
     def road_map(self) -> RoadMap:
@@ -225,8 +259,18 @@ class SumoBackend:
         centre = tracker.s - EGO_LENGTH / 2  # distances in the Frame are from the ego's centre, like its x, y
         lights = self.lights.for_frame(self._step, ego, centre)
         actors = tuple(self.surroundings.list(ego, self._step)) if observe else ()
-        return build_frame(self._step, ego, tracker.speed, prev_speed, tracker.lane_change, tracker.s - tracker.s_start,
-                           max(self.route.goal_s - centre, 0.0), actors, lights, events)
+        return build_frame(
+            self._step,
+            ego,
+            tracker.speed,
+            prev_speed,
+            tracker.lane_change,
+            tracker.s - tracker.s_start,
+            max(self.route.goal_s - centre, 0.0),
+            actors,
+            lights,
+            events,
+        )
 
     # -- simulation lifecycle ------------------------------------------------------------------------------
     def sumo_command(self, seed: int, route_file: Path) -> list[str]:
@@ -267,15 +311,24 @@ class SumoBackend:
         for attempt in range(INSERT_ATTEMPTS):
             if EGO_ID in sumo.simulation.getPendingVehicles():
                 sumo.vehicle.remove(EGO_ID)
-            sumo.vehicle.add(EGO_ID, EGO_ROUTE_ID, typeID="ego", depart="now", departLane=str(lay.ego_lane),
-                             departPos=pos, departSpeed=speed)
+            sumo.vehicle.add(
+                EGO_ID,
+                EGO_ROUTE_ID,
+                typeID="ego",
+                depart="now",
+                departLane=str(lay.ego_lane),
+                departPos=pos,
+                departSpeed=speed,
+            )
             for _ in range(round(INSERT_WAIT / DT)):
                 sumo.simulationStep()
                 if EGO_ID in sumo.vehicle.getIDList():
                     return
             pos, speed = (pos, "max") if attempt == 0 else ("free", "max")
-        raise SumoCrashError(f"the ego could not enter {lay.name!r} (its start lane stayed blocked for "
-                             f"{INSERT_ATTEMPTS * INSERT_WAIT:.0f}s, seed {seed})")
+        raise SumoCrashError(
+            f"the ego could not enter {lay.name!r} (its start lane stayed blocked for "
+            f"{INSERT_ATTEMPTS * INSERT_WAIT:.0f}s, seed {seed})"
+        )
 
     def _close_simulation(self) -> None:
         try:
@@ -292,6 +345,8 @@ class SumoBackend:
 
     def _not_running_reason(self) -> str:
         if self._taken_over:
-            return ("this episode's simulation was replaced by another SumoBackend in this process (libsumo hosts "
-                    "one simulation per process); call reset() to start a new episode")
+            return (
+                "this episode's simulation was replaced by another SumoBackend in this process (libsumo hosts "
+                "one simulation per process); call reset() to start a new episode"
+            )
         return "no SUMO episode is running; call reset() first"

@@ -1,4 +1,5 @@
 """Finding the SUMO installation (the `eclipse-sumo` wheel) and libsumo, with one clear message when absent."""
+
 from __future__ import annotations
 
 import os

@@ -17,6 +17,7 @@ check (`every_hit`, `CollisionChecks(reference=True)`) reads every road user eve
 tests/test_sumo_backend.py checks that both find the same collisions on every SUMO scenario, and that SUMO's
 road users stay within the bounds.
 """
+
 from __future__ import annotations
 
 import bisect
@@ -92,8 +93,11 @@ def declared_bounds(libsumo: ModuleType, layout: SumoLayout) -> MotionBounds:
         if t.desired_max_speed is not None:
             top = min(top, t.desired_max_speed * t.speed_factor_max)
         walker = max(walker, top)
-    return MotionBounds(vehicle_accel=max(vt.getAccel(t.id) for t in vehicles),
-                        vehicle_speed_cap=max(vt.getMaxSpeed(t.id) for t in vehicles), walker_step=walker * DT)
+    return MotionBounds(
+        vehicle_accel=max(vt.getAccel(t.id) for t in vehicles),
+        vehicle_speed_cap=max(vt.getMaxSpeed(t.id) for t in vehicles),
+        walker_step=walker * DT,
+    )
 
 
 def vehicle_touch(length: float, width: float) -> float:
@@ -137,8 +141,9 @@ def pedestrian_footprint(position: tuple[float, float], angle: float) -> tuple:
     return (position[0], position[1], (90.0 - angle) * DEGREE, PEDESTRIAN_SIZE, PEDESTRIAN_SIZE)
 
 
-def every_hit(me: tuple, vehicles: Iterable[tuple[str, tuple]], persons: Iterable[tuple[str, tuple]],
-              skip: set[str] | tuple[()]) -> list[tuple[str, str]]:
+def every_hit(
+    me: tuple, vehicles: Iterable[tuple[str, tuple]], persons: Iterable[tuple[str, tuple]], skip: set[str] | tuple[()]
+) -> list[tuple[str, str]]:
     """(id, kind) of every road user whose footprint overlaps the ego's `me`, of (id, footprint) pairs: the
     plain check, with nothing skipped but `skip`. Vehicles first, each kind by id."""
     hits = sorted((vid, VEHICLE) for vid, fp in vehicles if vid not in skip and rectangles_overlap(me, fp))
@@ -171,8 +176,14 @@ class CollisionWatch:
     its front, with the least of those distances. `origin` is the ego's centre and step at the listing.
     """
 
-    def __init__(self, libsumo: ModuleType, calls: LibsumoCalls, sizes: VehicleSizes,
-                 list_users: Callable[[EgoReading, int], object], walkers: bool):
+    def __init__(
+        self,
+        libsumo: ModuleType,
+        calls: LibsumoCalls,
+        sizes: VehicleSizes,
+        list_users: Callable[[EgoReading, int], object],
+        walkers: bool,
+    ):
         self._sumo, self._calls, self._sizes = libsumo, calls, sizes
         self._list_users, self._walkers = list_users, walkers
         self.bounds: MotionBounds | None = None
@@ -182,8 +193,17 @@ class CollisionWatch:
         self.bounds = bounds
         self.relisted(0.0, 0.0, 0, [], 0.0, math.inf, [], math.inf)
 
-    def relisted(self, cx: float, cy: float, step: int, vehicles: list[tuple[float, str, float]], top_speed: float,
-                 far_vehicle_clear: float, persons: list[tuple[str, float]], person_slack: float) -> None:
+    def relisted(
+        self,
+        cx: float,
+        cy: float,
+        step: int,
+        vehicles: list[tuple[float, str, float]],
+        top_speed: float,
+        far_vehicle_clear: float,
+        persons: list[tuple[str, float]],
+        person_slack: float,
+    ) -> None:
         """Watch from a listing (vehicles already sorted, nearest first)."""
         self.origin = (cx, cy, step)
         self.vehicles, self._top_speed, self._far_vehicle_clear = vehicles, top_speed, far_vehicle_clear
@@ -203,8 +223,9 @@ class CollisionWatch:
         departed = self._calls.vehicles_departed()
         if departed:
             self._watch_departures(departed, ox, oy)
-        if (self._far_vehicle_clear <= moved + t * bounds.vehicle_speed_cap + spread
-                or (self._walkers and FAR_PERSON_CLEAR <= moved + bounds.walker_reach(k))):
+        if self._far_vehicle_clear <= moved + t * bounds.vehicle_speed_cap + spread or (
+            self._walkers and FAR_PERSON_CLEAR <= moved + bounds.walker_reach(k)
+        ):
             self._list_users(ego, step)  # a road user not watched might be near by now: watch afresh from here
             moved, k, t, spread = 0.0, 0, 0.0, VEHICLE_JUMP
         me = ego_footprint(ego)
@@ -221,8 +242,9 @@ class CollisionWatch:
                 hits += self._pedestrian_hits(me, reach, skip)
         return hits
 
-    def _vehicle_hits(self, me: tuple, reach: float, top: float, t: float,
-                      skip: set[str] | tuple[()]) -> list[tuple[str, str]]:
+    def _vehicle_hits(
+        self, me: tuple, reach: float, top: float, t: float, skip: set[str] | tuple[()]
+    ) -> list[tuple[str, str]]:
         """The watched vehicles (read with getters) whose footprint overlaps the ego's `me`, of those within
         `reach` + t * their speed (at most `top`) of touching it at the listing, sorted by id (the order SUMO
         lists vehicles in)."""
@@ -290,8 +312,15 @@ class CollisionWatch:
 class CollisionChecks:
     """This step's collision (and, under the paper model, overlap) events for the ego."""
 
-    def __init__(self, libsumo: ModuleType, calls: LibsumoCalls, model: str, watch: CollisionWatch,
-                 sizes: VehicleSizes, reference: bool = False):
+    def __init__(
+        self,
+        libsumo: ModuleType,
+        calls: LibsumoCalls,
+        model: str,
+        watch: CollisionWatch,
+        sizes: VehicleSizes,
+        reference: bool = False,
+    ):
         self._sumo, self._calls, self.model, self.watch, self._sizes = libsumo, calls, model, watch, sizes
         self.reference = reference
         self.sumo_reported: Callable[[], tuple] = calls.collisions  # SUMO's collision list of this step
@@ -322,8 +351,11 @@ class CollisionChecks:
     def every_hit(self, ego: EgoReading, skip: set[str] | tuple[()]) -> list[tuple[str, str]]:
         """The reference check: every vehicle and pedestrian of the simulation read and tested (every_hit)."""
         v, p = self._sumo.vehicle, self._sumo.person
-        vehicles = [(vid, vehicle_footprint(v.getPosition(vid), v.getAngle(vid), *self._sizes.of(vid)[:2]))
-                    for vid in v.getIDList() if vid != EGO_ID]
+        vehicles = [
+            (vid, vehicle_footprint(v.getPosition(vid), v.getAngle(vid), *self._sizes.of(vid)[:2]))
+            for vid in v.getIDList()
+            if vid != EGO_ID
+        ]
         persons = [(pid, pedestrian_footprint(p.getPosition(pid), p.getAngle(pid))) for pid in p.getIDList()]
         return every_hit(ego_footprint(ego), vehicles, persons, skip)
 

@@ -5,6 +5,7 @@ Probability flows (`probability` = chance of a vehicle per second) make arrivals
 SUMO's `--seed`; what depends on our own seed (the "mixed" rates, Scenario 5's vehicles) is drawn here with
 numpy from the same seed, so one seed fixes the whole episode.
 """
+
 from __future__ import annotations
 
 import re
@@ -18,10 +19,14 @@ from gtr2l.scenarios.sumo.layouts import VEHICLE_TYPES, SumoLayout
 
 EGO_ID = "ego"
 EGO_ROUTE_ID = "ego_route"
-EGO_TYPE = '<vType id="ego" vClass="passenger" length="4.5" width="1.8" minGap="2.0" maxSpeed="40" accel="3" ' \
-           'decel="4.5" emergencyDecel="9" sigma="0" color="1,0.1,0.1"/>'
-PEDESTRIAN_TYPE = '<vType id="walker" vClass="pedestrian" desiredMaxSpeed="1.25" ' \
-                  'speedFactor="normc(1,0.1,0.8,1.2)" color="0.2,0.5,1"/>'
+EGO_TYPE = (
+    '<vType id="ego" vClass="passenger" length="4.5" width="1.8" minGap="2.0" maxSpeed="40" accel="3" '
+    'decel="4.5" emergencyDecel="9" sigma="0" color="1,0.1,0.1"/>'
+)
+PEDESTRIAN_TYPE = (
+    '<vType id="walker" vClass="pedestrian" desiredMaxSpeed="1.25" '
+    'speedFactor="normc(1,0.1,0.8,1.2)" color="0.2,0.5,1"/>'
+)
 FOREVER = 100000  # end time of vehicle flows, seconds
 # SUMO expands person flows into single persons when it loads them (vehicle flows it expands lazily), so they
 # stop after the longest episode: a 100000 s person flow makes start-up take seconds.
@@ -39,14 +44,20 @@ class DeclaredType:
 
 def declared_types(layout: SumoLayout) -> tuple[list[DeclaredType], list[DeclaredType]]:
     """The background vehicle types and the person types this layout's route file declares (not the ego's)."""
+
     def parse(lines) -> list[DeclaredType]:
         out = []
         for t in ET.fromstring(f"<routes>{''.join(lines)}</routes>").iter("vType"):
             factor = t.get("speedFactor", "1")
             clipped = re.fullmatch(r"normc\(([^,]+),([^,]+),([^,]+),([^,)]+)\)", factor)
             desired = t.get("desiredMaxSpeed")
-            out.append(DeclaredType(t.get("id"), None if desired is None else float(desired),
-                                    float(clipped.group(4) if clipped else factor)))
+            out.append(
+                DeclaredType(
+                    t.get("id"),
+                    None if desired is None else float(desired),
+                    float(clipped.group(4) if clipped else factor),
+                )
+            )
         return out
 
     return parse(VEHICLE_TYPES[layout.vehicle_types]), parse([PEDESTRIAN_TYPE] if layout.walkers else [])
@@ -75,15 +86,19 @@ def route_xml(layout: SumoLayout, flow: str, seed: int) -> str:
             lines.append(f'        <route id="{a.name}.{k}" edges={quoteattr(edges)} probability="{weight:g}"/>')
         lines.append("    </routeDistribution>")
     for w in layout.walkers:
-        lines.append(f'    <personFlow id="{w.name}" type="walker" begin="0" end="{layout.warmup + WALKERS_FOR:g}" '
-                     f'probability="{w.rate:g}" '
-                     f'departPos="{w.depart_pos:g}">')
+        lines.append(
+            f'    <personFlow id="{w.name}" type="walker" begin="0" end="{layout.warmup + WALKERS_FOR:g}" '
+            f'probability="{w.rate:g}" '
+            f'departPos="{w.depart_pos:g}">'
+        )
         lines.append(f'        <walk from="{w.from_edge}" to="{w.to_edge}" arrivalPos="{w.arrival_pos:g}"/>')
         lines.append("    </personFlow>")
     if layout.vehicle_count is None:
         for a, rate in approach_rates(layout, flow, seed).items():
-            lines.append(f'    <flow id="{a}" type="car" route="{a}" begin="0" end="{FOREVER}" '
-                         f'probability="{min(rate, 1.0):g}" departLane="best" departSpeed="max"/>')
+            lines.append(
+                f'    <flow id="{a}" type="car" route="{a}" begin="0" end="{FOREVER}" '
+                f'probability="{min(rate, 1.0):g}" departLane="best" departSpeed="max"/>'
+            )
     else:
         lines += _episode_vehicles(layout, seed)
     lines.append("</routes>")
@@ -102,6 +117,8 @@ def _episode_vehicles(layout: SumoLayout, seed: int) -> list[str]:
     for k, t in enumerate(departs):
         a = layout.approaches[int(rng.integers(len(layout.approaches)))]
         speed = float(rng.uniform(*layout.vehicle_speed))
-        out.append(f'    <vehicle id="v{k}" type="car" route="{a.name}" depart="{max(t, 0.0):.1f}" departLane="best" '
-                   f'departSpeed="{speed:.2f}" speedFactor="{speed / limit:.3f}"/>')
+        out.append(
+            f'    <vehicle id="v{k}" type="car" route="{a.name}" depart="{max(t, 0.0):.1f}" departLane="best" '
+            f'departSpeed="{speed:.2f}" speedFactor="{speed / limit:.3f}"/>'
+        )
     return out

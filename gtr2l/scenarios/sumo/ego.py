@@ -7,6 +7,7 @@ where it can matter (`EgoTracker.lane_matters`): on the other steps the ego is o
 so those fields are unchanged, and its route coordinate moves on by speed * DT, as SUMO moves it along its
 lane. A tracker made with `reference=True` reads the lane every step; tests check both give the same Frames.
 """
+
 from __future__ import annotations
 
 import math
@@ -100,8 +101,17 @@ class EgoTracker:
         lane_id, lane_index, route_index, lat = self._lane
         fx, fy = front
         c, s = math.cos(heading), math.sin(heading)
-        return EgoReading(front, fx - c * EGO_LENGTH / 2, fy - s * EGO_LENGTH / 2, heading, speed, lane_id,
-                          lane_index, route_index, lat)
+        return EgoReading(
+            front,
+            fx - c * EGO_LENGTH / 2,
+            fy - s * EGO_LENGTH / 2,
+            heading,
+            speed,
+            lane_id,
+            lane_index,
+            route_index,
+            lat,
+        )
 
     def lane_matters(self, speed: float, accel: float) -> bool:
         """Whether this step's lane must be read although no Frame is built from it: the ego may have left its

@@ -7,6 +7,7 @@ simulation. The pedestrians walking are kept from each step's departures (and th
 person.getIDList walks every person loaded (S5 loads its 10 minutes of walkers up front), so the two short lists
 per step are cheaper; sorted, the set is the list getIDList returns (tests/test_sumo_backend.py checks it).
 """
+
 from __future__ import annotations
 
 import math
@@ -14,8 +15,14 @@ from types import ModuleType
 
 from gtr2l.scenarios.frame import PEDESTRIAN, VEHICLE, EgoState, Event, Frame, LightState, RoadUser
 from gtr2l.scenarios.observation import SENSOR_RANGE
-from gtr2l.scenarios.sumo.collisions import (LONGEST_TOUCH, PEDESTRIAN_SIZE, PEDESTRIAN_TOUCH, PERSON_WATCH,
-                                             CollisionWatch, VehicleSizes)
+from gtr2l.scenarios.sumo.collisions import (
+    LONGEST_TOUCH,
+    PEDESTRIAN_SIZE,
+    PEDESTRIAN_TOUCH,
+    PERSON_WATCH,
+    CollisionWatch,
+    VehicleSizes,
+)
 from gtr2l.scenarios.sumo.demand import EGO_ID
 from gtr2l.scenarios.sumo.ego import EGO_LENGTH, EGO_WIDTH, EgoReading
 from gtr2l.scenarios.sumo.native import LibsumoCalls
@@ -36,8 +43,9 @@ def frozen_instance(cls, fields: dict):
 class Surroundings:
     """The road users around the ego: the listing for a Frame, and the pedestrians walking now."""
 
-    def __init__(self, libsumo: ModuleType, calls: LibsumoCalls, sizes: VehicleSizes, walkers: bool,
-                 reference: bool = False):
+    def __init__(
+        self, libsumo: ModuleType, calls: LibsumoCalls, sizes: VehicleSizes, walkers: bool, reference: bool = False
+    ):
         self._sumo, self._calls, self._sizes, self._walkers = libsumo, calls, sizes, walkers
         self.reference = reference  # read every vehicle's getters at each listing (no standing-vehicle reuse)
         self.watch: CollisionWatch | None = None  # set by the backend; each listing starts it afresh
@@ -89,9 +97,21 @@ class Surroundings:
             h = (90.0 - get_angle(vid)) * DEGREE
             speed, acc = get_speed(vid), get_acc(vid)
             user = new(RoadUser)
-            set_fields(user, "__dict__", {"id": vid, "kind": VEHICLE, "x": x - cos(h) * half, "y": y - sin(h) * half,
-                                          "speed": speed, "heading": h, "length": length, "width": width,
-                                          "accel": acc})
+            set_fields(
+                user,
+                "__dict__",
+                {
+                    "id": vid,
+                    "kind": VEHICLE,
+                    "x": x - cos(h) * half,
+                    "y": y - sin(h) * half,
+                    "speed": speed,
+                    "heading": h,
+                    "length": length,
+                    "width": width,
+                    "accel": acc,
+                },
+            )
             if speed == 0.0 and acc == 0.0:
                 standing[vid] = (front, user)
             append(user)
@@ -128,9 +148,21 @@ class Surroundings:
             d2 = dx * dx + dy * dy
             if d2 <= r2:
                 user = new(RoadUser)
-                set_fields(user, "__dict__", {"id": pid, "kind": PEDESTRIAN, "x": x, "y": y, "speed": get_speed(pid),
-                                              "heading": (90.0 - get_angle(pid)) * DEGREE, "length": PEDESTRIAN_SIZE,
-                                              "width": PEDESTRIAN_SIZE, "accel": 0.0})
+                set_fields(
+                    user,
+                    "__dict__",
+                    {
+                        "id": pid,
+                        "kind": PEDESTRIAN,
+                        "x": x,
+                        "y": y,
+                        "speed": get_speed(pid),
+                        "heading": (90.0 - get_angle(pid)) * DEGREE,
+                        "length": PEDESTRIAN_SIZE,
+                        "width": PEDESTRIAN_SIZE,
+                        "accel": 0.0,
+                    },
+                )
                 append(user)
                 if d2 <= watch2:
                     slack = hypot(x - cx, y - cy) - PEDESTRIAN_TOUCH
@@ -140,16 +172,44 @@ class Surroundings:
         return watched, least
 
 
-def build_frame(step: int, ego: EgoReading, speed: float, prev_speed: float, lane_change: int, route_progress: float,
-                goal_distance: float, actors: tuple[RoadUser, ...], lights: tuple[LightState, ...],
-                events: tuple[Event, ...]) -> Frame:
+def build_frame(
+    step: int,
+    ego: EgoReading,
+    speed: float,
+    prev_speed: float,
+    lane_change: int,
+    route_progress: float,
+    goal_distance: float,
+    actors: tuple[RoadUser, ...],
+    lights: tuple[LightState, ...],
+    events: tuple[Event, ...],
+) -> Frame:
     """The Frame of one step; `speed` and `prev_speed` are the ego's this step and the step before."""
-    state = frozen_instance(EgoState, {
-        "x": ego.x, "y": ego.y, "speed": speed, "accel": (speed - prev_speed) / DT if step else 0.0,
-        "heading": ego.heading, "length": EGO_LENGTH, "width": EGO_WIDTH, "lane_id": ego.lane_id,
-        "lane_index": ego.lane_index, "lane_change": lane_change, "route_progress": route_progress,
-    })
-    return frozen_instance(Frame, {
-        "time": step / STEPS_PER_SECOND, "step": step, "ego": state, "actors": actors, "lights": lights,
-        "goal_distance": goal_distance, "events": events,
-    })
+    state = frozen_instance(
+        EgoState,
+        {
+            "x": ego.x,
+            "y": ego.y,
+            "speed": speed,
+            "accel": (speed - prev_speed) / DT if step else 0.0,
+            "heading": ego.heading,
+            "length": EGO_LENGTH,
+            "width": EGO_WIDTH,
+            "lane_id": ego.lane_id,
+            "lane_index": ego.lane_index,
+            "lane_change": lane_change,
+            "route_progress": route_progress,
+        },
+    )
+    return frozen_instance(
+        Frame,
+        {
+            "time": step / STEPS_PER_SECOND,
+            "step": step,
+            "ego": state,
+            "actors": actors,
+            "lights": lights,
+            "goal_distance": goal_distance,
+            "events": events,
+        },
+    )

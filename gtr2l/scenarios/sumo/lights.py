@@ -5,6 +5,7 @@ route metres): the red-light check of the next step needs this step's state only
 in one step. Farther away the state is read for the Frames only. `RouteLights(reference=True)` reads every
 signal every step; tests/test_sumo_backend.py checks both give the same events and Frames.
 """
+
 from __future__ import annotations
 
 from typing import Callable
@@ -46,8 +47,11 @@ class RouteLights:
     def violations(self, s_prev: float, s: float, last: EgoReading) -> list[Event]:
         """Red-light events of the ego's front moving from `s_prev` to `s` this step (`last`: the reading of the
         step before, when the states were read)."""
-        return [Event(RED_LIGHT, stop.tls_id, stop.light_id(stop_link(stop, last)))
-                for k, stop in enumerate(self.stops) if s_prev < stop.s <= s and self.states.get(k) == "r"]
+        return [
+            Event(RED_LIGHT, stop.tls_id, stop.light_id(stop_link(stop, last)))
+            for k, stop in enumerate(self.stops)
+            if s_prev < stop.s <= s and self.states.get(k) == "r"
+        ]
 
     def for_frame(self, step: int, ego: EgoReading, centre: float) -> tuple[LightState, ...]:
         """Every signal on the route for this step's Frame (those not read this step are read now); `centre` is
@@ -55,8 +59,12 @@ class RouteLights:
         for k, stop in enumerate(self.stops):
             if self._read_at.get(k) != step:  # not read by watch(): too far to matter until now
                 self._read(k, stop, ego, step)
-        return tuple([LightState(stop.light_id(self._links[k]), stop.point[0], stop.point[1], self.states[k],
-                                 stop.s - centre) for k, stop in enumerate(self.stops)])
+        return tuple(
+            [
+                LightState(stop.light_id(self._links[k]), stop.point[0], stop.point[1], self.states[k], stop.s - centre)
+                for k, stop in enumerate(self.stops)
+            ]
+        )
 
     def _read(self, k: int, stop: SignalStop, ego: EgoReading, step: int) -> None:
         link = self._links[k] = stop_link(stop, ego)

@@ -8,6 +8,7 @@ alone does the same. Both are private to the pinned libsumo (binaries.INSTALL_HI
 what this module relies on, and tests/test_sumo_native.py fails with that list if a new libsumo changes them.
 Where one is absent the public wrapper is used, so the backend still runs (slower), with identical results.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -16,13 +17,27 @@ from typing import Callable
 
 # (domain, function) pairs the backend calls through `bind`; the native name is f"{domain}_{function}".
 BOUND = (
-    ("vehicle", "setSpeed"), ("vehicle", "getPosition"), ("vehicle", "getAngle"), ("vehicle", "getSpeed"),
-    ("vehicle", "getAcceleration"), ("vehicle", "getIDList"), ("vehicle", "getLaneID"), ("vehicle", "getLaneIndex"),
-    ("vehicle", "getLanePosition"), ("vehicle", "getRouteIndex"), ("vehicle", "getDistance"),
-    ("vehicle", "getLateralLanePosition"), ("lane", "getLength"), ("simulation", "getDepartedIDList"),
-    ("simulation", "getCollisions"), ("simulation", "getDepartedPersonIDList"),
-    ("trafficlight", "getRedYellowGreenState"), ("person", "getPosition"), ("person", "getAngle"),
-    ("person", "getSpeed"), ("person", "getIDList"),
+    ("vehicle", "setSpeed"),
+    ("vehicle", "getPosition"),
+    ("vehicle", "getAngle"),
+    ("vehicle", "getSpeed"),
+    ("vehicle", "getAcceleration"),
+    ("vehicle", "getIDList"),
+    ("vehicle", "getLaneID"),
+    ("vehicle", "getLaneIndex"),
+    ("vehicle", "getLanePosition"),
+    ("vehicle", "getRouteIndex"),
+    ("vehicle", "getDistance"),
+    ("vehicle", "getLateralLanePosition"),
+    ("lane", "getLength"),
+    ("simulation", "getDepartedIDList"),
+    ("simulation", "getCollisions"),
+    ("simulation", "getDepartedPersonIDList"),
+    ("trafficlight", "getRedYellowGreenState"),
+    ("person", "getPosition"),
+    ("person", "getAngle"),
+    ("person", "getSpeed"),
+    ("person", "getIDList"),
 )
 
 
@@ -31,8 +46,11 @@ def missing_internals(libsumo: ModuleType) -> list[str]:
     native = getattr(libsumo, "_libsumo", None)
     if native is None:
         return ["libsumo._libsumo"]
-    missing = [f"libsumo._libsumo.{domain}_{name}" for domain, name in BOUND + (("simulation", "step"),)
-               if not callable(getattr(native, f"{domain}_{name}", None))]
+    missing = [
+        f"libsumo._libsumo.{domain}_{name}"
+        for domain, name in BOUND + (("simulation", "step"),)
+        if not callable(getattr(native, f"{domain}_{name}", None))
+    ]
     manager = getattr(libsumo, "_stepManager", None)
     if not isinstance(getattr(manager, "_stepListeners", None), dict):
         missing.append("libsumo._stepManager._stepListeners (a dict)")
@@ -90,8 +108,15 @@ class LibsumoCalls:
             simulation_step=simulation_step(libsumo),
             set_speed=bind(libsumo, "vehicle", "setSpeed"),
             ego=many("vehicle", "getPosition", "getAngle", "getSpeed"),
-            lane=many("vehicle", "getLaneID", "getLaneIndex", "getLanePosition", "getRouteIndex", "getDistance",
-                      "getLateralLanePosition"),
+            lane=many(
+                "vehicle",
+                "getLaneID",
+                "getLaneIndex",
+                "getLanePosition",
+                "getRouteIndex",
+                "getDistance",
+                "getLateralLanePosition",
+            ),
             lane_length=bind(libsumo, "lane", "getLength"),
             vehicles=many("vehicle", "getPosition", "getAngle", "getSpeed", "getAcceleration", "getIDList"),
             persons=many("person", "getPosition", "getAngle", "getSpeed", "getIDList"),

@@ -6,6 +6,7 @@ hash covers the sources, the netconvert options and the SUMO version, so editing
 builds a fresh net and an unchanged one is reused. Builds write to a temporary folder first and are renamed
 into place, so parallel processes never see half a net.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -18,11 +19,26 @@ from pathlib import Path
 from gtr2l.scenarios.sumo.binaries import sumo_binary
 
 NETS_DIR = Path(__file__).resolve().parent / "nets"
-SOURCE_KINDS = {".nod.xml": "--node-files", ".edg.xml": "--edge-files", ".con.xml": "--connection-files",
-                ".tll.xml": "--tllogic-files", ".typ.xml": "--type-files"}
+SOURCE_KINDS = {
+    ".nod.xml": "--node-files",
+    ".edg.xml": "--edge-files",
+    ".con.xml": "--connection-files",
+    ".tll.xml": "--tllogic-files",
+    ".typ.xml": "--type-files",
+}
 # Options every scenario net is built with: our coordinates kept as written, no U-turns.
-BASE_OPTIONS = ("--offset.disable-normalization", "true", "--no-turnarounds", "true",
-                "--junctions.corner-detail", "5", "--default.lanewidth", "3.2", "--no-warnings", "true")
+BASE_OPTIONS = (
+    "--offset.disable-normalization",
+    "true",
+    "--no-turnarounds",
+    "true",
+    "--junctions.corner-detail",
+    "5",
+    "--default.lanewidth",
+    "3.2",
+    "--no-warnings",
+    "true",
+)
 
 
 class NetBuildError(RuntimeError):
@@ -57,8 +73,13 @@ def sources_hash(files: list[Path], options: tuple[str, ...]) -> str:
     return h.hexdigest()[:12]
 
 
-def build_net(name: str, options: tuple[str, ...] = (), nets_dir: Path = NETS_DIR, cache: Path | None = None,
-              junction_type: str | None = None) -> Path:
+def build_net(
+    name: str,
+    options: tuple[str, ...] = (),
+    nets_dir: Path = NETS_DIR,
+    cache: Path | None = None,
+    junction_type: str | None = None,
+) -> Path:
     """The path of scenario `name`'s built net, running netconvert first if its sources changed.
     `junction_type` (e.g. "unregulated", for the paper's collision model) replaces the type of every node that is
     neither a dead end nor signalised (the paper's signals stay signals)."""

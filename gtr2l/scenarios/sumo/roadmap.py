@@ -4,6 +4,7 @@ Both are computed once per net (sumolib is far too slow for per-step use). Route
 along the ego's nominal lane chain from the start of its first edge, in SUMO's lane-length units, so that on a
 normal edge ``s = start[route_index] + lane_position`` exactly.
 """
+
 from __future__ import annotations
 
 import bisect
@@ -119,8 +120,13 @@ def route_geometry(net, layout: SumoLayout) -> RouteGeometry:
     goal_index = layout.ego_route.index(layout.goal_edge)
     goal_s = starts[goal_index] + edges[goal_index].getLength() - layout.goal_before_end
     return RouteGeometry(
-        edges=tuple(layout.ego_route), starts=tuple(starts), driving_lanes=tuple(_driving_lanes(e) for e in edges),
-        points=tuple(points), points_s=tuple(points_s), stops=tuple(stops), goal_s=goal_s,
+        edges=tuple(layout.ego_route),
+        starts=tuple(starts),
+        driving_lanes=tuple(_driving_lanes(e) for e in edges),
+        points=tuple(points),
+        points_s=tuple(points_s),
+        stops=tuple(stops),
+        goal_s=goal_s,
     )
 
 
@@ -176,8 +182,9 @@ def build_road_map(net, layout: SumoLayout, route: RouteGeometry) -> RoadMap:
             if kind == "walkingarea":
                 areas.append(Area(lane.getID(), _pts(lane.getShape()), "walkingarea"))
             else:
-                lanes.append(Lane(lane.getID(), _pts(lane.getShape()), float(lane.getWidth()), kind,
-                                  float(lane.getSpeed())))
+                lanes.append(
+                    Lane(lane.getID(), _pts(lane.getShape()), float(lane.getWidth()), kind, float(lane.getSpeed()))
+                )
     for node in net.getNodes():
         if node.getType() != "dead_end" and len(node.getShape()) >= 3:
             areas.append(Area(node.getID(), _pts(node.getShape()), "junction"))
@@ -197,7 +204,11 @@ def build_road_map(net, layout: SumoLayout, route: RouteGeometry) -> RoadMap:
             stop_lines.append(StopLine(signal_id(tls.getID(), link), a, b))
     (xmin, ymin), (xmax, ymax) = net.getBBoxXY()
     return RoadMap(
-        name=layout.name, lanes=tuple(lanes), areas=tuple(areas), stop_lines=tuple(stop_lines),
-        route=_pts(route.points), goal=_pts([route.point_at(route.goal_s)])[0],
+        name=layout.name,
+        lanes=tuple(lanes),
+        areas=tuple(areas),
+        stop_lines=tuple(stop_lines),
+        route=_pts(route.points),
+        goal=_pts([route.point_at(route.goal_s)])[0],
         bounds=(float(xmin), float(ymin), float(xmax), float(ymax)),
     )

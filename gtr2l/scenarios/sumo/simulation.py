@@ -1,4 +1,5 @@
 """What every part of the SUMO backend shares: the simulation step, SUMO's options and its angle convention."""
+
 from __future__ import annotations
 
 import math
@@ -11,10 +12,28 @@ DEGREE = math.pi / 180.0  # SUMO angles are degrees clockwise from north: headin
 # product math.radians computes (bit for bit), without its call in the loops over road users
 LANE_CHANGE_DURATION = 1.5  # s, SUMO's --lanechange.duration (a lane change moves a vehicle sideways over it)
 SUMO_OPTIONS = (
-    "--step-length", str(DT), "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
-    "--xml-validation", "never", "--collision.action", "warn", "--collision.check-junctions", "true",
-    "--collision.mingap-factor", "0", "--time-to-teleport", "-1", "--max-depart-delay", "5",
-    "--lanechange.duration", f"{LANE_CHANGE_DURATION:g}",
+    "--step-length",
+    str(DT),
+    "--no-step-log",
+    "true",
+    "--no-warnings",
+    "true",
+    "--duration-log.disable",
+    "true",
+    "--xml-validation",
+    "never",
+    "--collision.action",
+    "warn",
+    "--collision.check-junctions",
+    "true",
+    "--collision.mingap-factor",
+    "0",
+    "--time-to-teleport",
+    "-1",
+    "--max-depart-delay",
+    "5",
+    "--lanechange.duration",
+    f"{LANE_CHANGE_DURATION:g}",
 )
 
 
