@@ -8,7 +8,7 @@ With no display (DISPLAY unset) the same session is served in the browser view (
 
 The agent is the checkpoint shipped for the scenario (gtr2l/pretrained/<scenario>.pt) unless --checkpoint
 is given; where none is shipped the IDM baseline drives and the screen says so (no live risk then). Every
-episode is recorded to recordings/ (app/recorder.py) unless --no-record.
+episode is recorded to recordings/ (app/recorder/) unless --no-record.
 """
 
 from __future__ import annotations

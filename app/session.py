@@ -69,7 +69,7 @@ class SessionSetup(Protocol):
     def resolve_scenario(self, key: str) -> ScenarioSpec: ...
 
 
-# (spec, flow, seed, driver name, road map) -> a Recorder (app/recorder.py) or None
+# (spec, flow, seed, driver name, road map) -> a Recorder (app/recorder/) or None
 RecorderFactory = Callable[[ScenarioSpec, str, int, str, RoadMap], Any]
 
 
