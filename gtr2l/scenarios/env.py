@@ -11,7 +11,7 @@ the episode on collision, goal or time limit. A red-light violation costs 1 but 
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -126,11 +126,13 @@ class DrivingEnv(gym.Env):
         """Up to n backend steps (fewer after a collision or the goal): the last Frame and every event."""
         events: list[Event] = []
         frame = self.frame
+        assert frame is not None, "call reset() first"
         partial = getattr(self.backend, "partial_frames", False)
+        step: Callable[..., Frame] = self.backend.step  # with `partial_frames` it also takes observe=
         for k in range(n):
             # Frames inside the interval are read only for their events: a backend with `partial_frames` may
             # then skip listing the road users far from the ego (see Backend in spec.py).
-            frame = self.backend.step(control, observe=False) if partial and k < n - 1 else self.backend.step(control)
+            frame = step(control, observe=False) if partial and k < n - 1 else step(control)
             if frame.events:  # most steps have none, and then nothing below can be true
                 events.extend(frame.events)
                 if frame.collided or frame.reached_goal:

@@ -226,7 +226,9 @@ def run(args: argparse.Namespace) -> int:
         try:
             _, info = env.reset(seed=args.seed)
             frame = info["frame"]
-            action = np.zeros(env.action_space.shape, dtype=np.float32)
+            shape = env.action_space.shape
+            assert shape is not None, "a Box action space"
+            action = np.zeros(shape, dtype=np.float32)
             action[0] = args.accel
             for _ in range(args.steps):
                 _, _, term, trunc, info = env.step(action)

@@ -206,6 +206,7 @@ class HighwayBackend:
 
     def _collision(self) -> str | None:
         ego = self.ego
+        assert ego is not None, "call reset() first"
         for v in self.traffic:
             was = ego.crashed
             ego.handle_collisions(v, 0.0)
@@ -216,7 +217,10 @@ class HighwayBackend:
     def _maybe_fire(self) -> Event | None:
         """Fire the armed emergency if the traffic around the ego allows it now (see `emergency`)."""
         plan, record = self.plan, self.emergency
-        if plan is None or record.fired or self.time < plan.arm_time - 1e-9 or self.ego.crashed:
+        if plan is None:
+            return None
+        assert record is not None and self.ego is not None, "reset() sets the record with the plan"
+        if record.fired or self.time < plan.arm_time - 1e-9 or self.ego.crashed:
             return None
         if plan.kind == em.STOP:
             actor, gap = em.stop_actor(self.road, self.ego)
@@ -277,6 +281,7 @@ class HighwayBackend:
 
     def _replace(self, actor: TrafficVehicle, scripted: TrafficVehicle) -> TrafficVehicle:
         """Swap a traffic vehicle for its scripted copy (same id, state and place in the lists)."""
+        assert self.road is not None, "call reset() first"
         scripted.check_collisions = False
         self.traffic[self.traffic.index(actor)] = scripted
         self.road.vehicles[self.road.vehicles.index(actor)] = scripted
@@ -286,6 +291,7 @@ class HighwayBackend:
     # -- the Frame -----------------------------------------------------------------------------------
     def _frame(self, events: tuple[Event, ...]) -> Frame:
         ego = self.ego
+        assert ego is not None, "call reset() first"
         x, y = float(ego.position[0]), float(ego.position[1])
         lane_id = int(ego.lane_index[2])
         ego_state = EgoState(

@@ -27,6 +27,11 @@ LANE_CHANGE_DONE = 0.3  # m: a lane change is over once the centre is this close
 class TrafficVehicle(IDMVehicle):
     """A surrounding vehicle: IDM + MOBIL from highway-env, named `vid`, speed >= 0."""
 
+    # highway-env's attributes (its classes are untyped)
+    speed: float
+    target_speed: float
+    target_lane_index: LaneIndex
+
     def __init__(
         self,
         road: Road,
@@ -170,6 +175,7 @@ class CutInVehicle(TrafficVehicle):
         Vehicle.act(self, {"steering": steering, "acceleration": -self.decel if self.phase == "brake" else 0.0})
 
     def _line_up(self) -> None:
+        assert self.ego is not None, "a cut-in vehicle lines up on the ego it is created with"
         dv = self.ego.speed - self.speed
         if self.phase == "approach":
             to_stage = self.ego.lane_distance_to(self) - (self.stage_gap + 0.5 * (self.LENGTH + self.ego.LENGTH))
@@ -210,6 +216,10 @@ class CutInVehicle(TrafficVehicle):
 
 class EgoVehicle(ControlledVehicle):
     """The driven vehicle: acceleration and lane-change requests, physically bounded."""
+
+    # highway-env's attributes (its classes are untyped)
+    speed: float
+    target_lane_index: LaneIndex
 
     def __init__(
         self, road: Road, position, heading: float = 0.0, speed: float = 0.0, *, a_max: float, top_speed: float

@@ -170,7 +170,9 @@ class SumoBackend:
     @property
     def motion_bounds(self) -> MotionBounds:
         """How far SUMO can move this scenario's road users (collisions.MotionBounds; known after a reset)."""
-        return self.collisions.watch.bounds
+        bounds = self.collisions.watch.bounds
+        assert bounds is not None, "the motion bounds are known after a reset"
+        return bounds
 
     def step(self, control: Control, observe: bool = True) -> Frame:
         """Apply the ego control for one simulation step. With observe=False the Frame lists no road users

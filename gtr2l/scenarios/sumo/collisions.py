@@ -219,6 +219,7 @@ class CollisionWatch:
         moved = math.hypot(cx - ox, cy - oy)  # the ego's centre since the listing
         t = k * DT
         bounds = self.bounds
+        assert bounds is not None, "start() first"
         spread = bounds.vehicle_reach(k, 0.0)  # every vehicle's reach but k*DT*v
         departed = self._calls.vehicles_departed()
         if departed:

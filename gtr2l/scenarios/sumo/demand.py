@@ -53,7 +53,7 @@ def declared_types(layout: SumoLayout) -> tuple[list[DeclaredType], list[Declare
             desired = t.get("desiredMaxSpeed")
             out.append(
                 DeclaredType(
-                    t.get("id"),
+                    t.attrib["id"],
                     None if desired is None else float(desired),
                     float(clipped.group(4) if clipped else factor),
                 )
@@ -94,9 +94,9 @@ def route_xml(layout: SumoLayout, flow: str, seed: int) -> str:
         lines.append(f'        <walk from="{w.from_edge}" to="{w.to_edge}" arrivalPos="{w.arrival_pos:g}"/>')
         lines.append("    </personFlow>")
     if layout.vehicle_count is None:
-        for a, rate in approach_rates(layout, flow, seed).items():
+        for name, rate in approach_rates(layout, flow, seed).items():
             lines.append(
-                f'    <flow id="{a}" type="car" route="{a}" begin="0" end="{FOREVER}" '
+                f'    <flow id="{name}" type="car" route="{name}" begin="0" end="{FOREVER}" '
                 f'probability="{min(rate, 1.0):g}" departLane="best" departSpeed="max"/>'
             )
     else:
@@ -109,6 +109,7 @@ def _episode_vehicles(layout: SumoLayout, seed: int) -> list[str]:
     """Scenario 5: N vehicles (N drawn from the seed) with desired speeds drawn from `layout.vehicle_speed`,
     departing around the moment the ego enters so that they surround it at the junction."""
     rng = np.random.default_rng([seed, 5])
+    assert layout.vehicle_count is not None, "only layouts with a vehicle count have episode vehicles"
     lo, hi = layout.vehicle_count
     n = int(rng.integers(lo, hi + 1))
     departs = np.sort(rng.uniform(layout.warmup - 10.0, layout.warmup + 10.0, size=n))

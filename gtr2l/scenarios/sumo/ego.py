@@ -71,7 +71,7 @@ class EgoTracker:
         self._lane_change_target = -1
         self._lane_change_since = 0.0
         self.goal_reached = False
-        self.s: float | None = None
+        self.s = math.nan  # the route coordinate of the front bumper: set by the first reading, below
         self._odometer = 0.0
         self._lane: tuple[str, int, int, float] = ("", 0, 0, 0.0)  # lane id, index, route index, lateral offset
         self._lane_left = -math.inf  # metres the ego's front can still go on its lane (-inf: in a junction)
@@ -146,7 +146,7 @@ class EgoTracker:
         lane_id, lane_pos, route_index = get_lane_id(EGO_ID), get_lane_position(EGO_ID), get_route_index(EGO_ID)
         odometer = get_odometer(EGO_ID)
         in_junction = lane_id.startswith(":")
-        if in_junction and self.s is not None:
+        if in_junction and self.lane_read_at >= 0:  # (before the first reading there is no route coordinate)
             self.s += odometer - self._odometer
         else:
             self.s = self.route.starts[route_index] + lane_pos

@@ -10,6 +10,7 @@ per step are cheaper; sorted, the set is the list getIDList returns (tests/test_
 
 from __future__ import annotations
 
+import builtins
 import math
 from types import ModuleType
 
@@ -74,7 +75,7 @@ class Surroundings:
         new, set_fields = object.__new__, object.__setattr__
         r2 = SENSOR_RANGE * SENSOR_RANGE
         last, standing = ({} if self.reference else self._listed), {}
-        out = []
+        out: list[RoadUser] = []
         append = out.append
         cx, cy, hypot = ego.x, ego.y, math.hypot
         watched, top, far2 = [], 0.0, math.inf
@@ -127,7 +128,9 @@ class Surroundings:
             self.watch.relisted(cx, cy, step, watched, top, far_vehicle_clear, persons, least)
         return out
 
-    def _list_persons(self, ego: EgoReading, out: list[RoadUser]) -> tuple[list[tuple[str, float]], float]:
+    def _list_persons(
+        self, ego: EgoReading, out: builtins.list[RoadUser]
+    ) -> tuple[builtins.list[tuple[str, float]], float]:
         """Append the pedestrians within SENSOR_RANGE to `out`; those within PERSON_WATCH of the ego's front, with
         their distance from its centre minus PEDESTRIAN_TOUCH, are the watched ones (and the least distance)."""
         ex, ey = ego.front

@@ -82,7 +82,8 @@ def route_geometry(net, layout: SumoLayout) -> RouteGeometry:
     """Follow the ego's nominal lanes (its start lane, then the connection from that lane where there is one)."""
     edges = [net.getEdge(e) for e in layout.ego_route]
     lane = edges[0].getLanes()[layout.ego_lane]
-    starts, points, points_s, stops = [0.0], [], [], []
+    points: list[Point] = []
+    starts, points_s, stops = [0.0], [], []
     s = 0.0
 
     def add_lane(ln, s0: float) -> float:
