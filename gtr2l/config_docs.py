@@ -21,7 +21,9 @@ def field_docs(cls: type) -> dict[str, str]:
     for klass in reversed(cls.__mro__):
         if not dataclasses.is_dataclass(klass):
             continue
-        body = ast.parse(textwrap.dedent(inspect.getsource(klass))).body[0].body
+        class_def = ast.parse(textwrap.dedent(inspect.getsource(klass))).body[0]
+        assert isinstance(class_def, ast.ClassDef)
+        body = class_def.body
         for node, after in zip(body, body[1:]):
             if (
                 isinstance(node, ast.AnnAssign)

@@ -22,6 +22,7 @@ import torch
 from gtr2l.agents.model_based import ModelBasedAgent, ModelBasedConfig
 from gtr2l.agents.sac import SquashedGaussianActor
 from gtr2l.agents.safety import dual_step
+from gtr2l.scenarios.spec import ScenarioSpec
 
 
 @dataclass
@@ -49,10 +50,18 @@ class FNIRLConfig(ModelBasedConfig):
 
 
 class FNIRLAgent(ModelBasedAgent):
+    config: FNIRLConfig
     method = "fni-rl"
     Config = FNIRLConfig
 
-    def __init__(self, obs_dim, act_dim, config=None, seed=0, spec=None):
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        config: FNIRLConfig | None = None,
+        seed: int = 0,
+        spec: ScenarioSpec | None = None,
+    ):
         super().__init__(obs_dim, act_dim, config, seed, spec)
         cfg = self.config
         self.adversary = SquashedGaussianActor(obs_dim, act_dim, tuple(cfg.hidden_sizes))

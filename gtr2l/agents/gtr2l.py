@@ -115,6 +115,7 @@ class GTR2LConfig(ModelBasedConfig):
 
 
 class GTR2LAgent(ModelBasedAgent):
+    config: GTR2LConfig
     method = "gtr2l"
     Config = GTR2LConfig
     world_model_defaults = {"hidden": (128, 128)}

@@ -66,6 +66,8 @@ class ModelBasedConfig(SACConfig):
 class ModelBasedAgent(SACAgent):
     """SACAgent + world model + D'. Subclasses set `world_model_defaults` and the imagination they need."""
 
+    config: ModelBasedConfig
+
     Config = ModelBasedConfig
     world_model_defaults: dict[str, Any] = {}
 

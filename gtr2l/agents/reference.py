@@ -276,6 +276,7 @@ class ReferenceDriver:
         """(bumper-to-bumper gap along the route, speed) of the nearest road user ahead on the ego's route, so
         a leader in a curve (a roundabout) is followed too; IDM's straight lane band loses it there."""
         ego, s = frame.ego, self._s
+        assert s is not None, "_locate() first"
         best = None
         for a in frame.actors:
             if math.hypot(a.x - ego.x, a.y - ego.y) > self.params.idm.look_ahead + 10.0:
@@ -318,7 +319,7 @@ class ReferenceDriver:
             xy = np.stack([a.x + math.cos(a.heading) * dist, a.y + math.sin(a.heading) * dist], axis=1)
             return np.concatenate([xy, np.full((len(dist), 1), a.heading)], axis=1)[None]
         k, s0 = lane
-        branches = []
+        branches: list[list[int]] = []
         self._follow_lanes(k, s0, float(dist[-1]), [], branches)
         tracks = []
         for chain in branches[:8]:

@@ -38,7 +38,7 @@ class ReplayBuffer:
         """Append one transition; every column must be given."""
         self.add_batch(**{k: np.asarray(v, dtype=np.float32).reshape(1, -1) for k, v in row.items()})
 
-    def add_batch(self, **rows: np.ndarray) -> None:
+    def add_batch(self, **rows: np.ndarray | torch.Tensor) -> None:
         """Append n transitions given as [n, width] arrays (or tensors) per column."""
         missing = set(self.columns) - set(rows)
         if missing:

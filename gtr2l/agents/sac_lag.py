@@ -35,6 +35,7 @@ class SACLagConfig(SACConfig):
 
 
 class SACLagAgent(SACAgent):
+    config: SACLagConfig
     method = "sac-lag"
     Config = SACLagConfig
 

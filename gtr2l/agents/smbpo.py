@@ -31,6 +31,7 @@ class SMBPOConfig(ModelBasedConfig):
 
 
 class SMBPOAgent(ModelBasedAgent):
+    config: SMBPOConfig
     method = "smbpo"
     Config = SMBPOConfig
 

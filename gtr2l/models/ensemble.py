@@ -34,6 +34,9 @@ from torch import nn
 class Normaliser(nn.Module):
     """Standardises features with a mean and std fitted from data (buffers, so they are saved)."""
 
+    mean: torch.Tensor  # (buffers)
+    std: torch.Tensor
+
     def __init__(self, dim: int):
         super().__init__()
         self.register_buffer("mean", torch.zeros(dim))

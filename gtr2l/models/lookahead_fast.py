@@ -36,7 +36,7 @@ class FastLookahead:
         f32 = lambda t: t.detach().cpu().numpy().astype(np.float32)  # noqa: E731
         w32 = lambda t: t.detach().cpu().to(torch.float32).clone()  # noqa: E731  (weights stay torch: see _matmul)
         self.levels = []
-        for ens in m.levels:
+        for ens in m.ensembles():
             layers = [(w32(lay.weight), f32(lay.bias)) for lay in ens.hidden]
             self.levels.append(
                 (
@@ -170,6 +170,7 @@ class FastLookahead:
                 rows[name].append(value)
             t += 1
         stacked = {k: torch.from_numpy(np.stack(v).astype(np.float32)) for k, v in rows.items()}
+        assert m_star is not None  # (set in the first step)
         valid = torch.arange(max(n_steps, 1)).unsqueeze(1) < m_star
         first = stacked["risk"][0] if first_risk is None else torch.from_numpy(first_risk)
         return Lookahead(valid=valid, m_star=m_star, first_risk=first, **stacked)

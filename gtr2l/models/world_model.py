@@ -12,7 +12,7 @@ import copy
 import math
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Callable
+from typing import Callable, cast
 
 import numpy as np
 import torch
@@ -170,12 +170,18 @@ class WorldModel(nn.Module):
     def n_levels(self) -> int:
         return len(self.levels)
 
+    def ensembles(self) -> list[GaussianEnsemble]:
+        """The levels' ensembles, 0..K-1 (`levels` as a typed list: an nn.ModuleList yields plain Modules)."""
+        return cast(list[GaussianEnsemble], list(self.levels))
+
     # --- the K-level forward pass -------------------------------------------------------------------------
-    def level_outputs(self, x: torch.Tensor, upto: int | None = None, detach: bool = False):
+    def level_outputs(
+        self, x: torch.Tensor, upto: int | None = None, detach: bool = False
+    ) -> list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
         """Standardised input [B, in] or [N, B, in] -> [(mean, logvar, logit)] for levels 0..upto (Eq. 4-6)."""
         top = self._top(upto)
         base = self._base(x)
-        outs = [self.levels[0](x)]
+        outs: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = [self.levels[0](x)]
         for k in range(1, top + 1):
             mean, _, logit = outs[-1]
             prev = self._level_input(base, mean, torch.sigmoid(logit))
@@ -221,17 +227,18 @@ class WorldModel(nn.Module):
         the loss part once for all levels. Returns the loss."""
         d = self.obs_dim
         outs, saved, inp = [], [], x
-        for k, ens in enumerate(self.levels):
+        ensembles = self.ensembles()
+        for k, ens in enumerate(ensembles):
             out, inputs, slopes = ens.forward_train(inp)
             outs.append(out)
             saved.append((inputs, slopes))
             if k + 1 < self.n_levels:
                 inp = self._level_input(x, out[..., :d], torch.sigmoid(out[..., 2 * d]))
         loss, delta = hand_gradients(
-            list(self.levels), torch.stack(outs), y, c, self.config.cost_weight, self.config.logvar_bound_weight
+            ensembles, torch.stack(outs), y, c, self.config.cost_weight, self.config.logvar_bound_weight
         )
         for k in reversed(range(self.n_levels)):  # the last level's activations are the most recent in cache
-            self.levels[k].backward_layers(delta[k], *saved.pop())
+            ensembles[k].backward_layers(delta[k], *saved.pop())
         return loss
 
     # --- training -----------------------------------------------------------------------------------------
@@ -331,7 +338,9 @@ class WorldModel(nn.Module):
         return [float(((self.target_norm.inverse(m.mean(0)) - targets) ** 2).mean()) for m, _, _ in outs]
 
     # --- prediction and risk ------------------------------------------------------------------------------
-    def _members(self, obs: torch.Tensor, act: torch.Tensor, level: int | None = None):
+    def _members(
+        self, obs: torch.Tensor, act: torch.Tensor, level: int | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """The mixture components for [B, D] obs and [B, A] act: mean [C,B,D] (standardised Δs), variance
         [C,B,D], cost probability [C,B]. With an explicit `level`, that level's N members (C = N); otherwise
         config.risk_levels decides: "all" pools every member of levels 0..top (C = K·N, Eq. 8's variance over
@@ -340,9 +349,10 @@ class WorldModel(nn.Module):
         pool = level is None and self.config.risk_levels == "all"
         x = self.input_norm(torch.cat([obs, act], dim=-1))
         base, inp = self._base(x), x
-        parts = []
+        parts: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = []
+        levels = self.ensembles()
         for k in range(top + 1):
-            mean, var, logit = self.levels[k].predict(inp, variance=pool or k == top)
+            mean, var, logit = levels[k].predict(inp, variance=pool or k == top)
             prob = torch.sigmoid(logit)
             if pool or k == top:
                 parts.append((mean, var, prob))
@@ -350,7 +360,8 @@ class WorldModel(nn.Module):
                 inp = self._level_input(base, mean, prob)
         if len(parts) == 1:
             return parts[0]
-        return tuple(torch.cat(t, dim=0) for t in zip(*parts))
+        means, variances, probs = (torch.cat(t, dim=0) for t in zip(*parts))
+        return means, variances, probs
 
     def _risk_parts(self, obs: torch.Tensor, agg: R.Aggregate):
         """κ, σ̂ and f for B states from their mixture summary (Eq. 7-10, 12)."""
@@ -460,6 +471,7 @@ class WorldModel(nn.Module):
                     rows[name].append(value)
                 t += 1
             stacked = {k: torch.stack(v).clone() for k, v in rows.items()}
+            assert m_star is not None  # (set in the first step)
             m_star = m_star.clone()
             valid = torch.arange(max(steps, 1)).unsqueeze(1) < m_star
         if first_risk is None:
@@ -510,12 +522,14 @@ class WorldModel(nn.Module):
             b = barrier(obs) if use_barrier else zeros
             if use_barrier:
                 nxt = barrier.adjust(nxt, b, s_hat)
+            assert in_horizon is not None  # (set in the first step)
             valid = alive & in_horizon[t]
             done = agg.cost > cfg.stop_on_cost if cfg.stop_on_cost is not None else never
             for name, value in zip(names, (obs, act, agg.cost, nxt, f, b, done, valid)):
                 rows[name].append(value)
             alive = valid & ~done
             obs, t = nxt, t + 1
+        assert m_star is not None  # (set in the first step)
         return rows, m_star
 
     # --- persistence --------------------------------------------------------------------------------------

@@ -213,7 +213,9 @@ def _group_runs(group: Any, top: dict, where: str) -> list[RunSpec]:
     test = _int(top.get("test_episodes", 50), "test_episodes", where, 1, MAX_EVAL_EPISODES)
     base = {**_table(top.get("set", {}), "set", where), **_table(group.get("set", {}), "set", where)}
     variants = _table(group.get("variants", {}), "variants", where)
-    variant_sets = {name: _table(v, f"variants.{name}", where) for name, v in variants.items()} or {None: {}}
+    variant_sets: dict[str | None, dict[str, Any]] = {
+        name: _table(v, f"variants.{name}", where) for name, v in variants.items()
+    } or {None: {}}
     runs = []
     for scenario in scenarios:
         flows = group.get("flows")
@@ -463,7 +465,7 @@ def run_grid(
     (out_dir / GRID_COPY).write_text(grid.source.read_text())
     runs = list(grid.runs if runs is None else runs)
     outcome = GridOutcome()
-    pending = []
+    pending: list[RunSpec] = []
     for run in runs:
         (outcome.skipped if is_finished(run, out_dir / run.rel_dir) else pending).append(run)
     total = sum(r.episodes for r in runs)

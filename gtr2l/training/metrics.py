@@ -13,7 +13,7 @@ import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -92,7 +92,7 @@ def window_rates(records: Sequence[EpisodeRecord], window: int = WINDOW) -> dict
     if n == 0:
         return {k: np.zeros(0) for k in RATE_METRICS}
     bounds = [(i, i + window) for i in range(0, n - window + 1, window)] or [(0, n)]
-    out = {k: [] for k in RATE_METRICS}
+    out: dict[str, list[np.floating]] = {k: [] for k in RATE_METRICS}
     for lo, hi in bounds:
         chunk = records[lo:hi]
         out["SR"].append(np.mean([r.success for r in chunk]))
@@ -135,7 +135,9 @@ class Summary:
         return f"{self.mean[metric]:.{digits}f} ({self.std[metric]:.{digits}f})"
 
 
-def summarize(method: str, scenario: str, records_by_seed: dict[int, Sequence[EpisodeRecord]], v_max: float) -> Summary:
+def summarize(
+    method: str, scenario: str, records_by_seed: Mapping[int, Sequence[EpisodeRecord]], v_max: float
+) -> Summary:
     """mean (std) over seeds; with one seed, the std is over its windows of 10 episodes."""
     per_seed = [run_metrics(recs, v_max) for recs in records_by_seed.values()]
     keys = list(per_seed[0])
@@ -197,7 +199,7 @@ def write_csv(path: Path, summaries: Iterable[Summary]) -> None:
             )
 
 
-def write_episodes_csv(path: Path, records_by_seed: dict[int, Sequence[EpisodeRecord]]) -> None:
+def write_episodes_csv(path: Path, records_by_seed: Mapping[int, Sequence[EpisodeRecord]]) -> None:
     """Every episode as one row (for significance tests and plots)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="") as fh:

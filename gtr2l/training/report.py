@@ -311,6 +311,7 @@ def ablation_table(exp: Experiment, cfg: Config) -> str:
         rows.append(f"| {label} | {cell(sr)} | {cell(cr)} | {np.mean(cr) - ref[1]:+.3f} | {len(done)} |")
     if not rows:
         return ""
+    assert ref is not None  # (set with the first row)
     n = max(r.episodes for runs in cfg.runs.values() for r in runs)
     head = f"| Variant | SR | CR | CR − {ref[0]} | seeds |\n|---|---|---|---|---|"
     return (

@@ -231,6 +231,13 @@ class Row:
     fa_per_min: float
 
 
+def _pooled_stat(
+    stat: Callable[[np.ndarray, np.ndarray], float], name: str, horizon: float
+) -> Callable[[list[M.EpisodeLog]], float]:
+    """`stat` of the pooled scores and labels of score `name` at `horizon` (what `bootstrap` resamples)."""
+    return lambda logs: stat(*M.pooled(logs, name, horizon))
+
+
 def evaluate_scores(
     logs: list[M.EpisodeLog], thresholds: dict[str, float], scores: tuple[str, ...], n_boot: int
 ) -> list[Row]:
@@ -238,8 +245,8 @@ def evaluate_scores(
     for name in scores:
         stats_auc, stats_ap = {}, {}
         for h in HORIZONS:
-            stats_auc[h] = M.bootstrap(logs, lambda L, h=h: M.auroc(*M.pooled(L, name, h)), n_boot)
-            stats_ap[h] = M.bootstrap(logs, lambda L, h=h: M.average_precision(*M.pooled(L, name, h)), n_boot)
+            stats_auc[h] = M.bootstrap(logs, _pooled_stat(M.auroc, name, h), n_boot)
+            stats_ap[h] = M.bootstrap(logs, _pooled_stat(M.average_precision, name, h), n_boot)
         thr = thresholds[name]
         leads = M.lead_times(logs, name, thr)
         rows.append(
@@ -702,7 +709,7 @@ def save_logs(path: Path, val: list[M.EpisodeLog], test: list[M.EpisodeLog]) -> 
             arrays[f"{key}/times"] = lg.times
             for name, v in lg.scores.items():
                 arrays[f"{key}/score/{name}"] = v
-    np.savez_compressed(path, **arrays)
+    np.savez_compressed(path, **arrays)  # type: ignore[arg-type]  # numpy's stub types **kwds as allow_pickle too
 
 
 def load_logs(path: Path) -> dict[str, list[M.EpisodeLog]]:
