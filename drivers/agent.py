@@ -8,7 +8,7 @@ driving the app behaves as it did in training and evaluation.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -81,9 +81,10 @@ class AgentDriver:
         decided = self.hold.due(frame.time)
         if decided:
             self.hold.hold(self.decide(obs), frame.time, self.spec.decision_interval)
-        raw = {"decided": decided, "shield": self.shield}
+        raw: dict[str, Any] = {"decided": decided, "shield": self.shield}
         if decided and self.last_info:
             raw["shield_info"] = self.last_info
+        assert self.hold.action is not None  # (decided at the first frame)
         return DriverOutput(self.hold.action.copy(), raw)
 
     def status(self) -> DriverStatus:
@@ -93,11 +94,18 @@ class AgentDriver:
         pass
 
 
+class _FramePolicy(Protocol):
+    def act(self, frame: Frame, obs: np.ndarray) -> np.ndarray: ...
+
+
 class _RuleDriver:
     """What the rule-based app drivers share: `self.policy` (anything with `act(frame, obs)`) decides once per
     decision interval and the action is held in between, as DrivingEnv holds it."""
 
     human = False
+    spec: ScenarioSpec
+    policy: _FramePolicy | None
+    hold: DecisionHold
 
     def handle_event(self, event) -> None:
         pass
@@ -105,7 +113,9 @@ class _RuleDriver:
     def _held_action(self, frame: Frame, obs: np.ndarray) -> DriverOutput:
         decided = self.hold.due(frame.time)
         if decided:
+            assert self.policy is not None, "the subclass sets its policy first"
             self.hold.hold(self.policy.act(frame, obs), frame.time, self.spec.decision_interval)
+        assert self.hold.action is not None  # (decided at the first frame)
         return DriverOutput(self.hold.action.copy(), {"decided": decided})
 
     def status(self) -> DriverStatus:

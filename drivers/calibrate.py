@@ -54,7 +54,7 @@ def derive_calibration(poses: dict[str, Sequence[float]], name: str = "") -> Whe
     steering = SteeringCalibration(
         axis=steer, raw_min=s_min, raw_max=s_max, invert=bool(left[steer] < right[steer])
     )  # +1 must be left
-    pedals = {}
+    pedals: dict[str, AxisCalibration] = {}
     for pedal, what in (("throttle", "pressed the throttle"), ("brake", "pressed the brake")):
         taken = {steer} | {p.axis for p in pedals.values()}
         axis = _moved_axis(rest, poses[pedal], taken, what)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import can
 import cantools
@@ -104,6 +104,8 @@ class CanWheelDriver:
         except (cantools.database.DecodeError, ValueError, KeyError):
             self.malformed += 1
             return
+        assert isinstance(decoded, dict), "a message that is not a container decodes to a dict"
+        numbers: dict[str, int | float] = {}
         for signal in message.signals:
             value = decoded.get(signal.name)
             lo, hi = signal.minimum, signal.maximum
@@ -114,11 +116,12 @@ class CanWheelDriver:
             ):
                 self.malformed += 1
                 return
+            numbers[signal.name] = value
         if role == "steering":
-            self.values["steering"] = float(decoded[self.signals["steering"]])
+            self.values["steering"] = float(numbers[self.signals["steering"]])
         else:
-            self.values["throttle"] = float(decoded[self.signals["throttle"]]) / 100.0
-            self.values["brake"] = float(decoded[self.signals["brake"]]) / 100.0
+            self.values["throttle"] = float(numbers[self.signals["throttle"]]) / 100.0
+            self.values["brake"] = float(numbers[self.signals["brake"]]) / 100.0
         self.last_seen[role] = self.clock()
         self.received += 1
 
@@ -183,11 +186,12 @@ def _load_dbc(path: str | Path) -> cantools.database.can.Database:
         db = cantools.database.load_file(str(path), database_format="dbc")
     except Exception as err:  # cantools raises several parser error types
         raise UserError(f"DBC file {path} could not be parsed ({err}); check it against {DEFAULT_DBC}") from None
+    assert isinstance(db, cantools.database.can.Database), "a DBC file loads as a CAN database"
     return db
 
 
 def _open_bus(interface: str, channel: str, bitrate: int | None) -> can.BusABC:
-    kwargs = {"interface": interface, "channel": channel}
+    kwargs: dict[str, Any] = {"interface": interface, "channel": channel}
     if bitrate:
         kwargs["bitrate"] = bitrate
     try:

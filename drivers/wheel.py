@@ -43,7 +43,7 @@ class WheelDriver:
         self.spec = spec
         self.lane = LaneRequest()
         self.trigger = self._trigger()
-        self.joystick = None
+        self.joystick: pygame.joystick.JoystickType | None = None
         self.problem = ""
         pygame.joystick.init()
         count = pygame.joystick.get_count()
@@ -93,6 +93,7 @@ class WheelDriver:
     def read(self) -> dict[str, float]:
         """The calibrated controls now: steering in [-1, 1] (+1 left), throttle and brake in [0, 1]."""
         cal, js = self.calibration, self.joystick
+        assert js is not None, "no wheel connected (act() checks first)"
         return {
             "steering": cal.steering.centred(js.get_axis(cal.steering.axis)),
             "throttle": cal.throttle.pedal(js.get_axis(cal.throttle.axis)),
