@@ -67,7 +67,7 @@ class DesktopView:
         self.road_map: RoadMap | None = None
         self._look = (0.0, 0.0)
         self._frame_times: list[float] = []
-        self._last_draw = None
+        self._last_draw: float | None = None
         self.fps = 0.0
 
     # -- View protocol --------------------------------------------------------------------------------------

@@ -20,7 +20,7 @@ the same JSON.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Sequence
 
 import orjson
 
@@ -250,7 +250,7 @@ def line(points, thickness: float, c, loop: bool = False) -> dict[str, Any]:
     }
 
 
-def scene_update(entities: list[dict[str, Any]], deletions: list[dict[str, Any]] = ()) -> bytes:
+def scene_update(entities: list[dict[str, Any]], deletions: Sequence[dict[str, Any]] = ()) -> bytes:
     return orjson.dumps({"deletions": list(deletions), "entities": entities})
 
 
@@ -310,7 +310,7 @@ class SceneWriter:
         cache, risk, template_for = self._parts, self.actor_risk, self._template
         sin, cos = math.sin, math.cos
         ego = frame["ego"]
-        key = ("ego", "ego", ego["length"], ego["width"], None)
+        key: tuple[str, str, float, float, float | None] = ("ego", "ego", ego["length"], ego["width"], None)
         h = 0.5 * ego["heading"]
         parts = [(cache.get(key) or template_for(key)) % (ts, ego["x"], ego["y"], sin(h), cos(h))]
         ids = []

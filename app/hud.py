@@ -338,9 +338,9 @@ class Panels:
             ("b  barrier", f"{risk.barrier:.2f}", risk.barrier),
         ]
         y = rect.y + 44
-        for label, value, frac in rows:
-            screen.blit(t(label, 13, theme.TEXT_DIM), (gx, y))
-            v = t(value, 13, theme.TEXT, True)
+        for name, text, frac in rows:
+            screen.blit(t(name, 13, theme.TEXT_DIM), (gx, y))
+            v = t(text, 13, theme.TEXT, True)
             screen.blit(v, (rect.right - 16 - v.get_width(), y))
             bar = pygame.Rect(gx, y + 18, rect.right - 16 - gx, 4)
             pygame.draw.rect(screen, theme.PANEL_EDGE, bar, border_radius=2)

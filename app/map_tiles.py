@@ -95,7 +95,8 @@ def _edge_and_index(lane_id: str) -> tuple[str, int | None]:
 
 def _dashes(points, on: float, off: float):
     """Split a polyline into dash segments of `on` metres every `on + off` metres."""
-    out, cur, pos, drawing = [], [], 0.0, True
+    cur: list[tuple[float, float]] = []
+    out, pos, drawing = [], 0.0, True
     period_left = on
     for (x0, y0), (x1, y1) in zip(points, points[1:]):
         seg = math.hypot(x1 - x0, y1 - y0)

@@ -162,7 +162,7 @@ class RecordingsIndex:
     def files(self) -> dict[str, tuple[int, int]]:
         """(size, mtime_ns) of every .mcap file under the folder, by its path relative to the folder."""
         out: dict[str, tuple[int, int]] = {}
-        stack = [(self.root, "")]
+        stack: list[tuple[str | Path, str]] = [(self.root, "")]
         while stack:
             folder, prefix = stack.pop()
             try:

@@ -524,12 +524,12 @@ def run(args) -> int:
     if args.web:
         from app.web import WebView
 
-        view = WebView(host=args.host, port=args.port, title=f"GTR2L replay - {rec.path.name}")
-        print(f"replay in the browser: open {view.url} - Ctrl+C stops", flush=True)
+        web = WebView(host=args.host, port=args.port, title=f"GTR2L replay - {rec.path.name}")
+        print(f"replay in the browser: open {web.url} - Ctrl+C stops", flush=True)
         try:
-            play(player, view)
+            play(player, web)
         finally:
-            view.close()
+            web.close()
         return 0
     if not has_display():
         raise UserError(

@@ -119,6 +119,7 @@ class RiskMonitor:
         if agent is None:
             from gtr2l.agents import load_agent
 
+            assert checkpoint_path is not None, "a checkpoint path, or an agent already loaded"
             agent = load_agent(Path(checkpoint_path), spec)
         if getattr(agent, "world_model", None) is None:
             from gtr2l.errors import UserError
@@ -200,6 +201,7 @@ class RiskMonitor:
                     self._cond.wait()
                 if self._closed:
                     return
+                assert self._pending is not None  # (not closed: a job is pending)
                 (generation, job), self._pending = self._pending, None
                 self._busy = True
             try:
@@ -250,7 +252,7 @@ class RiskMonitor:
             p = shown[np.minimum(_floats(la.m_star).astype(int), len(shown)) - 1, np.arange(shown.shape[1])]
             path, path_sigma = self._path(frame, _array(la.next_obs)[:m_star, 0], _array(la.var_obs)[:m_star, 0])
             shadow_f = None if suggestion is None else float(p[1])
-            if suggestion is not None and shadow_f > self._shield_threshold():
+            if shadow_f is not None and shadow_f > self._shield_threshold():  # (shadow_f: None without suggestion)
                 suggestion, info = self._shielded_act(obs)  # the agent's shield would replace its action
                 suggestion = np.clip(_floats(suggestion).astype(np.float32), -1.0, 1.0)
                 shadow_f = float(info.get("f_after", shadow_f)) if isinstance(info, dict) else shadow_f
@@ -261,7 +263,9 @@ class RiskMonitor:
         ttc_thr = self._ttc_threshold()
         actor_risk = {}
         for j, k in enumerate(occupied):
-            actor_id = frame.actors[sectors[k][0]].id
+            hit = sectors[k]
+            assert hit is not None  # (an occupied sector)
+            actor_id = frame.actors[hit[0]].id
             actor_risk[actor_id] = float(np.clip(first_f[0] - first_f[first_occ + j], 0.0, 1.0))
         return Risk(
             time=frame.time,

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import time
 import traceback
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
@@ -80,7 +80,7 @@ class EpisodeStats:
     ret: float = 0.0  # sum of r~ over decision intervals
     cost: float = 0.0
     outcome: str = ""  # "" while running; "collision" | "goal" | "time limit"
-    flags: dict | None = None
+    flags: dict[str, bool] = field(default_factory=new_episode_flags)
 
 
 class Session:
@@ -106,7 +106,10 @@ class Session:
         self.flow = spec.flows[0] if flow is None else str(flow)
         self.seed = int(seed)
         self.setup = setup
-        self.driver = driver if driver is not None else setup.make_driver(setup.driver_names[0], spec)
+        if driver is None:
+            assert setup is not None, "a Session needs a driver, or a setup to make one"
+            driver = setup.make_driver(setup.driver_names[0], spec)
+        self.driver = driver
         self.driver_choice = self.driver.name  # what the user asked for (the agent may fall back to IDM)
         self.flash_message, self._flash_until = "", 0.0
         self._driver_ok = True
@@ -123,8 +126,8 @@ class Session:
         self.quit = False
         self.sim_seconds = 0.0  # simulated time over all episodes of this session
         self.sync_risk = False  # score risk on the stepping thread (headless), not the worker
-        self.frame: Frame | None = None
-        self.prev_frame: Frame | None = None
+        self.frame: Frame  # (both set by reset(), below)
+        self.prev_frame: Frame
         self._new_backend = backend is None
         self.reset(self.seed)
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import zlib
 from collections import deque
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,10 +24,13 @@ from drivers.base import DriverOutput, DriverStatus, make_action
 from gtr2l.scenarios.frame import Frame
 from gtr2l.scenarios.spec import ScenarioSpec
 
+if TYPE_CHECKING:
+    from gtr2l.agents.reference import ReferenceDriver
+
 KINDS = ("careful", "reckless")
 
 
-def careful_policy(spec: ScenarioSpec, road_map):
+def careful_policy(spec: ScenarioSpec, road_map) -> ReferenceDriver:
     """The ground-truth driver the careful participant imitates (anything with `control(frame) -> Control`)."""
     from gtr2l.agents.reference import ReferenceDriver
 
@@ -58,7 +62,7 @@ class SyntheticParticipant:
 
     def reset(self, spec: ScenarioSpec) -> None:
         self.spec = spec
-        self.policy = None
+        self.policy: ReferenceDriver | None = None
         self.rng = np.random.default_rng(zlib.crc32(f"{self.kind}-{self.seed}".encode()))
         self.queue: deque[float] = deque([0.0] * max(0, round(self.reaction_delay / self.dt)))
 

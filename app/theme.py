@@ -69,7 +69,8 @@ def actor_colour(base: tuple[int, int, int], r: float) -> tuple[int, int, int]:
 
 
 def _mix(a, b, t: float) -> tuple[int, int, int]:
-    return tuple(int(round(x + (y - x) * t)) for x, y in zip(a, b))
+    r, g, b_ = (int(round(x + (y - x) * t)) for x, y in zip(a, b))
+    return r, g, b_
 
 
 class Fonts:

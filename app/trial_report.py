@@ -72,6 +72,10 @@ class DriveValues:
             "collision": float(r.collision),
         }[metric]
 
+    def rate(self, metric: str) -> float:
+        """`value` of a rate metric ("success" or "collision": 0 or 1), which every drive has."""
+        return float(getattr(self.record, metric))
+
 
 def _values(row: dict, group: str) -> DriveValues:
     rec = EpisodeRecord(**json.loads(row["record"]))
@@ -294,11 +298,14 @@ def compare(humans: list[DriveValues], agents: list[DriveValues], v_max: dict[st
                         v = d.value(metric, v_max[d.scenario])
                         if v is not None:
                             per_seed[(d.scenario, d.seed)].append(v)
-                    keys = [k for k in per_seed if k in ags and ags[k].value(metric, v_max[k[0]]) is not None]
+                    agent_value = {
+                        k: v for k in per_seed if k in ags and (v := ags[k].value(metric, v_max[k[0]])) is not None
+                    }
+                    keys = list(agent_value)
                     if len(keys) < 2:
                         continue
                     a = [float(np.mean(per_seed[k])) for k in keys]
-                    b = [float(ags[k].value(metric, v_max[k[0]])) for k in keys]
+                    b = [float(agent_value[k]) for k in keys]
                     p, r = wilcoxon(a, b)
                     out.append(
                         Comparison(
@@ -317,8 +324,8 @@ def compare(humans: list[DriveValues], agents: list[DriveValues], v_max: dict[st
                         )
                     )
                 for metric, _, sign in RATES:
-                    a = [d.value(metric, 1.0) for d in hs]
-                    b = [d.value(metric, 1.0) for d in ags.values()]
+                    a = [d.rate(metric) for d in hs]
+                    b = [d.rate(metric) for d in ags.values()]
                     if len(a) < 2 or len(b) < 2:
                         continue
                     _, p = welch_t_test(a, b)
@@ -384,8 +391,9 @@ def plot(out: Path, humans: list[DriveValues], agents: list[DriveValues], v_max:
                 ax = axes[i][j]
                 data, names = [], []
                 for label, drives in groups(scenario).items():
+                    vals: np.ndarray | list[float]
                     if metric == "success":
-                        vals = _bootstrap_rates([d.value("success", 1.0) for d in drives]) if drives else []
+                        vals = _bootstrap_rates([d.rate("success") for d in drives]) if drives else []
                     else:
                         vals = [v for d in drives if (v := d.value(metric, v_max[scenario])) is not None]
                     if len(vals):

@@ -25,7 +25,7 @@ import argparse
 import time
 import zlib
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable, TextIO
 
 from app.protocol import (
     FINISHED,
@@ -40,6 +40,9 @@ from app.protocol import (
     plan,
 )
 from gtr2l.errors import UserError
+
+if TYPE_CHECKING:
+    from app.risk_monitor import RiskMonitor
 
 
 # -- the runner ------------------------------------------------------------------------------------------------
@@ -118,8 +121,8 @@ class TrialRunner:
         self.folder = self.root / "trials" / protocol.name / participant
         self.recordings = RecordingsIndex(self.root)
         self.drives = plan(protocol, index)
-        self._monitors: dict[str, object] = {}
-        self._lock = None
+        self._monitors: dict[str, RiskMonitor | None] = {}
+        self._lock: TextIO | None = None
 
     def lock(self) -> None:
         """Hold the participant's folder for this process: a second run for the same person would drive the same
@@ -169,7 +172,7 @@ class TrialRunner:
         records risk even when the overlay is hidden (the participant does not see it; the library and replay do)."""
         if spec.name not in self._monitors:
             path = PRETRAINED / f"{spec.name}.pt"
-            monitor = None
+            monitor: RiskMonitor | None = None
             if path.is_file():
                 from app.risk_monitor import RiskMonitor
                 from gtr2l.agents import read_checkpoint
@@ -600,15 +603,15 @@ def run(args: argparse.Namespace) -> int:
             from app.web import WebView
 
             try:
-                view = WebView(host=args.host, port=args.port, title=f"GTR2L trial - {protocol.title}")
+                web = WebView(host=args.host, port=args.port, title=f"GTR2L trial - {protocol.title}")
             except OSError as err:
                 raise UserError(f"cannot serve the trial on {args.host}:{args.port} ({err}); pick another --port")
-            print(f"trial in the browser: open {view.url} - Ctrl+C stops (finished drives are kept)", flush=True)
+            print(f"trial in the browser: open {web.url} - Ctrl+C stops (finished drives are kept)", flush=True)
             try:
                 show = any(b.show_overlay for b in protocol.blocks)
-                run_window(runner, view, screens=WebTrialScreens(view, auto, show_risk=show))
+                run_window(runner, web, screens=WebTrialScreens(web, auto, show_risk=show))
             finally:
-                view.close()
+                web.close()
         else:
             from app.cli import parse_size
             from app.desktop import DesktopView

@@ -29,7 +29,7 @@ import socket
 import threading
 import time
 import warnings
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
 import viser
@@ -53,6 +53,9 @@ from app.web_geometry import (
 )
 from app.web_keyboard import KEYS_LABEL, KeyBridge, page_script
 from gtr2l.scenarios.frame import PEDESTRIAN, Frame, RoadMap
+
+if TYPE_CHECKING:
+    from viser._messages import HotkeyKey
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
@@ -144,14 +147,14 @@ class WebView:
         self._actors: dict[str, Any] = {}
         self._actor_sent: dict[str, tuple] = {}
         self._names = 0
-        self._ego = None
-        self._path_line = None
-        self._path_band = None
+        self._ego: viser.BoxHandle | None = None
+        self._path_line: viser.LineSegmentsHandle | None = None
+        self._path_band: viser.MeshHandle | None = None
         self._risk_drawn = None
         self._last_push = 0.0
         self._last_text = 0.0
         self._last_plot = 0.0
-        self._plot_key = None
+        self._plot_key: tuple | None = None
         self._replaying = False
         self._build_gui(list(scenarios), list(drivers))
         # The keyboard script rides the persistent broadcast buffer, so every client (also later ones) runs it.
@@ -227,10 +230,10 @@ class WebView:
             (self.quit_button, cmd.QUIT),
         )
         for button, command in buttons:
-            button.on_click(lambda _event, c=command: self._commands.put(c))
+            button.on_click(self._poster(command))
         self.camera.on_update(lambda event: self._set_view(camera=event.target.value))
         self.overlay.on_update(lambda event: self._set_view(overlay=event.target.value))
-        hotkeys = (
+        hotkeys: tuple[tuple[str, HotkeyKey, str], ...] = (
             ("Pause / resume", "P", cmd.PAUSE),
             ("Restart (same seed)", "R", cmd.RESTART),
             ("Next seed", "N", cmd.NEXT_SEED),
@@ -239,7 +242,7 @@ class WebView:
             ("Next driver", "tab", cmd.DRIVER + "next"),
         )
         for label, key, command in hotkeys:
-            gui.add_command(label, hotkey=key).on_trigger(lambda _event, c=command: self._commands.put(c))
+            gui.add_command(label, hotkey=key).on_trigger(self._poster(command))
         gui.add_command("Next camera", hotkey="C").on_trigger(lambda _event: self._set_view(camera="next"))
 
     def post(self, command) -> None:
@@ -296,6 +299,10 @@ class WebView:
         """A line under the library's Open button (what is playing, or why a file cannot be opened)."""
         if getattr(self, "library_note", None) is not None:
             self.library_note.content = text
+
+    def _poster(self, command: str) -> Callable[[Any], None]:
+        """A button's or hotkey's callback: enqueue `command`."""
+        return lambda _event: self._commands.put(command)
 
     def _from_client(self, make_command):
         """An on_update callback that enqueues a command only for changes made in a browser.
@@ -614,8 +621,10 @@ class WebView:
                     receive_shadow=False,
                 )
             else:
+                assert self._path_band is not None  # (added with the line)
                 self._path_line.points, self._path_line.colors = line, np.asarray(colour, dtype=np.uint8)
                 self._path_band.vertices, self._path_band.faces, self._path_band.color = band[0], band[1], colour
+        assert self._path_line is not None and self._path_band is not None
         for handle in (self._path_line, self._path_band):
             handle.position = (ego.x, ego.y, 0.0)
             handle.visible = True
@@ -650,7 +659,7 @@ class WebView:
         _mirror(self.scenario, hud.get("scenario"))
         _mirror(self.driver, hud.get("driver"))
         if hud.get("seed") is not None and int(self.seed.value) != int(hud["seed"]):
-            self.seed.value = int(hud["seed"])
+            self.seed.value = int(hud["seed"])  # type: ignore[misc]  # viser's handle has a setter mypy misses
         replaying = timeline is not None
         if replaying != self._replaying:  # a replay has a timeline instead of restarts and switches
             self._replaying = replaying
@@ -661,7 +670,7 @@ class WebView:
             duration = max(float(timeline.get("duration", 0.0)), 0.1)
             if abs(self.timeline.max - duration) > 1e-6:
                 self.timeline.max = duration
-            self.timeline.value = min(round(float(timeline.get("time", 0.0)), 1), duration)
+            self.timeline.value = min(round(float(timeline.get("time", 0.0)), 1), duration)  # type: ignore[misc]  # as above
             _mirror(self.speed, f"{float(timeline.get('speed', 1.0)):g}")
         self.hud_text.content = _hud_markdown(hud)
         self.risk_text.content = _risk_markdown(risk, hud)

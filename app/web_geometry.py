@@ -14,6 +14,7 @@ import numpy as np
 from gtr2l.scenarios.frame import Frame, RoadUser, wrap_angle
 
 Mesh = tuple[np.ndarray, np.ndarray]  # vertices (V, 3) float32, faces (F, 3) uint32
+Points = Sequence[Sequence[float]] | np.ndarray  # (N, 2) x, y
 
 
 class Pose(NamedTuple):
@@ -50,7 +51,7 @@ def interpolated_poses(frame_prev: Frame, frame: Frame, alpha: float) -> tuple[P
     return ego, actors
 
 
-def _distinct(points: Sequence[Sequence[float]]) -> np.ndarray:
+def _distinct(points: Points) -> np.ndarray:
     """A mask keeping each point that differs from the one before it."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     keep = np.ones(len(p), dtype=bool)
@@ -58,13 +59,13 @@ def _distinct(points: Sequence[Sequence[float]]) -> np.ndarray:
     return keep
 
 
-def _polyline(points: Sequence[Sequence[float]]) -> np.ndarray:
+def _polyline(points: Points) -> np.ndarray:
     """The points as an (N, 2) array with consecutive duplicates removed."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     return p[_distinct(p)]
 
 
-def densify(points: Sequence[Sequence[float]], max_step: float) -> np.ndarray:
+def densify(points: Points, max_step: float) -> np.ndarray:
     """The polyline with extra points so no piece is longer than `max_step` metres.
 
     Browsers draw long thin triangles and line pieces that reach behind the camera badly (a line segment
@@ -94,7 +95,7 @@ def grid(bounds: tuple[float, float, float, float], cell: float, z: float) -> Me
     return vertices, faces
 
 
-def ribbon(points: Sequence[Sequence[float]], width: float | Sequence[float], z: float) -> Mesh:
+def ribbon(points: Points, width: float | Sequence[float], z: float) -> Mesh:
     """A flat strip `width` wide (one value, or one per point) centred on a polyline, at height z.
 
     The offset at an interior point follows the mean of its two segments' normals, so joints have no gaps.
@@ -125,7 +126,7 @@ def ribbon(points: Sequence[Sequence[float]], width: float | Sequence[float], z:
     return vertices, faces
 
 
-def dashes(points: Sequence[Sequence[float]], on: float, off: float) -> list[np.ndarray]:
+def dashes(points: Points, on: float, off: float) -> list[np.ndarray]:
     """The pieces of a polyline drawn as a dashed line: `on` metres drawn, `off` metres skipped, repeating."""
     p = _polyline(points)
     if len(p) < 2:
@@ -143,7 +144,7 @@ def dashes(points: Sequence[Sequence[float]], on: float, off: float) -> list[np.
     return pieces
 
 
-def polygon(shape: Sequence[Sequence[float]], z: float) -> Mesh:
+def polygon(shape: Points, z: float) -> Mesh:
     """A flat, possibly concave, simple polygon triangulated by ear clipping, at height z."""
     p = _polyline(shape)
     if len(p) > 3 and np.allclose(p[0], p[-1]):
@@ -200,7 +201,7 @@ def merge(meshes: Sequence[Mesh]) -> Mesh:
     return np.concatenate(verts).astype(np.float32), np.concatenate(faces).astype(np.uint32)
 
 
-def segments(points: Sequence[Sequence[float]], z: float) -> np.ndarray:
+def segments(points: Points, z: float) -> np.ndarray:
     """A polyline as (N-1, 2, 3) line segments at height z, the layout viser's add_line_segments takes."""
     p = _polyline(points)
     if len(p) < 2:
@@ -211,7 +212,7 @@ def segments(points: Sequence[Sequence[float]], z: float) -> np.ndarray:
     return out
 
 
-def lane_borders(points: Sequence[Sequence[float]], width: float) -> list[np.ndarray]:
+def lane_borders(points: Points, width: float) -> list[np.ndarray]:
     """The left and right edges of a lane as polylines (for its markings)."""
     v, _ = ribbon(points, width, 0.0)
     if len(v) == 0:

@@ -73,7 +73,7 @@ class Recorder:
         self.metadata = self._metadata(metadata)
         args = (dumps(road_map), self.metadata, flush_interval, chunk_size)
         if background and os.name != "nt":  # the recording process inherits a socket: POSIX only
-            self._sink = RemoteSink(self.path, *args)
+            self._sink: RemoteSink | McapSink = RemoteSink(self.path, *args)
         else:
             try:
                 self._sink = McapSink(str(self.path), *args)
