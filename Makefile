@@ -1,4 +1,4 @@
-# The two commands of the README: `make run` (the app) and `make test` (the suite).
+# The commands of the README: `make run` (the app), `make test` (the suite) and `make lint` (ruff and mypy).
 # Each creates .venv/ on first use and installs the pinned dependencies into it.
 PY ?= python3.11
 VENV := .venv
@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 export SDL_AUDIODRIVER ?= dummy
 export PYTHONHASHSEED := 0
 
-.PHONY: run test install clean
+.PHONY: run test lint install clean
 
 $(STAMP): pyproject.toml
 	test -x $(VENV)/bin/python || $(PY) -m venv $(VENV)
@@ -22,6 +22,11 @@ run: $(STAMP)
 
 test: $(STAMP)
 	SDL_VIDEODRIVER=offscreen $(VENV)/bin/python -m pytest -q $(PYTEST_ARGS)
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
 
 clean:
 	rm -rf $(VENV) .cache
