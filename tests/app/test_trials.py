@@ -232,6 +232,17 @@ seeds = [10000000, 10000001]
 """
 
 
+def _has_frames(paths) -> bool:
+    """Whether one of these (possibly still being written) recordings already holds a readable frame."""
+    for path in paths:
+        try:
+            if load_recording(path).frames:
+                return True
+        except UserError:
+            pass  # not a whole chunk yet
+    return False
+
+
 def test_a_protocol_killed_mid_drive_resumes_with_nothing_finished_lost(tmp_path):
     proto = _protocol(tmp_path, name="t-kill", text=HIGHWAY)
     root = tmp_path / "recordings"
@@ -253,9 +264,8 @@ def test_a_protocol_killed_mid_drive_resumes_with_nothing_finished_lost(tmp_path
     env = {**os.environ, "SDL_VIDEODRIVER": "offscreen", "SDL_AUDIODRIVER": "dummy"}
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + 240
-    while len(list(folder.glob("*.mcap"))) < 2 and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.05)
-    time.sleep(0.5)  # well into the second drive (a careful highway drive lasts about 60 simulated seconds)
+    while not _has_frames(folder.glob("*-d01-*.mcap")) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)  # until the second drive has recorded something (on a busy machine that takes a while)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     first = sorted(folder.glob("*-d00-*.mcap"))
