@@ -13,7 +13,7 @@ from gtr2l.scenarios.sumo.demand import EGO_ROUTE_ID
 from gtr2l.training.evaluate import make_policy, run_episode
 
 
-# Seeds 0..9 are tuning seeds, never the evaluation seeds of docs/results/scenarios.md. S4's episodes are 300 s
+# Seeds 0..9 are tuning seeds, never the evaluation seeds of docs/results/scenarios.md. S4's episodes are up to 360 s
 # of traffic each (minutes of CPU for ten): `make test PYTEST_ARGS="-m slow"` runs it.
 @pytest.mark.parametrize("flow", ["1", "2"])
 @pytest.mark.parametrize("name", ["left-turn", "crossing"])
