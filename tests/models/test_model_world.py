@@ -303,14 +303,18 @@ def test_training_goes_through_autograd_unless_the_fast_path_is_asked_for(monkey
         fast.fit(obs, act, nxt, cost, max_updates=1)
 
 
-def test_members_compute_no_lower_level_variance_yet_match_the_level_outputs():
+def test_predictions_skip_lower_level_variance_yet_match_the_level_outputs():
+    """predict() (which computes no variance for the levels below the one asked for) agrees with the members'
+    outputs of the plain level-by-level pass, with gradients on and in inference mode (in-place activations)."""
     wm = fitted(levels=3)
     obs, act, _, _ = traffic_data(8)
     x = wm.input_norm(torch.cat([t(obs), t(act)], -1))
     for level in range(3):
         mean, logvar, logit = wm.level_outputs(x, upto=level)[-1]
-        for mode in (torch.enable_grad, torch.inference_mode):  # inference: in-place activations
+        next_obs = t(obs) + wm.target_norm.inverse(mean.mean(0))
+        for mode in (torch.enable_grad, torch.inference_mode):
             with mode():
-                m, var, prob = wm._members(t(obs), t(act), level)
-            assert torch.allclose(m, mean, atol=1e-6) and torch.allclose(var, logvar.exp(), rtol=1e-5)
-            assert torch.allclose(prob, torch.sigmoid(logit), atol=1e-6)
+                pred = wm.predict(t(obs), t(act), level)
+            assert torch.allclose(pred.next_obs, next_obs, atol=1e-5)
+            assert torch.allclose(pred.cost, torch.sigmoid(logit).mean(0), atol=1e-6)
+            assert torch.allclose(pred.aleatoric_var, logvar.exp().mean(0).mean(-1), rtol=1e-5)
