@@ -1,4 +1,4 @@
-"""A numpy fast path for `WorldModel.lookahead`, for the app's RiskMonitor (≤ 5 ms per decision step).
+"""A numpy fast path for `WorldModel.lookahead`, for the app's RiskMonitor (its latency: benchmarks/app_frame.py).
 
 `WorldModel.lookahead` (torch) is the plain path and the reference: this module computes the same rollout —
 the K-level mixture (Eq. 4-8, 13), κ, σ̂ and f (Eq. 7-10, 12), m* (Eq. 11), the mixture-mean next states —
@@ -60,7 +60,8 @@ class FastLookahead:
     def _matmul(x: np.ndarray, w: torch.Tensor) -> np.ndarray:
         """x [B, in] or [N, B, in] times the member weights [N, in, out], through torch: torch keeps to the
         threads it is given (the app's worker: 1), while numpy's OpenBLAS starts its own thread pool for
-        larger batches, which on a busy 2-core machine cost 12x (measured: 1.7 ms vs 0.14 ms at 33 rows)."""
+        larger batches (the cost of that: benchmarks/results/risk_quality.md). The results agree either way:
+        tests/models/test_lookahead_fast.py."""
         return torch.matmul(torch.from_numpy(x), w).numpy()
 
     def _level(self, k: int, inp: np.ndarray, variance: bool):
