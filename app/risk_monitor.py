@@ -228,7 +228,7 @@ class RiskMonitor:
         obs = np.asarray(obs, dtype=np.float32).reshape(-1)
         action = np.clip(np.asarray(action, dtype=np.float32).reshape(-1), -1.0, 1.0)
         with torch.inference_mode():
-            sectors = sector_users(frame, self.spec.sector_choice)
+            sectors = sector_users(frame, self.spec.sector_choice, self.spec.sector_band)
             occupied = [k for k, hit in enumerate(sectors) if hit is not None]
             rows_obs, rows_act = [obs], [action]
             suggestion = None

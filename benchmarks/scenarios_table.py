@@ -56,7 +56,7 @@ def run_job(job: tuple[str, str, str, str, int]) -> dict:
                     if e["kind"] == COLLISION and first_collision is None:
                         first_collision = e["time"]
                         if e["actor_id"]:
-                            seen.append(_observed_before(history, e["actor_id"], e["time"], env.scenario.sector_choice))
+                            seen.append(_observed_before(history, e["actor_id"], e["time"], env.scenario))
                 if terminated or truncated:
                     break
             records.append(tally.record(info))
@@ -89,13 +89,13 @@ def run_job(job: tuple[str, str, str, str, int]) -> dict:
     }
 
 
-def _observed_before(history, actor_id: str, t: float, choice: str) -> bool:
+def _observed_before(history, actor_id: str, t: float, spec) -> bool:
     """Whether `actor_id` filled a sector of the observation in a decision frame 1-2 s before time t."""
     from gtr2l.scenarios.observation import sector_users
 
     for frame in history:
         if t - 2.0 - 1e-6 <= frame.time <= t - 1.0 + 1e-6:
-            for hit in sector_users(frame, choice):
+            for hit in sector_users(frame, spec.sector_choice, spec.sector_band):
                 if hit is not None and frame.actors[hit[0]].id == actor_id:
                     return True
     return False

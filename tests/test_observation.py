@@ -106,3 +106,29 @@ def test_soonest_sector_choice_by_hand():
     still = _frame([_car(1, 30.0, 5.0, speed=10.0), _car(2, 60.0, 5.0, speed=10.0)])
     assert sector_users(still, "soonest") == sector_users(still, "nearest")
     assert get_spec("left-turn").sector_choice == "soonest" and get_spec("highway").sector_choice == "nearest"
+
+
+def test_arc_sector_band_by_hand():
+    """On a curve, "arc" puts the car ahead on the ego's own arc in the front sector (S4's roundabout); a car
+    in the next lane of the same curve stays a side user, and oncoming or crossing users keep the straight band.
+    """
+    from gtr2l.scenarios.observation import lateral_offset, sector_users
+
+    # ego at the origin heading east on a left-hand circle of radius 28 m: a point 30 degrees along it lies at
+    # (28 sin 30, 28 (1 - cos 30)) = (14.0, 3.751) heading 30 degrees; 14.0 * tan 15 = 3.751 -> offset 0.
+    ahead = _car("ahead", 14.0, 3.751, speed=8.0, heading=math.radians(30))
+    assert lateral_offset(14.0, 3.751, math.radians(30), "arc") == pytest.approx(0.0, abs=1e-3)
+    assert lateral_offset(14.0, 3.751, math.radians(30), "straight") == pytest.approx(3.751)
+    # the next lane in, radius 24.8 m, 30 degrees along: (12.4, 3.323 + 3.2 = 6.523); offset 6.523 - 12.4 tan 15
+    # = 3.20 m: front-left under both bands
+    inner = _car("inner", 12.4, 6.523, speed=8.0, heading=math.radians(30))
+    assert lateral_offset(12.4, 6.523, math.radians(30), "arc") == pytest.approx(
+        6.523 - 12.4 * math.tan(math.radians(15))
+    )
+    # an oncoming car 3.5 m left (heading 180 degrees, beyond ARC_MAX_HEADING) keeps its straight offset
+    assert lateral_offset(20.0, 3.5, math.pi, "arc") == 3.5
+    frame = _frame([ahead, inner])
+    assert frame.actors[sector_users(frame, "soonest", "arc")[0][0]].id == "ahead"
+    assert frame.actors[sector_users(frame, "soonest", "arc")[2][0]].id == "inner"
+    assert sector_users(frame, "soonest", "straight")[0] is None  # straight: both left, the car ahead hidden
+    assert get_spec("composite").sector_band == "arc" and get_spec("left-turn").sector_band == "straight"

@@ -15,8 +15,12 @@ the SUMO scenarios (``ScenarioSpec.sector_choice = "soonest"``), the one that wo
 distance / (closing speed + CLOSING_FLOOR), a road user just passing by last. Measured on IDM's collisions
 (docs/results/scenarios.md), the nearest rule hid the car that then hit the ego behind the one just passing it
 (an oncoming platoon at a left turn) or behind a car standing at its stop line; with no one closing in, both
-rules pick the nearest. An empty sector reads "far and still" (d = 1,
-v = -1, phi = theta = 0). Pedestrians are road users like any other.
+rules pick the nearest. On a curve a straight band puts the car ahead in the ego's own lane into a side
+sector, where a farther user on another road can take its place: on S4's roundabout that hid 10 of 63 IDM
+collision partners. ``ScenarioSpec.sector_band = "arc"`` measures the lateral offset from the arc through the
+ego that a road user heading within ARC_MAX_HEADING of the ego's direction lies on (`lateral_offset`).
+An empty sector reads "far and still" (d = 1, v = -1, phi = theta = 0). Pedestrians are road users like any
+other.
 
 Normalisation (all in about [-1, 1]):
   d     = 2 * min(dist, 200) / 200 - 1          phi   = bearing in ego frame / pi
@@ -44,6 +48,7 @@ LIGHT_PHASE = {"r": 1.0, "y": 0.0, "g": -1.0}
 CLOSING_FLOOR = 1.0  # m/s added to the closing speed in the "soonest" choice: with no one closing, nearest first
 PASSING_TIME, PASSING_MISS = 1.0, 2.5  # s, m: a road user passing the ego by (see _soonest_key)
 PASSING_RANK = 1e6  # added to a passing road user's rank: it fills a sector only when no one else is there
+ARC_MAX_HEADING = math.radians(60.0)  # "arc" band: only users heading roughly the ego's way follow its arc
 
 
 @dataclass(frozen=True)
@@ -110,21 +115,31 @@ def _soonest_key(rx: float, ry: float, dist: float, vx: float, vy: float) -> flo
     return key
 
 
-def sector_users(frame: Frame, choice: str = "nearest") -> list[tuple[int, float] | None]:
+def lateral_offset(dx: float, dy: float, relative_heading: float, band: str = "straight") -> float:
+    """How far left (m) of the ego's path a road user at (dx forward, dy left) lies, that path being the ego's
+    centre line ("straight"), or ("arc") the circle tangent to the ego's heading on which a road user heading
+    `relative_heading` (wrapped, within ARC_MAX_HEADING) would drive the ego's way: a point of that circle at
+    forward distance dx lies dx * tan(relative_heading / 2) to the left."""
+    if band == "arc" and abs(relative_heading) < ARC_MAX_HEADING:
+        return dy - dx * math.tan(0.5 * relative_heading)
+    return dy
+
+
+def sector_users(frame: Frame, choice: str = "nearest", band: str = "straight") -> list[tuple[int, float] | None]:
     """For each sector, (actor index, distance) of the road user that fills it, or None.
 
-    A road user (dx forward, dy left of the ego's centre) is front/rear within LANE_BAND of the ego's centre
-    line, else front-left/rear-left (dy > 0) or front-right/rear-right; front when dx >= 0. `choice` "nearest"
-    keeps the nearest of each sector; "soonest" the one with the least distance / (closing speed +
-    CLOSING_FLOOR), closing speed being how fast the distance between it and the ego shrinks.
+    A road user (dx forward, dy left of the ego's centre) is front/rear when its `lateral_offset` (`band`) is
+    within LANE_BAND, else front-left/rear-left (offset > 0) or front-right/rear-right; front when dx >= 0.
+    `choice` "nearest" keeps the nearest of each sector; "soonest" the one with the least distance / (closing
+    speed + CLOSING_FLOOR), closing speed being how fast the distance between it and the ego shrinks.
     """
     ego = frame.ego
     ex, ey = ego.x, ego.y
     c, s = math.cos(ego.heading), math.sin(ego.heading)
     ns = -s
-    soonest = choice == "soonest"
+    soonest, arc = choice == "soonest", band == "arc"
     evx, evy = ego.speed * c, ego.speed * s
-    hypot, sensor_range, band = math.hypot, SENSOR_RANGE, LANE_BAND  # locals: this loop runs per road user
+    hypot, sensor_range, lane_band = math.hypot, SENSOR_RANGE, LANE_BAND  # locals: this loop runs per road user
     best: list[tuple[int, float] | None] = [None] * len(SECTORS)
     keys = [math.inf] * len(SECTORS)
     for i, a in enumerate(frame.actors):
@@ -136,7 +151,9 @@ def sector_users(frame: Frame, choice: str = "nearest") -> list[tuple[int, float
         if soonest and dist > 0.0:
             key = _soonest_key(rx, ry, dist, a.speed * math.cos(a.heading) - evx, a.speed * math.sin(a.heading) - evy)
         dx, dy = c * rx + s * ry, ns * rx + c * ry
-        if -band <= dy <= band:
+        if arc:
+            dy = lateral_offset(dx, dy, wrap_angle(a.heading - ego.heading), band)
+        if -lane_band <= dy <= lane_band:
             k = 0 if dx >= 0.0 else 1
         elif dy > 0.0:
             k = 2 if dx >= 0.0 else 3
@@ -154,7 +171,7 @@ def build_observation(frame: Frame, spec: ScenarioSpec) -> np.ndarray:
     c, s = math.cos(heading), math.sin(heading)
     v_max, pi, atan2, actors = spec.v_max, math.pi, math.atan2, frame.actors
     values: list[float] = []  # in layout order; one conversion to float32 costs less than a numpy write per value
-    for hit in sector_users(frame, spec.sector_choice):
+    for hit in sector_users(frame, spec.sector_choice, spec.sector_band):
         if hit is None:
             values += EMPTY_SECTOR
             continue

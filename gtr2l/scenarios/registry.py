@@ -81,7 +81,8 @@ SCENARIOS: dict[str, ScenarioSpec] = {
             paper_index=4,
             description="junction -> roundabout -> junction -> right turn at a signal -> on-ramp -> highway to goal",
             sector_choice="soonest",
-            version=3,  # 3: lighter traffic, 360 s limit (passable by the reference)
+            sector_band="arc",  # the roundabout: the car ahead on the ring in the front sector
+            version=4,  # 3: lighter traffic, 360 s limit (passable by the reference); 4: "arc" sector band
             **_sumo("composite"),
             has_goal_feature=True,
             has_light_feature=True,

@@ -62,6 +62,7 @@ class ScenarioSpec:
     time_limit: float = 60.0  # simulated seconds per episode
     options: dict[str, Any] = field(default_factory=dict)  # extra backend kwargs
     sector_choice: str = "nearest"  # which road user fills an observation sector (observation.sector_users)
+    sector_band: str = "straight"  # "straight" | "arc": the lane band on curves (observation.lateral_offset)
     # Bumped whenever the scenario's net, traffic or observation changes; checkpoints record the version they were
     # trained on (absent: 1), and the app says so when an agent was trained on an earlier one.
     version: int = 1
