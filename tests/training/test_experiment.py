@@ -167,6 +167,10 @@ def test_shipped_grids_load_with_the_papers_cells():
         "game_reasoning": False,
     }
     assert {r.scenario for r in grids["safety-critical"].runs} == {"ped-left-turn", "highway"}
+    s1 = grids["ablation-s1"].runs
+    assert {r.variant for r in s1} >= {"Full", "w/o RC", "Full (hinge)", "w/o RC (hinge)"}
+    hinge = next(r for r in s1 if r.variant == "w/o RC (hinge)")
+    assert hinge.overrides == {"constraint": "hinge", "risk_budget": 0.0003, "reachability": False}
 
 
 def test_statistics_helpers():
