@@ -82,8 +82,8 @@ def main() -> int:
         "",
         f"`nice -n 10 .venv/bin/python benchmarks/experiment_scaling.py --runs {args.runs} --episodes "
         f"{args.episodes} --scenario {args.scenario} --workers {' '.join(map(str, args.workers))}`, "
-        f"measured {time.strftime('%Y-%m-%d %H:%M')} on this machine ({os.cpu_count()} cores, shared with other "
-        "jobs while measured). Each run: SAC, default config, training episodes then 2 validation and 2 test "
+        f"measured {time.strftime('%Y-%m-%d %H:%M')} on this machine ({os.cpu_count()} cores; the load average "
+        "before each measurement is in the table). Each run: SAC, default config, training episodes then 2 validation and 2 test "
         "episodes, in its own Ray worker process. Wall time from submitting the grid to its last result (Ray "
         "start-up excluded).",
         "",
