@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import torch
 
-from gtr2l.agents.model_based import ModelBasedAgent, ModelBasedConfig
+from gtr2l.agents.model_based import ModelBasedAgent, ModelBasedConfig, fixed_horizon_model
 from gtr2l.agents.sac import SquashedGaussianActor
 from gtr2l.agents.safety import dual_step
 from gtr2l.scenarios.spec import ScenarioSpec
@@ -71,16 +71,9 @@ class FNIRLAgent(ModelBasedAgent):
         self._fear: torch.Tensor | None = None
 
     def world_model_overrides(self):
-        h = self.config.rollout_horizon
         return {
             **super().world_model_overrides(),
-            "game_reasoning": False,
-            "reachability": False,
-            "adaptive_horizon": False,
-            "m_base": float(h),
-            "m_min": h,
-            "m_max": h,
-            "stop_on_cost": self.config.violation_threshold,
+            **fixed_horizon_model(self.config.rollout_horizon, self.config.violation_threshold),
         }
 
     def perturbed(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:

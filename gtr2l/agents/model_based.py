@@ -63,6 +63,20 @@ class ModelBasedConfig(SACConfig):
             )
 
 
+def fixed_horizon_model(horizon: int, stop_on_cost: float) -> dict[str, Any]:
+    """The world model of the model-based baselines (SMBPO, FNI-RL): one level (no game reasoning), no barrier,
+    every rollout `horizon` steps long, each stopping once its predicted cost exceeds `stop_on_cost`."""
+    return {
+        "game_reasoning": False,
+        "reachability": False,
+        "adaptive_horizon": False,
+        "m_base": float(horizon),
+        "m_min": horizon,
+        "m_max": horizon,
+        "stop_on_cost": stop_on_cost,
+    }
+
+
 class ModelBasedAgent(SACAgent):
     """SACAgent + world model + D'. Subclasses set `world_model_defaults` and the imagination they need."""
 

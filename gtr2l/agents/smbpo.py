@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import torch
 
-from gtr2l.agents.model_based import ModelBasedAgent, ModelBasedConfig
+from gtr2l.agents.model_based import ModelBasedAgent, ModelBasedConfig, fixed_horizon_model
 from gtr2l.agents.safety import ObservationReward, c_star
 
 
@@ -40,16 +40,9 @@ class SMBPOAgent(ModelBasedAgent):
         self.reward_of = ObservationReward(spec) if spec is not None else None
 
     def world_model_overrides(self):
-        h = self.config.rollout_horizon
         return {
             **super().world_model_overrides(),
-            "game_reasoning": False,
-            "reachability": False,
-            "adaptive_horizon": False,
-            "m_base": float(h),
-            "m_min": h,
-            "m_max": h,
-            "stop_on_cost": self.config.unsafe_threshold,
+            **fixed_horizon_model(self.config.rollout_horizon, self.config.unsafe_threshold),
         }
 
     def imagined_columns(self):
