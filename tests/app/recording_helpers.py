@@ -7,6 +7,30 @@ import math
 from app.recorder import Recorder
 from gtr2l.scenarios.frame import COLLISION, EgoState, Event, Frame, Lane, LightState, RoadMap, RoadUser, StopLine
 
+# The fields Foxglove's published JSON schemas (foxglove-sdk, schemas/jsonschema) list as required.
+FOXGLOVE_REQUIRED = {
+    "foxglove.SceneUpdate": ("deletions", "entities"),
+    "foxglove.SceneEntityDeletion": ("timestamp", "type", "id"),
+    "foxglove.SceneEntity": (
+        "timestamp",
+        "frame_id",
+        "id",
+        "lifetime",
+        "frame_locked",
+        "metadata",
+        "arrows",
+        "cubes",
+        "spheres",
+        "cylinders",
+        "lines",
+        "triangles",
+        "texts",
+        "models",
+    ),
+    "foxglove.CubePrimitive": ("pose", "size", "color"),
+    "foxglove.FrameTransform": ("timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"),
+}
+
 ROAD_MAP = RoadMap(
     name="test-road",
     lanes=(

@@ -16,31 +16,9 @@ from collections import defaultdict
 import pytest
 from jsonschema import Draft202012Validator
 from mcap.reader import make_reader
+from recording_helpers import FOXGLOVE_REQUIRED as REQUIRED
 from recording_helpers import write_session
 
-# The fields Foxglove's published JSON schemas (foxglove-sdk, schemas/jsonschema) list as required.
-REQUIRED = {
-    "foxglove.SceneUpdate": ("deletions", "entities"),
-    "foxglove.SceneEntityDeletion": ("timestamp", "type", "id"),
-    "foxglove.SceneEntity": (
-        "timestamp",
-        "frame_id",
-        "id",
-        "lifetime",
-        "frame_locked",
-        "metadata",
-        "arrows",
-        "cubes",
-        "spheres",
-        "cylinders",
-        "lines",
-        "triangles",
-        "texts",
-        "models",
-    ),
-    "foxglove.CubePrimitive": ("pose", "size", "color"),
-    "foxglove.FrameTransform": ("timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"),
-}
 FOXGLOVE_TOPICS = {
     "/scene": "foxglove.SceneUpdate",
     "/scene/map": "foxglove.SceneUpdate",

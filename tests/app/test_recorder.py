@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
-from recording_helpers import ROAD_MAP, make_frame, write_session
+from recording_helpers import FOXGLOVE_REQUIRED, ROAD_MAP, make_frame, write_session
 
 import gtr2l
 from app.recorder import Recorder, checkpoint_sha256, recording_path
@@ -73,22 +73,7 @@ def test_foxglove_messages_decode_with_expected_fields(tmp_path):
     ids = [e["id"] for e in first["entities"]]
     assert ids == ["ego", "actor/veh0", "actor/veh1", "actor/veh2", "light/tl0"]
     for e in first["entities"]:
-        assert set(e) >= {
-            "timestamp",
-            "frame_id",
-            "id",
-            "lifetime",
-            "frame_locked",
-            "metadata",
-            "arrows",
-            "cubes",
-            "spheres",
-            "cylinders",
-            "lines",
-            "triangles",
-            "texts",
-            "models",
-        }
+        assert set(e) >= set(FOXGLOVE_REQUIRED["foxglove.SceneEntity"])
         assert e["frame_id"] == "map"
     ego = first["entities"][0]["cubes"][0]
     assert ego["pose"]["position"]["x"] == pytest.approx(frames[0].ego.x)
