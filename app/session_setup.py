@@ -114,6 +114,12 @@ class AppSetup:
                 f"agent trained on an earlier version of {spec.name} (v{trained_on}, now v{spec.version}): "
                 "expect mistakes"
             )
+        from gtr2l.training.pretrained import shipped_evaluation, target_shortfall
+
+        evaluation = shipped_evaluation(path)
+        if evaluation is not None:  # a shipped agent: judged by its held-out evaluation against its target
+            shortfall = target_shortfall(spec, evaluation)
+            return f"agent below its target ({shortfall} on held-out seeds): expect mistakes" if shortfall else ""
         steps = self.training_steps(path)
         if steps is not None and steps < BRIEF_TRAINING_STEPS:
             return f"agent only briefly trained ({steps:,} env steps): expect mistakes"

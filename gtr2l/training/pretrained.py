@@ -21,15 +21,46 @@ import torch
 from gtr2l.agents import load_agent, read_checkpoint
 from gtr2l.errors import UserError
 from gtr2l.scenarios import get_spec, make_env
+from gtr2l.scenarios.spec import ScenarioSpec
 from gtr2l.training.evaluate import episode_seeds, evaluate_policy, make_policy
 from gtr2l.training.metrics import summarize
 from gtr2l.training.train import FINAL_NAME, read_progress
 
 PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
+# What a shipped agent must reach on held-out seeds (issue 15), by the scenario's paper index: (minimum SR,
+# maximum CR or None). The app calls an agent that misses it unfinished.
+SHIPPING_TARGETS: dict[int, tuple[float, float | None]] = {
+    1: (0.95, 0.03),
+    2: (0.95, 0.03),
+    3: (0.95, 0.03),
+    4: (0.9, None),
+    5: (0.9, None),
+    6: (0.9, None),
+}
 
 
 def pretrained_path(scenario: str) -> Path:
     return PRETRAINED_DIR / f"{scenario}.pt"
+
+
+def target_shortfall(spec: ScenarioSpec, metrics: dict) -> str:
+    """How the agent's held-out metrics ({"SR": .., "CR": ..}) miss `spec`'s shipping target; "" if they meet it."""
+    min_sr, max_cr = SHIPPING_TARGETS[spec.paper_index]
+    misses = [f"SR {metrics['SR']:.2f} < {min_sr}"] if metrics["SR"] < min_sr else []
+    if max_cr is not None and metrics["CR"] > max_cr:
+        misses.append(f"CR {metrics['CR']:.2f} > {max_cr}")
+    return ", ".join(misses)
+
+
+def shipped_evaluation(checkpoint: Path) -> dict | None:
+    """The held-out metrics recorded beside a shipped checkpoint (its .json; the agent's first row, with its
+    shield), or None when there is no such record (e.g. a run's own checkpoint)."""
+    js = Path(checkpoint).with_suffix(".json")
+    try:
+        rows = json.loads(js.read_text())["evaluation"]["metrics"]
+        return next(iter(rows.values()))["mean"]
+    except (OSError, ValueError, KeyError, StopIteration, TypeError):
+        return None
 
 
 def training_budget(run_dir: Path) -> dict:
@@ -123,21 +154,34 @@ def write_readme() -> Path:
         "300-1000 episodes on a shared 2-core CPU (the paper trains 1000 episodes over several seeds): read the",
         "numbers as such.",
         "",
-        "| scenario | training (episodes / env steps / wall) | method | DS | SR | CR | VR | mean speed (m/s) | mean abs acc (m/s²) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "Scenario version: the one the agent was trained and evaluated on, and the current one; an agent trained on",
+        "an earlier version still loads and drives, but its numbers are not those of the current scenario. Target:",
+        "issue 15's held-out target for a shipped agent (`SHIPPING_TARGETS`; S1-S3 SR >= 0.95 and CR <= 0.03, S4-S6",
+        "SR >= 0.9), checked on the agent's own row; the app says when an agent misses it.",
+        "",
+        "| scenario | version (trained / now) | training (episodes / env steps / wall) | method | DS | SR | CR | VR | "
+        "mean speed (m/s) | mean abs acc (m/s²) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for js in sorted(PRETRAINED_DIR.glob("*.json")):
         info = json.loads(js.read_text())
         t = info["training"]
+        spec = get_spec(t["scenario"])
+        trained_on = read_checkpoint(js.with_suffix(".pt")).get("scenario_version") or 1
         budget = f"{t['episodes']} / {t['env_steps']} / {t['wall_s'] / 60:.0f} min"
         for label, m in info["evaluation"]["metrics"].items():
             v = m["mean"]
             lines.append(
-                f"| {t['scenario']} | {budget} | {label} | {v['DS']:.2f} | {v['SR']:.2f} | {v['CR']:.2f} | "
-                f"{v['VR']:.2f} | {v['speed']:.1f} | {v['abs_acc']:.2f} |"
+                f"| {t['scenario']} | {trained_on} / {spec.version} | {budget} | {label} | {v['DS']:.2f} | "
+                f"{v['SR']:.2f} | {v['CR']:.2f} | {v['VR']:.2f} | {v['speed']:.1f} | {v['abs_acc']:.2f} |"
             )
-        if info.get("note"):
-            lines.append(f"| | | *{info['note']}* | | | | | | |")
+        own = shipped_evaluation(js.with_suffix(".pt"))
+        shortfall = target_shortfall(spec, own) if own else "no evaluation"
+        verdict = f"misses its target ({shortfall})" if shortfall else "meets its target"
+        if trained_on < spec.version:
+            verdict += f"; trained on version {trained_on}, the scenario is at {spec.version}"
+        note = f"{info['note']}; " if info.get("note") else ""
+        lines.append(f"| | | | *{note}{verdict}* | | | | | | |")
     lines += ["", "Commands:", ""]
     for js in sorted(PRETRAINED_DIR.glob("*.json")):
         lines.append(f"- `{js.stem}`: `{json.loads(js.read_text())['training']['command']}`")
