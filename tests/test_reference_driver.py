@@ -1,6 +1,8 @@
 """The reference driver certifies the SUMO scenarios passable; both collision models detect a staged crash."""
 
 import math
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 import pytest
@@ -14,19 +16,21 @@ from gtr2l.training.evaluate import make_policy, run_episode
 
 
 # Seeds 0..9 are tuning seeds, never the evaluation seeds of docs/results/scenarios.md. S4's episodes are up to 360 s
-# of traffic each (minutes of CPU for ten): `make test PYTEST_ARGS="-m slow"` runs it.
+# of traffic each (a minute or two of CPU for ten): its seeds run in two processes (libsumo hosts one simulation per
+# process), so that the check stays in the default suite.
 @pytest.mark.parametrize("flow", ["1", "2"])
 @pytest.mark.parametrize("name", ["left-turn", "crossing"])
 def test_reference_driver_passes_s1_s2(name, flow):
     _assert_passes(name, flow, range(10))
 
 
-@pytest.mark.parametrize("name", ["ped-left-turn", "two-signals", pytest.param("composite", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("name", ["ped-left-turn", "two-signals", "composite"])
 def test_reference_driver_passes_s3_s5(name):
-    _assert_passes(name, None, range(10))
+    _assert_passes(name, None, range(10), processes=2 if name == "composite" else 1)
 
 
-def _assert_passes(name, flow, seeds):
+def reference_outcomes(name: str, flow: str | None, seeds) -> dict[int, str]:
+    """Each seed's outcome ("goal", "collision", "violation", "timeout") with the reference driver driving."""
     env = make_env(name, flow=flow)
     try:
         policy = make_policy("reference", env, None, shield=False)
@@ -36,11 +40,24 @@ def _assert_passes(name, flow, seeds):
             outcomes[seed] = (
                 "goal" if r.success else "collision" if r.collision else "violation" if r.violation else "timeout"
             )
-        passed = sum(o == "goal" for o in outcomes.values())
-        assert passed >= len(outcomes) - 1, f"{name} flow {env.flow}: the reference driver failed {outcomes}"
-        assert "collision" not in outcomes.values() or passed == len(outcomes) - 1
+        return outcomes
     finally:
         env.close()
+
+
+def _assert_passes(name, flow, seeds, processes=1):
+    seeds = list(seeds)
+    if processes == 1:
+        outcomes = reference_outcomes(name, flow, seeds)
+    else:
+        parts = [seeds[i::processes] for i in range(processes)]
+        with ProcessPoolExecutor(processes, mp_context=multiprocessing.get_context("spawn")) as pool:
+            outcomes = {}
+            for part in pool.map(reference_outcomes, [name] * processes, [flow] * processes, parts):
+                outcomes.update(part)
+    passed = sum(o == "goal" for o in outcomes.values())
+    assert passed >= len(outcomes) - 1, f"{name} flow {flow}: the reference driver failed {outcomes}"
+    assert "collision" not in outcomes.values() or passed == len(outcomes) - 1
 
 
 def _staged_crash(collision: str):
