@@ -67,10 +67,15 @@ def training_budget(run_dir: Path) -> dict:
     cfg = json.loads((run_dir / "config.json").read_text())
     rows = read_progress(run_dir / "progress.csv")
     last = rows[-1] if rows else {}
-    return {
-        "command": f"python main.py train --method {cfg['method']} --scenario {cfg['scenario']} --flow {cfg['flow']} "
+    train_command = (
+        f"python main.py train --method {cfg['method']} --scenario {cfg['scenario']} --flow {cfg['flow']} "
         f"--episodes {cfg['episodes']} --seed {cfg['seed']}"
-        + "".join(f" --set {k}={json.dumps(v)}" for k, v in cfg["overrides"].items()),
+        + "".join(f" --set {k}={json.dumps(v)}" for k, v in cfg["overrides"].items())
+    )
+    if "experiment" in cfg:  # a grid run: the grid command and the run's folder, which `--only` selects
+        train_command = f"python {cfg['command']} --only '{Path(*run_dir.parts[-3:]).as_posix()}'"
+    return {
+        "command": train_command,
         "method": cfg["method"],
         "scenario": cfg["scenario"],
         "flow": cfg["flow"],
