@@ -48,3 +48,28 @@ def test_the_app_notice_follows_the_target(tmp_path, monkeypatch):
         notice = setup.notice(spec, driver)
         assert (expected in notice) if expected else notice == ""
     assert shipped_evaluation(tmp_path / "missing.pt") is None
+
+
+def test_training_budget_names_the_command_that_trained_the_run(tmp_path):
+    from gtr2l.training.pretrained import training_budget
+
+    cfg = {
+        "method": "gtr2l",
+        "scenario": "left-turn",
+        "flow": "1",
+        "episodes": 20,
+        "seed": 3,
+        "overrides": {"tau": 0.9},
+    }
+    plain = tmp_path / "runs" / "gtr2l-left-turn" / "seed-3-x"
+    grid = tmp_path / "runs" / "experiments" / "g" / "left-turn-flow1" / "gtr2l" / "seed-3"
+    for run_dir, extra in ((plain, {}), (grid, {"command": "main.py experiment g.toml", "experiment": {}})):
+        run_dir.mkdir(parents=True)
+        (run_dir / "config.json").write_text(json.dumps({**cfg, **extra}))
+        (run_dir / "progress.csv").write_text("episode,steps,wall_s,TNC\n10,300,12.5,2\n20,610,25.0,3\n")
+    assert training_budget(plain)["command"] == (
+        "python main.py train --method gtr2l --scenario left-turn --flow 1 --episodes 20 --seed 3 --set tau=0.9"
+    )
+    budget = training_budget(grid)
+    assert budget["command"] == "python main.py experiment g.toml --only 'left-turn-flow1/gtr2l/seed-3'"
+    assert (budget["episodes"], budget["env_steps"], budget["training_collisions_TNC"]) == (20, 610, 3)
