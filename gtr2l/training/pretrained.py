@@ -52,13 +52,16 @@ def target_shortfall(spec: ScenarioSpec, metrics: dict) -> str:
     return ", ".join(misses)
 
 
+def agent_metrics(info: dict) -> dict:
+    """The agent's own held-out metrics in a shipped agent's .json: its first row (with its shield)."""
+    return next(iter(info["evaluation"]["metrics"].values()))["mean"]
+
+
 def shipped_evaluation(checkpoint: Path) -> dict | None:
-    """The held-out metrics recorded beside a shipped checkpoint (its .json; the agent's first row, with its
-    shield), or None when there is no such record (e.g. a run's own checkpoint)."""
-    js = Path(checkpoint).with_suffix(".json")
+    """`agent_metrics` of the .json beside a shipped checkpoint, or None when there is no such record (e.g. a
+    run's own checkpoint)."""
     try:
-        rows = json.loads(js.read_text())["evaluation"]["metrics"]
-        return next(iter(rows.values()))["mean"]
+        return agent_metrics(json.loads(Path(checkpoint).with_suffix(".json").read_text()))
     except (OSError, ValueError, KeyError, StopIteration, TypeError):
         return None
 
@@ -180,8 +183,7 @@ def write_readme() -> Path:
                 f"| {t['scenario']} | {trained_on} / {spec.version} | {budget} | {label} | {v['DS']:.2f} | "
                 f"{v['SR']:.2f} | {v['CR']:.2f} | {v['VR']:.2f} | {v['speed']:.1f} | {v['abs_acc']:.2f} |"
             )
-        own = shipped_evaluation(js.with_suffix(".pt"))
-        shortfall = target_shortfall(spec, own) if own else "no evaluation"
+        shortfall = target_shortfall(spec, agent_metrics(info))
         verdict = f"misses its target ({shortfall})" if shortfall else "meets its target"
         if trained_on < spec.version:
             verdict += f"; trained on version {trained_on}, the scenario is at {spec.version}"
