@@ -152,6 +152,30 @@ def test_shield_takes_the_lowest_risk_candidate(monkeypatch):
     assert not info["shield_used"] and info["candidates"] == 0 and action[0] == pytest.approx(0.2)
 
 
+def test_shield_can_perturb_the_acceleration_only(monkeypatch):
+    cfg = {**TINY, **TINY_MODEL, "shield_candidates": 8, "shield_threshold": 0.5, "shield_noise": 0.8}
+    policy_action = np.array([0.2, -0.4], dtype=np.float32)
+    for perturb, lateral_changes in (("all", True), ("acceleration", False)):
+        agent = make_agent("gtr2l", fake_spec(lane_change=True), {**cfg, "shield_perturb": perturb})
+        assert agent.act_dim == 2
+        agent.model_ready = True
+        monkeypatch.setattr(agent, "act", lambda o, deterministic=False: policy_action.copy())
+        scored = []
+
+        def score(o, acts, lookahead=None):
+            scored.append(acts.copy())
+            return np.r_[0.9, np.linspace(0.1, 0.8, len(acts) - 1)]
+
+        monkeypatch.setattr(agent, "shield_score", score)
+        action, info = agent.shielded_act(np.zeros(agent.obs_dim, dtype=np.float32))
+        candidates = scored[-1][1:]
+        assert info["shield_used"] and not np.allclose(candidates[:, 0], 0.2)
+        assert np.allclose(candidates[:, 1], -0.4) != lateral_changes
+        assert action[1] == pytest.approx(-0.4) or lateral_changes
+    with pytest.raises(UserError, match="shield_perturb"):
+        make_agent("gtr2l", fake_spec(), {**cfg, "shield_perturb": "lateral"})
+
+
 def test_observation_reward_matches_the_paper_reward():
     spec = fake_spec(omega1=5.0, v_max=10.0, d_max=200.0)
     obs = torch.full((1, spec.obs_dim), 0.0)

@@ -2,6 +2,8 @@
 
 from pathlib import Path
 
+import pytest
+
 from main import main
 
 PRETRAINED = Path(__file__).resolve().parents[1] / "gtr2l" / "pretrained"
@@ -112,5 +114,7 @@ def test_report_from_pooled_logs_and_the_written_checkpoint(tmp_path):
     assert raw["extra"]["risk_calibration"]["reading"] == "path_h3"
     agent = load_agent(tmp_path / "cal.pt")
     assert agent.world_model.config.warning_steps == 3 and agent.config.warning_rollout == "hold"
+    # the shield scores the calibrated risk, so it acts at the calibrated alarm threshold
+    assert agent.config.shield_threshold == pytest.approx(agent.risk_calibration.threshold)
     grid = np.linspace(0, 1, 11)
     assert np.all(np.diff(agent.calibrated(grid)) >= 0)

@@ -88,6 +88,9 @@ class GTR2LConfig(ModelBasedConfig):
     """Std of the candidates' perturbation (normalised action units)."""
     shield_seed: int = 12345
     """Seed of the shield's own generator (deterministic evaluation)."""
+    shield_perturb: str = "all"
+    """Which action dimensions the shield's candidates perturb: "all" | "acceleration" (the first only; the
+    lateral dimension, e.g. S6's lane change, stays the policy's)."""
     warning_rollout: str = "hold"
     """The overlay's and the shield's path: "hold" the scored action for every step, or "policy": the scored
     action first, then the agent's deterministic policy (its length: the world model's warning_steps)."""
@@ -101,6 +104,7 @@ class GTR2LConfig(ModelBasedConfig):
                 ("constraint", self.constraint, ("mean", "hinge")),
                 ("shield_risk", self.shield_risk, ("path", "one_step")),
                 ("warning_rollout", self.warning_rollout, ("hold", "policy")),
+                ("shield_perturb", self.shield_perturb, ("all", "acceleration")),
             )
             if value not in ok
         ]
@@ -277,6 +281,8 @@ class GTR2LAgent(ModelBasedAgent):
         if not self.model_ready or f_before <= cfg.shield_threshold:
             return action, info
         noise = torch.randn((cfg.shield_candidates, self.act_dim), generator=self.shield_rng).numpy()
+        if cfg.shield_perturb == "acceleration":
+            noise[:, 1:] = 0.0
         candidates = np.clip(action[None] + cfg.shield_noise * noise, -1.0, 1.0).astype(np.float32)
         candidates = np.concatenate([action[None], candidates])
         risks = self.shield_score(obs, candidates, lookahead)

@@ -1,12 +1,18 @@
 """Ship a trained agent as package data: ``gtr2l/pretrained/<scenario>.pt`` plus ``<scenario>.json``.
 
     python main.py pretrained RUN_DIR [--episodes 20] [--compare idm sac:RUN_DIR2]
+    python main.py pretrained --calibrated FILE.pt [--calibration-command "..."]
     python -m gtr2l.training.pretrained RUN_DIR ...        the same, without main.py
 
 The .pt is the run's final policy, world model and barrier without buffers or optimiser states (a few MB,
 loadable with `gtr2l.agents.load_agent`). The .json records the training command and budget (episodes,
 environment steps, wall time) and the evaluation metrics on fresh seeds (`gtr2l.training.evaluate`), next to
 the methods named in --compare evaluated on the very same episode seeds.
+
+`--calibrated` ships the risk calibration `main.py risk-quality --write-checkpoint` fitted for a shipped agent
+(the overlay's reading, alarm and shield thresholds): it checks that FILE holds the very networks already
+shipped, replaces the .pt, re-evaluates the agent's two rows on the json's own seeds (the shield now scores the
+calibrated risk) and records the calibration in the json; the comparison rows do not depend on it and stay.
 """
 
 from __future__ import annotations
@@ -149,6 +155,61 @@ def export(run_dir: Path, episodes: int, compare: list[str], note: str = "") -> 
     return out
 
 
+def _same_networks(a: dict, b: dict) -> bool:
+    """Whether two checkpoints' module weights are identical (tensor by tensor)."""
+    ma, mb = a["modules"], b["modules"]
+    if ma.keys() != mb.keys():
+        return False
+    for name in ma:
+        if ma[name].keys() != mb[name].keys():
+            return False
+        if not all(torch.equal(ma[name][k], mb[name][k]) for k in ma[name]):
+            return False
+    return True
+
+
+def install_calibrated(checkpoint: Path, command: str = "") -> Path:
+    """Ship `checkpoint` (a shipped agent with a risk calibration written in) in place of the shipped .pt."""
+    state = read_checkpoint(checkpoint)
+    calib = state.get("extra", {}).get("risk_calibration")
+    if calib is None:
+        raise UserError(
+            f"{checkpoint} carries no risk calibration; write one with `main.py risk-quality --checkpoint "
+            "gtr2l/pretrained/<scenario>.pt ... --write-checkpoint FILE` first"
+        )
+    spec = get_spec(state["scenario"])
+    out = pretrained_path(spec.name)
+    js = out.with_suffix(".json")
+    if not out.is_file() or not js.is_file():
+        raise UserError(f"no shipped agent for {spec.name} ({out}); ship one with `main.py pretrained RUN_DIR`")
+    if not _same_networks(state, read_checkpoint(out)):
+        raise UserError(
+            f"{checkpoint} does not hold the networks of the shipped {out.name}: calibrate the shipped agent "
+            f"(`main.py risk-quality --checkpoint {out} ... --write-checkpoint FILE`)"
+        )
+    info = json.loads(js.read_text())
+    load_agent(checkpoint, spec).save(out)
+    episodes = int(info["evaluation"]["episodes"])
+    entries: list[tuple[str, str | None]] = [("gtr2l (shield)", str(out)), ("gtr2l (no shield)", str(out))]
+    info["evaluation"]["metrics"].update(evaluate_methods(spec, info["training"]["flow"], entries, episodes))
+    cfg = state["config"]
+    info["risk_calibration"] = {
+        "reading": calib["reading"],
+        "horizon_s": calib["horizon_s"],
+        "alarm_threshold": calib["threshold"],
+        "target_false_alarms_per_min": calib["target_false_alarms_per_min"],
+        "ttc_threshold": calib["ttc_threshold"],
+        "fitted_on": calib["fitted_on"],
+        "shield_threshold": cfg.get("shield_threshold"),
+        "shield_noise": cfg.get("shield_noise"),
+        "command": command,
+        "note": "the agent's rows were re-evaluated with this calibration (the shield scores the calibrated risk)",
+    }
+    info["size_bytes"] = out.stat().st_size
+    js.write_text(json.dumps(info, indent=2) + "\n")
+    return out
+
+
 def write_readme() -> Path:
     """gtr2l/pretrained/README.md: one table of every shipped agent's budget and metrics, from the jsons."""
     lines = [
@@ -188,17 +249,38 @@ def write_readme() -> Path:
         if trained_on < spec.version:
             verdict += f"; trained on version {trained_on}, the scenario is at {spec.version}"
         note = f"{info['note']}; " if info.get("note") else ""
+        if info.get("risk_calibration"):
+            c = info["risk_calibration"]
+            note += (
+                f"risk calibrated ({c['reading']}, P(collision within {c['horizon_s']:g} s), alarm above "
+                f"{c['alarm_threshold']:.2f} for {c['target_false_alarms_per_min']:g} false alarms / min, shield "
+                f"above {c['shield_threshold']:.2f}); "
+            )
         lines.append(f"| | | | *{note}{verdict}* | | | | | | |")
     lines += ["", "Commands:", ""]
     for js in sorted(PRETRAINED_DIR.glob("*.json")):
-        lines.append(f"- `{js.stem}`: `{json.loads(js.read_text())['training']['command']}`")
+        info = json.loads(js.read_text())
+        lines.append(f"- `{js.stem}`: `{info['training']['command']}`")
+        calibration_command = (info.get("risk_calibration") or {}).get("command")
+        if calibration_command:
+            lines.append(f"  risk calibration: `{calibration_command}`")
     path = PRETRAINED_DIR / "README.md"
     path.write_text("\n".join(lines) + "\n")
     return path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("run_dir", type=Path, help="a training run folder (runs/<method>-<scenario>/seed-...)")
+    p.add_argument(
+        "run_dir", type=Path, nargs="?", default=None, help="a training run folder (runs/<method>-<scenario>/seed-...)"
+    )
+    p.add_argument(
+        "--calibrated",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="instead of a run: ship this calibrated copy of a shipped agent (main.py risk-quality --write-checkpoint)",
+    )
+    p.add_argument("--calibration-command", default="", help="the risk-quality command that wrote --calibrated")
     p.add_argument("--episodes", type=int, default=20, help="evaluation episodes on fresh seeds")
     p.add_argument("--compare", nargs="*", default=["idm"], help="idm and/or METHOD:RUN_DIR of a baseline run")
     p.add_argument("--note", default="", help="free text stored in the json (e.g. 'briefly trained')")
@@ -207,6 +289,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """`main.py pretrained`: export the run's agent, evaluate it beside --compare, rewrite the README table."""
     torch.set_num_threads(1)
+    if (args.run_dir is None) == (args.calibrated is None):
+        raise UserError("give a training run folder, or --calibrated FILE (not both)")
+    if args.calibrated is not None:
+        out = install_calibrated(args.calibrated, args.calibration_command)
+        print(f"wrote {out} and {out.with_suffix('.json')}; table in {write_readme()}")
+        return 0
     out = export(args.run_dir, args.episodes, args.compare, args.note)
     print(json.dumps(json.loads(out.with_suffix(".json").read_text())["evaluation"]["metrics"], indent=1))
     print(f"wrote {out} and {out.with_suffix('.json')}; table in {write_readme()}")

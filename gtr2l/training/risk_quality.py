@@ -397,7 +397,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--write-checkpoint",
         type=Path,
         default=None,
-        help="write the checkpoint with this run's calibration and alarm threshold to this file",
+        help="write the checkpoint with this run's calibration and alarm threshold to this file (its shield "
+        "threshold: the alarm threshold, or --shield-threshold; its shield noise: --shield-noise if given)",
     )
     p.add_argument(
         "--shield-episodes",
@@ -424,6 +425,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         help="std of the shield's candidate perturbation (default: the checkpoint's shield_noise)",
+    )
+    p.add_argument(
+        "--shield-perturb",
+        choices=("all", "acceleration"),
+        default=None,
+        help="which action dimensions the shield's candidates perturb (default: the checkpoint's shield_perturb)",
     )
     p.add_argument(
         "--set",
@@ -599,6 +606,8 @@ def run(args: argparse.Namespace) -> int:
             )
             if args.shield_noise is not None:
                 agent.config.shield_noise = args.shield_noise
+            if args.shield_perturb is not None:
+                agent.config.shield_perturb = args.shield_perturb
             shield = shield_comparison(
                 env, agent, [args.test_seed_base + args.shield_first_seed + i for i in range(args.shield_episodes)]
             )
@@ -646,10 +655,20 @@ def run(args: argparse.Namespace) -> int:
     if args.write_checkpoint is not None:
         reading = "path" if args.checkpoint_reading == "paper" else args.warning_reading
         use_reading(agent, reading, calibs["calibrated" if args.checkpoint_reading == "paper" else "warning"])
+        # The shield now scores the calibrated risk, so its threshold is on that scale: the alarm threshold
+        # (the shield acts when the overlay alarms) unless --shield-threshold chose another.
+        agent.config.shield_threshold = (
+            agent.risk_calibration.threshold if args.shield_threshold is None else args.shield_threshold
+        )
+        if args.shield_noise is not None:
+            agent.config.shield_noise = args.shield_noise
+        if args.shield_perturb is not None:
+            agent.config.shield_perturb = args.shield_perturb
         agent.save(args.write_checkpoint)
         print(
             f"wrote {args.write_checkpoint} (overlay reading {reading}, alarm threshold "
-            f"{agent.risk_calibration.threshold:.3f})"
+            f"{agent.risk_calibration.threshold:.3f}, shield threshold {agent.config.shield_threshold:.3f}, "
+            f"shield noise {agent.config.shield_noise:g})"
         )
     print(f"wrote {out}/table.md, val_table.md, tradeoff.md, summary.json, reliability.png")
     return 0
@@ -673,6 +692,8 @@ def run_shield_only(args, agent, spec, out: Path) -> int:
     )
     if args.shield_noise is not None:
         agent.config.shield_noise = args.shield_noise
+    if args.shield_perturb is not None:
+        agent.config.shield_perturb = args.shield_perturb
     env = make_env(spec.name, flow=args.flow)
     try:
         first = args.test_seed_base + args.shield_first_seed
@@ -684,6 +705,7 @@ def run_shield_only(args, agent, spec, out: Path) -> int:
         scenario=spec.name,
         shield_threshold=agent.config.shield_threshold,
         shield_noise=agent.config.shield_noise,
+        shield_perturb=agent.config.shield_perturb,
         shield_risk=agent.config.shield_risk,
         reading=agent.risk_calibration.reading,
         warning_steps=agent.world_model.config.warning_steps,

@@ -73,3 +73,56 @@ def test_training_budget_names_the_command_that_trained_the_run(tmp_path):
     budget = training_budget(grid)
     assert budget["command"] == "python main.py experiment g.toml --only 'left-turn-flow1/gtr2l/seed-3'"
     assert (budget["episodes"], budget["env_steps"], budget["training_collisions_TNC"]) == (20, 610, 3)
+
+
+def test_a_calibration_of_the_shipped_agent_is_shipped_and_recorded(tmp_path, monkeypatch, capsys):
+    import numpy as np
+    import pytest
+    import torch
+
+    from gtr2l.agents import load_agent
+    from gtr2l.errors import UserError
+    from gtr2l.models.calibration import RiskCalibration
+    from gtr2l.training import pretrained
+
+    shipped = tmp_path / "pretrained"
+    shipped.mkdir()
+    shutil.copy(ROOT / "gtr2l" / "pretrained" / "left-turn.pt", shipped / "left-turn.pt")
+    info = json.loads((ROOT / "gtr2l" / "pretrained" / "left-turn.json").read_text())
+    info["evaluation"]["episodes"] = 2  # re-evaluated on the json's own (first two) seeds: quick
+    (shipped / "left-turn.json").write_text(json.dumps(info))
+    monkeypatch.setattr(pretrained, "PRETRAINED_DIR", shipped)
+
+    agent = load_agent(shipped / "left-turn.pt")
+    agent.risk_calibration = RiskCalibration(np.array([0.0, 1.0]), np.array([0.0, 0.5]), 0.3, reading="path_h4")
+    agent.config.shield_threshold = 0.3
+    agent.save(tmp_path / "calibrated.pt")
+    assert pretrained.main(["--calibrated", str(tmp_path / "calibrated.pt"), "--calibration-command", "rq ..."]) == 0
+
+    raw = torch.load(shipped / "left-turn.pt", weights_only=True)
+    assert raw["extra"]["risk_calibration"]["threshold"] == 0.3 and raw["config"]["shield_threshold"] == 0.3
+    got = json.loads((shipped / "left-turn.json").read_text())
+    assert got["risk_calibration"]["reading"] == "path_h4" and got["risk_calibration"]["command"] == "rq ..."
+    assert got["evaluation"]["metrics"]["gtr2l (shield)"]["episodes"] == 2
+    assert got["evaluation"]["metrics"]["idm"] == info["evaluation"]["metrics"]["idm"]  # comparison rows stay
+    readme = (shipped / "README.md").read_text()
+    assert "risk calibrated (path_h4" in readme and "risk calibration: `rq ...`" in readme
+
+    # another agent's networks, or no calibration at all: one clear message, exit code 2, nothing shipped
+    with torch.no_grad():
+        next(agent.actor.parameters()).add_(1.0)
+    agent.save(tmp_path / "other.pt")
+    agent.risk_calibration = None
+    agent.save(tmp_path / "plain.pt")
+    before = (shipped / "left-turn.pt").read_bytes()
+    assert pretrained.main(["--calibrated", str(tmp_path / "other.pt")]) == 2
+    assert "does not hold the networks of the shipped left-turn.pt" in capsys.readouterr().err
+    assert pretrained.main(["--calibrated", str(tmp_path / "plain.pt")]) == 2
+    assert "carries no risk calibration" in capsys.readouterr().err
+    assert (shipped / "left-turn.pt").read_bytes() == before
+    with pytest.raises(UserError, match="not both"):
+        pretrained.run(
+            argparse.Namespace(
+                run_dir=Path("x"), calibrated=Path("y"), calibration_command="", episodes=1, compare=[], note=""
+            )
+        )
