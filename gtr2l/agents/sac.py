@@ -144,6 +144,9 @@ class SACAgent:
         cfg = self.config
         self.obs_dim, self.act_dim, self.spec = obs_dim, act_dim, spec
         self.scenario = spec.name if spec is not None else None
+        # the scenario version the agent was trained on: the current one for a new agent, the checkpoint's for a
+        # loaded one (so that re-saving an old agent, e.g. with a risk calibration, keeps its true version)
+        self.scenario_version: int | None = spec.version if spec is not None else None
         self.rng = np.random.default_rng(seed)
         hidden = tuple(cfg.hidden_sizes)
         self.actor = SquashedGaussianActor(obs_dim, act_dim, hidden)
@@ -295,7 +298,7 @@ class SACAgent:
             "version": CHECKPOINT_VERSION,
             "method": self.method,
             "scenario": self.scenario,
-            "scenario_version": self.spec.version if self.spec is not None else None,
+            "scenario_version": self.scenario_version,
             "obs_dim": self.obs_dim,
             "act_dim": self.act_dim,
             "config": config_to_dict(self.config),
@@ -309,6 +312,8 @@ class SACAgent:
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        if "format" in state:  # a whole checkpoint; one written before versions were recorded is version 1
+            self.scenario_version = state.get("scenario_version") or 1
         for k, m in self.modules().items():
             m.load_state_dict(state["modules"][k])
         self.load_extra_state(state["extra"])

@@ -188,10 +188,19 @@ def install_calibrated(checkpoint: Path, command: str = "") -> Path:
             f"(`main.py risk-quality --checkpoint {out} ... --write-checkpoint FILE`)"
         )
     info = json.loads(js.read_text())
-    load_agent(checkpoint, spec).save(out)
-    episodes = int(info["evaluation"]["episodes"])
-    entries: list[tuple[str, str | None]] = [("gtr2l (shield)", str(out)), ("gtr2l (no shield)", str(out))]
-    info["evaluation"]["metrics"].update(evaluate_methods(spec, info["training"]["flow"], entries, episodes))
+    agent = load_agent(checkpoint, spec)
+    agent.save(out)
+    if agent.scenario_version == spec.version:
+        episodes = int(info["evaluation"]["episodes"])
+        entries: list[tuple[str, str | None]] = [("gtr2l (shield)", str(out)), ("gtr2l (no shield)", str(out))]
+        info["evaluation"]["metrics"].update(evaluate_methods(spec, info["training"]["flow"], entries, episodes))
+        rows = "the agent's rows were re-evaluated with this calibration (the shield scores the calibrated risk)"
+    else:  # its rows and the comparison rows were measured on an earlier version: re-running only its own would
+        # compare across versions
+        rows = (
+            f"the rows were measured before this calibration, on scenario version {agent.scenario_version} (now "
+            f"{spec.version}); they were not re-evaluated, so the shield row is the shield before calibration"
+        )
     cfg = state["config"]
     info["risk_calibration"] = {
         "reading": calib["reading"],
@@ -203,7 +212,8 @@ def install_calibrated(checkpoint: Path, command: str = "") -> Path:
         "shield_threshold": cfg.get("shield_threshold"),
         "shield_noise": cfg.get("shield_noise"),
         "command": command,
-        "note": "the agent's rows were re-evaluated with this calibration (the shield scores the calibrated risk)",
+        "rows_reevaluated": agent.scenario_version == spec.version,
+        "rows": rows,
     }
     info["size_bytes"] = out.stat().st_size
     js.write_text(json.dumps(info, indent=2) + "\n")
@@ -256,6 +266,8 @@ def write_readme() -> Path:
                 f"{c['alarm_threshold']:.2f} for {c['target_false_alarms_per_min']:g} false alarms / min, shield "
                 f"above {c['shield_threshold']:.2f}); "
             )
+            if not c.get("rows_reevaluated", True):
+                note += "its rows were measured before the calibration; "
         lines.append(f"| | | | *{note}{verdict}* | | | | | | |")
     lines += ["", "Commands:", ""]
     for js in sorted(PRETRAINED_DIR.glob("*.json")):

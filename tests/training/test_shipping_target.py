@@ -126,3 +126,34 @@ def test_a_calibration_of_the_shipped_agent_is_shipped_and_recorded(tmp_path, mo
                 run_dir=Path("x"), calibrated=Path("y"), calibration_command="", episodes=1, compare=[], note=""
             )
         )
+
+
+def test_a_resaved_agent_keeps_the_scenario_version_it_was_trained_on(tmp_path, monkeypatch):
+    import numpy as np
+    import torch
+
+    from gtr2l.agents import load_agent
+    from gtr2l.models.calibration import RiskCalibration
+    from gtr2l.training import pretrained
+
+    shipped = tmp_path / "pretrained"
+    shipped.mkdir()
+    raw = torch.load(ROOT / "gtr2l" / "pretrained" / "left-turn.pt", weights_only=True)
+    raw["scenario_version"] = 1  # as if trained before the scenario's current version
+    torch.save(raw, shipped / "left-turn.pt")
+    info = json.loads((ROOT / "gtr2l" / "pretrained" / "left-turn.json").read_text())
+    (shipped / "left-turn.json").write_text(json.dumps(info))
+    monkeypatch.setattr(pretrained, "PRETRAINED_DIR", shipped)
+
+    agent = load_agent(shipped / "left-turn.pt")
+    assert agent.scenario_version == 1 != get_spec("left-turn").version
+    agent.risk_calibration = RiskCalibration(np.array([0.0, 1.0]), np.array([0.0, 0.5]), 0.3, reading="path_h4")
+    agent.save(tmp_path / "calibrated.pt")
+    assert torch.load(tmp_path / "calibrated.pt", weights_only=True)["scenario_version"] == 1
+    assert pretrained.main(["--calibrated", str(tmp_path / "calibrated.pt")]) == 0
+    assert torch.load(shipped / "left-turn.pt", weights_only=True)["scenario_version"] == 1
+    got = json.loads((shipped / "left-turn.json").read_text())
+    # measured on version 1 beside version-1 comparison rows: not re-run on today's version, and it says so
+    assert got["evaluation"]["metrics"] == info["evaluation"]["metrics"]
+    assert got["risk_calibration"]["rows_reevaluated"] is False
+    assert "its rows were measured before the calibration" in (shipped / "README.md").read_text()
