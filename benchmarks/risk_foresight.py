@@ -1,0 +1,144 @@
+"""How far ahead does the world model see a collision? Its k-step predictions before real collisions, with the
+actions the driver really took and with the first action held, against what then happened.
+
+For every decision step 0.5-2 s before a collision, the world model rolls k = 1..4 steps from the real state
+(mixture mean, top level) twice: with the actions the driver actually took next ("true actions", what the
+model could see at best) and with the current action held (what the overlay and the shield use). Reported per
+lead time: the median nearest-sector distance the model predicts k steps ahead against the real one, and the
+median cost probability ĉ at the step that contains the collision. If the true-action rollout also misses the
+contact, the gap is the dynamics model's, not the held-action reading's.
+
+    python benchmarks/risk_foresight.py --checkpoint gtr2l/pretrained/left-turn.pt --driver agent --episodes 120 \
+        --seed-base 31000000 --out benchmarks/results/risk_quality/foresight-s1.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+K = 4  # rollout steps (2 s at the 0.5 s decision interval)
+
+
+def nearest_distance(obs: np.ndarray, dist_idx: np.ndarray, sensor_range: float) -> np.ndarray:
+    """Metres to the nearest observed road user per row (sensor_range where none)."""
+    d = (obs[..., dist_idx] + 1.0) / 2.0 * sensor_range
+    return d.min(axis=-1)
+
+
+def rollout(wm, obs0: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean-state rollout of len(actions) steps from obs0: predicted states [k, D] and costs [k]."""
+    import torch
+
+    states, costs = [], []
+    s = torch.as_tensor(obs0, dtype=torch.float32)
+    with torch.no_grad():
+        for a in actions:
+            p = wm.predict(s, torch.as_tensor(a, dtype=torch.float32))
+            costs.append(float(p.cost))
+            s = p.next_obs
+            states.append(s.numpy().copy())
+    return np.array(states), np.array(costs)
+
+
+def play(env, agent, driver: str, seed: int):
+    """One episode: observations [T+1, D], actions [T, A] and the decision step of the collision (or None)."""
+    from gtr2l.training.evaluate import make_policy
+
+    policy = agent if driver == "agent" else make_policy(driver, env, None, shield=False)
+    obs, info = env.reset(seed=seed)
+    observations, actions = [obs], []
+    while True:
+        act = agent.act(obs, deterministic=True) if driver == "agent" else policy(obs, info["frame"])
+        obs, _, terminated, truncated, info = env.step(act)
+        actions.append(np.asarray(act, dtype=np.float32).reshape(-1))
+        observations.append(obs)
+        if terminated or truncated:
+            return np.array(observations), np.array(actions), (len(actions) - 1) if info.get("collision") else None
+
+
+def main(argv: list[str] | None = None) -> int:
+    import torch
+    from tqdm import tqdm
+
+    from gtr2l.agents import load_agent
+    from gtr2l.scenarios import get_spec, make_env
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--checkpoint", required=True)
+    p.add_argument("--driver", default="agent", choices=("agent", "idm"))
+    p.add_argument("--episodes", type=int, default=120)
+    p.add_argument("--seed-base", type=int, default=31_000_000)
+    p.add_argument("--out", type=Path, default=None)
+    args = p.parse_args(argv)
+    torch.set_num_threads(1)
+    agent = load_agent(args.checkpoint)
+    spec = get_spec(agent.scenario)
+    sem = agent.world_model.semantics
+    dist_idx, rng_m = np.array(sem.distance_indices), float(sem.sensor_range)
+    env = make_env(spec.name)
+    rows: dict[int, list] = {lead: [] for lead in (1, 2, 3, 4)}  # lead in decision steps (0.5 s each)
+    collisions = 0
+    try:
+        for i in tqdm(range(args.episodes), desc=f"{args.driver} episodes", unit="ep"):
+            obs, acts, hit = play(env, agent, args.driver, args.seed_base + i)
+            if hit is None:
+                continue
+            collisions += 1
+            for lead in rows:
+                t = hit - lead + 1  # the collision happens within the step taken at decision step `hit`
+                if t < 0:
+                    continue
+                true_acts = acts[t : hit + 1][:K]
+                held = np.repeat(acts[t][None], len(true_acts), axis=0)
+                s_true, c_true = rollout(agent.world_model, obs[t], true_acts)
+                s_held, c_held = rollout(agent.world_model, obs[t], held)
+                k = len(true_acts)  # the step that contains the collision
+                real = nearest_distance(obs[t + k], dist_idx, rng_m)
+                rows[lead].append(
+                    (
+                        nearest_distance(obs[t], dist_idx, rng_m),
+                        real,
+                        nearest_distance(s_true[k - 1], dist_idx, rng_m),
+                        nearest_distance(s_held[k - 1], dist_idx, rng_m),
+                        c_true[k - 1],
+                        c_held[k - 1],
+                        c_true.max(),
+                        c_held.max(),
+                    )
+                )
+    finally:
+        env.close()
+    lines = [
+        f"{spec.name}, {args.driver} driving, {args.episodes} episodes (seeds {args.seed_base:,} + i), {collisions} "
+        f"collisions; {args.checkpoint}. Medians over the collisions; distances to the nearest observed road user.",
+        "",
+        "| lead (s) | collisions | now (m) | real at contact (m) | predicted, true actions (m) | predicted, held action"
+        " (m) | ĉ at the contact step, true actions | ĉ, held | max ĉ on the path, true | max ĉ, held |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for lead, r in rows.items():
+        if not r:
+            continue
+        m = np.median(np.array(r), axis=0)
+        lines.append(
+            f"| {0.5 * (lead - 1):.1f}-{0.5 * lead:.1f} | {len(r)} | {m[0]:.1f} | {m[1]:.1f} | {m[2]:.1f} | {m[3]:.1f} | "
+            f"{m[4]:.3f} | {m[5]:.3f} | {m[6]:.3f} | {m[7]:.3f} |"
+        )
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text)
+        print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
