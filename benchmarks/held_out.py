@@ -86,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         if not (run_dir / FINAL_NAME).is_file():
             print(f"error: {run_dir} is not a finished run (no {FINAL_NAME}); pass a run folder", file=sys.stderr)
             return 2
-    entries = [
+    entries: list[tuple[str, str, str | None]] = [
         (run_label(d), json.loads((d / "config.json").read_text())["method"], str(d / FINAL_NAME)) for d in args.runs
     ]
     entries += [(m, m, None) for m in args.rule]
