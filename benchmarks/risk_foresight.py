@@ -8,8 +8,14 @@ lead time: the median nearest-sector distance the model predicts k steps ahead a
 median cost probability ĉ at the step that contains the collision. If the true-action rollout also misses the
 contact, the gap is the dynamics model's, not the held-action reading's.
 
+`--one-step` instead measures the model's one-step error of each sector's distance over all transitions,
+split by whether the sector keeps the same road user from one step to the next (the observation refills a
+sector with its soonest road user), against "no change" (persistence): whether slot refilling is what the
+model cannot learn.
+
     python benchmarks/risk_foresight.py --checkpoint gtr2l/pretrained/left-turn.pt --driver agent --episodes 120 \
         --seed-base 31000000 --out benchmarks/results/risk_quality/foresight-s1.md
+    python benchmarks/risk_foresight.py --checkpoint gtr2l/pretrained/left-turn.pt --one-step --episodes 60
 """
 
 from __future__ import annotations
@@ -47,20 +53,84 @@ def rollout(wm, obs0: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.n
     return np.array(states), np.array(costs)
 
 
-def play(env, agent, driver: str, seed: int):
-    """One episode: observations [T+1, D], actions [T, A] and the decision step of the collision (or None)."""
+def sector_ids(frame, spec) -> list[str | None]:
+    """The id of the road user in each sector of this frame's observation (None: empty)."""
+    from gtr2l.scenarios.observation import sector_users
+
+    return [
+        None if hit is None else frame.actors[hit[0]].id
+        for hit in sector_users(frame, spec.sector_choice, spec.sector_band)
+    ]
+
+
+def play(env, agent, driver: str, seed: int, spec=None):
+    """One episode: observations [T+1, D], actions [T, A], the decision step of the collision (or None) and,
+    with `spec`, each observation's sector occupants."""
     from gtr2l.training.evaluate import make_policy
 
     policy = agent if driver == "agent" else make_policy(driver, env, None, shield=False)
     obs, info = env.reset(seed=seed)
     observations, actions = [obs], []
+    occupants = [sector_ids(info["frame"], spec)] if spec is not None else []
     while True:
         act = agent.act(obs, deterministic=True) if driver == "agent" else policy(obs, info["frame"])
         obs, _, terminated, truncated, info = env.step(act)
         actions.append(np.asarray(act, dtype=np.float32).reshape(-1))
         observations.append(obs)
+        if spec is not None:
+            occupants.append(sector_ids(info["frame"], spec))
         if terminated or truncated:
-            return np.array(observations), np.array(actions), (len(actions) - 1) if info.get("collision") else None
+            hit = (len(actions) - 1) if info.get("collision") else None
+            return np.array(observations), np.array(actions), hit, occupants
+
+
+def one_step_table(env, agent, spec, driver: str, seeds: list[int]) -> str:
+    """Median |error| (m) of the predicted next distance per sector, same road user vs refilled, vs persistence."""
+    import torch
+    from tqdm import tqdm
+
+    sem = agent.world_model.semantics
+    idx, rng_m = np.array(sem.distance_indices), float(sem.sensor_range)
+    cases: dict[str, list[tuple[float, float]]] = {
+        "same road user, closing": [],
+        "same road user": [],
+        "refilled": [],
+        "same road user, the last 1 s before a collision": [],
+        "refilled, the last 1 s before a collision": [],
+    }
+    for seed in tqdm(seeds, desc=f"{driver} one-step", unit="ep"):
+        obs, acts, hit, occ = play(env, agent, driver, seed, spec)
+        with torch.no_grad():
+            pred = agent.world_model.predict(obs[:-1], acts).next_obs.numpy()
+        now, nxt, got = [(x[:, idx] + 1.0) / 2.0 * rng_m for x in (obs[:-1], obs[1:], pred)]
+        for t in range(len(acts)):
+            for k in range(len(idx)):
+                a, b = occ[t][k], occ[t + 1][k]
+                if a is None and b is None:
+                    continue
+                err = (abs(got[t, k] - nxt[t, k]), abs(now[t, k] - nxt[t, k]))  # model, persistence
+                late = hit is not None and t >= hit - 1  # the last two decision steps before the contact
+                if a == b:
+                    cases["same road user"].append(err)
+                    if nxt[t, k] < now[t, k] - 0.5:
+                        cases["same road user, closing"].append(err)
+                    if late:
+                        cases["same road user, the last 1 s before a collision"].append(err)
+                else:
+                    cases["refilled"].append(err)
+                    if late:
+                        cases["refilled, the last 1 s before a collision"].append(err)
+    lines = [
+        "| case | transitions | model median abs error (m) | persistence median abs error (m) | model 90th pct (m) |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for name, errs in cases.items():
+        if errs:
+            e = np.array(errs)
+            lines.append(
+                f"| {name} | {len(e)} | {np.median(e[:, 0]):.2f} | {np.median(e[:, 1]):.2f} | {np.quantile(e[:, 0], 0.9):.2f} |"
+            )
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -75,6 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--driver", default="agent", choices=("agent", "idm"))
     p.add_argument("--episodes", type=int, default=120)
     p.add_argument("--seed-base", type=int, default=31_000_000)
+    p.add_argument("--one-step", action="store_true", help="one-step distance errors by sector occupancy instead")
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
     torch.set_num_threads(1)
@@ -83,11 +154,24 @@ def main(argv: list[str] | None = None) -> int:
     sem = agent.world_model.semantics
     dist_idx, rng_m = np.array(sem.distance_indices), float(sem.sensor_range)
     env = make_env(spec.name)
+    if args.one_step:
+        try:
+            table = one_step_table(env, agent, spec, args.driver, [args.seed_base + i for i in range(args.episodes)])
+        finally:
+            env.close()
+        text = (
+            f"{spec.name}, {args.driver} driving, {args.episodes} episodes (seeds {args.seed_base:,} + i); "
+            f"{args.checkpoint}; one-step distance of each occupied sector (metres)\n\n{table}\n"
+        )
+        print(text)
+        if args.out is not None:
+            args.out.write_text(text)
+        return 0
     rows: dict[int, list] = {lead: [] for lead in (1, 2, 3, 4)}  # lead in decision steps (0.5 s each)
     collisions = 0
     try:
         for i in tqdm(range(args.episodes), desc=f"{args.driver} episodes", unit="ep"):
-            obs, acts, hit = play(env, agent, args.driver, args.seed_base + i)
+            obs, acts, hit, _ = play(env, agent, args.driver, args.seed_base + i)
             if hit is None:
                 continue
             collisions += 1
