@@ -8,7 +8,9 @@ slots" state (a road user keeps the slot it was given while it stays in sensor r
 users, soonest first; the same four features per slot and the same ego/goal features), and compares their risk
 as a warning on the same test episodes: AUROC and AP for "collision within 2 s" of the 4-step held-action path
 probability, and the share of collisions warned >= 1 s ahead at 0.2 false alarms / min (threshold set on
-validation episodes). Nothing here changes the agents: it says whether changing the state would help.
+validation episodes). `--cost-steps k` adds sector models whose cost head learns "a collision within k decision
+steps" instead of the paper's next step only. Nothing here changes the agents: it says whether changing the
+state or the cost target would help.
 
     python benchmarks/slot_assignment.py --scenario left-turn --train-episodes 150 --val-episodes 60 \
         --test-episodes 100 --out benchmarks/results/slot_assignment_s1.md
@@ -137,15 +139,21 @@ def collect(env, driver_name: str, driver, seeds: list[int], n_slots: int) -> li
     return episodes
 
 
-def fit_model(agent, episodes: list[dict], state: str, max_updates: int):
-    """A fresh world model of the agent's configuration, fitted on these episodes' transitions of `state`."""
+def cost_within(cost: np.ndarray, k: int) -> np.ndarray:
+    """Per transition, the largest cost of it and the next k - 1 ones (k = 1: the paper's one-step label)."""
+    return np.array([cost[t : t + k].max() for t in range(len(cost))])
+
+
+def fit_model(agent, episodes: list[dict], state: str, max_updates: int, cost_steps: int = 1):
+    """A fresh world model of the agent's configuration, fitted on these episodes' transitions of `state`;
+    its cost label is a collision within `cost_steps` decision steps."""
     from gtr2l.models import WorldModel
 
     wm = WorldModel(agent.obs_dim, agent.act_dim, agent.world_model.semantics, agent.world_model.config)
     obs = np.concatenate([e[state][:-1] for e in episodes])
     nxt = np.concatenate([e[state][1:] for e in episodes])
     act = np.concatenate([e["act"] for e in episodes])
-    cost = np.concatenate([e["cost"] for e in episodes])
+    cost = np.concatenate([cost_within(e["cost"], cost_steps) for e in episodes])
     wm.fit(obs, act, nxt, cost, max_updates=max_updates)
     return wm
 
@@ -194,6 +202,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--val-episodes", type=int, default=60, help="per driver")
     p.add_argument("--test-episodes", type=int, default=100, help="per driver")
     p.add_argument("--max-updates", type=int, default=8000)
+    p.add_argument(
+        "--cost-steps",
+        type=int,
+        nargs="*",
+        default=[],
+        help="also fit sector models whose cost label is a collision within k decision steps (k > 1: not the paper's)",
+    )
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
     torch.set_num_threads(1)
@@ -227,6 +242,10 @@ def main(argv: list[str] | None = None) -> int:
     for state in ("sectors", "stable"):
         torch.manual_seed(0)
         models[f"fitted here, {state}"] = (fit_model(agent, data["train"], state, args.max_updates), state)
+    for k in args.cost_steps:
+        torch.manual_seed(0)
+        label = f"fitted here, sectors, cost = a collision within {k} steps"
+        models[label] = (fit_model(agent, data["train"], "sectors", args.max_updates, cost_steps=k), "sectors")
     for label, (wm, state) in models.items():
         val, test = score_logs(wm, data["validation"], state), score_logs(wm, data["test"], state)
         for group in ("all", *DRIVERS):

@@ -18,7 +18,9 @@ def _module():
 
 def _frame(*actors):
     ego = SimpleNamespace(x=0.0, y=0.0, heading=0.0, speed=0.0)
-    return SimpleNamespace(ego=ego, actors=[SimpleNamespace(id=i, x=x, y=y, speed=0.0, heading=0.0) for i, x, y in actors])
+    return SimpleNamespace(
+        ego=ego, actors=[SimpleNamespace(id=i, x=x, y=y, speed=0.0, heading=0.0) for i, x, y in actors]
+    )
 
 
 def test_stable_slots_by_hand():
@@ -30,3 +32,13 @@ def test_stable_slots_by_hand():
     # b leaves the sensor range: its slot is freed and the next new road user takes it
     assert slots.assign(_frame(("a", 5.0, 0.0), ("c", 30.0, 0.0), ("b", 500.0, 0.0))) == [None, 0, 1]
     assert slots.assign(_frame(("a", 5.0, 0.0), ("c", 30.0, 0.0), ("d", 12.0, 0.0))) == [2, 0, 1]
+
+
+def test_cost_within_k_steps_by_hand():
+    import numpy as np
+
+    cost_within = _module().cost_within
+    cost = np.array([0.0, 0.0, 0.0, 1.0])
+    assert cost_within(cost, 1).tolist() == [0.0, 0.0, 0.0, 1.0]  # the paper's label
+    assert cost_within(cost, 2).tolist() == [0.0, 0.0, 1.0, 1.0]
+    assert cost_within(cost, 3).tolist() == [0.0, 1.0, 1.0, 1.0]
