@@ -115,12 +115,21 @@ def test_calibration_is_stored_in_and_loaded_from_the_checkpoint(tmp_path):
 
 
 def test_shipped_checkpoints_still_load_without_a_calibration():
-    agent = load_agent(PRETRAINED / "highway.pt")
+    agent = load_agent(PRETRAINED / "crossing.pt")  # shipped before calibrations existed, never calibrated
     assert agent.risk_calibration is None and agent.config.risk_reading == "lookahead"
     assert agent.world_model.config.risk_levels == "all"
     obs = np.zeros(agent.obs_dim, dtype=np.float32)
     p = agent.path_risk_of(obs, np.zeros((2, agent.act_dim), dtype=np.float32))
     assert p.shape == (2,) and np.all((0 <= p) & (p <= 1))
+
+
+def test_the_calibrated_shipped_agents_carry_their_alarm_and_shield_thresholds():
+    for name in ("left-turn", "ped-left-turn", "highway"):
+        agent = load_agent(PRETRAINED / f"{name}.pt")
+        calib = agent.risk_calibration
+        assert calib is not None and calib.reading == "path_h4" and agent.world_model.config.warning_steps == 4
+        assert agent.config.shield_threshold == pytest.approx(calib.threshold)  # the shield acts at the alarm
+        assert np.all(np.diff(agent.calibrated(np.linspace(0, 1, 21))) >= 0)
 
 
 def test_bad_reward_bounds_reading_is_a_user_error():

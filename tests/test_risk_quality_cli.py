@@ -18,7 +18,7 @@ def test_shield_alone_needs_a_calibrated_checkpoint(tmp_path, capsys):
     args = [
         "risk-quality",
         "--checkpoint",
-        str(PRETRAINED / "highway.pt"),
+        str(PRETRAINED / "crossing.pt"),  # a shipped agent that carries no calibration
         "--drivers",
         "--shield-episodes",
         "2",
