@@ -65,6 +65,7 @@ def rate_ci(x: np.ndarray, n_boot: int, rng: np.random.Generator) -> tuple[float
 def main(argv: list[str] | None = None) -> int:
     import torch
 
+    from gtr2l.agents import read_checkpoint
     from gtr2l.scenarios import get_spec, make_env
     from gtr2l.training.evaluate import evaluate_policy, make_policy
     from gtr2l.training.train import FINAL_NAME
@@ -74,6 +75,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--flow", default=None)
     p.add_argument("--runs", nargs="*", type=Path, default=[], help="finished run folders (with final.pt)")
     p.add_argument("--rule", nargs="*", default=[], help="rule-based drivers to add: idm, reference")
+    p.add_argument(
+        "--checkpoints", nargs="*", type=Path, default=[], help="agent checkpoint files to add (e.g. the shipped ones)"
+    )
     p.add_argument("--val-episodes", type=int, default=100)
     p.add_argument("--test-episodes", type=int, default=200)
     p.add_argument("--baseline", default="idm", help="row label prefix the paired differences are taken against")
@@ -89,6 +93,12 @@ def main(argv: list[str] | None = None) -> int:
     entries: list[tuple[str, str, str | None]] = [
         (run_label(d), json.loads((d / "config.json").read_text())["method"], str(d / FINAL_NAME)) for d in args.runs
     ]
+    for ckpt in args.checkpoints:
+        if not ckpt.is_file():
+            print(f"error: {ckpt}: no such checkpoint file; pass an agent checkpoint (.pt)", file=sys.stderr)
+            return 2
+        method = read_checkpoint(ckpt)["method"]
+        entries.append((f"{method} {ckpt.name}", method, str(ckpt)))
     entries += [(m, m, None) for m in args.rule]
     blocks = {
         "validation": [VALIDATION_BASE + i for i in range(args.val_episodes)],
@@ -101,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
         for label, method, checkpoint in entries:
             policy = make_policy(method, env, checkpoint, shield=True)
             for split, seeds in blocks.items():
-                if split == "validation" and checkpoint is None:
+                if split == "validation" and (checkpoint is None or not seeds):
                     continue  # nothing to choose for a rule-based driver
                 recs = evaluate_policy(env, policy, seeds, desc=f"{label} {split}")
                 outcome[label, split] = {
@@ -144,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
             f"| {label} | {val_cell} | {sr[0]:.3f} [{sr[1]:.3f}, {sr[2]:.3f}] | {cr[0]:.3f} [{cr[1]:.3f}, {cr[2]:.3f}] | {diff} |"
         )
     chosen = max(
-        (lab for lab, _, ck in entries if ck is not None),
+        (lab for lab, _, ck in entries if (lab, "validation") in outcome),
         key=lambda lab: (outcome[lab, "validation"]["success"].mean(), -outcome[lab, "validation"]["collision"].mean()),
         default=None,
     )
@@ -161,5 +171,16 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def cli() -> int:
+    """main(), with a bad checkpoint or scenario as one line and exit code 2."""
+    from gtr2l.errors import UserError
+
+    try:
+        return main()
+    except UserError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli())

@@ -32,3 +32,17 @@ def test_a_folder_that_is_not_a_finished_run_is_exit_2(tmp_path, capsys):
     mod = _held_out()
     assert mod.main(["--scenario", "left-turn", "--runs", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
     assert "is not a finished run" in capsys.readouterr().err
+
+
+def test_a_missing_or_broken_checkpoint_is_exit_2(tmp_path, capsys, monkeypatch):
+    mod = _held_out()
+    missing = tmp_path / "none.pt"
+    assert mod.main(["--scenario", "left-turn", "--checkpoints", str(missing), "--out", str(tmp_path / "o")]) == 2
+    assert "none.pt: no such checkpoint file" in capsys.readouterr().err
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a checkpoint")
+    monkeypatch.setattr(
+        "sys.argv", ["held_out.py", "--scenario", "left-turn", "--checkpoints", str(junk), "--out", "x"]
+    )
+    assert mod.cli() == 2
+    assert "junk.pt" in capsys.readouterr().err
