@@ -108,15 +108,16 @@ class AppSetup:
             return "no trained agent for this scenario: no live risk or shadow" if driver.human else ""
         from gtr2l.agents import read_checkpoint
 
+        from gtr2l.training.pretrained import shipped_evaluation, shipped_evaluation_version, target_shortfall
+
         trained_on = read_checkpoint(path).get("scenario_version") or 1
-        if trained_on < spec.version:
+        evaluation = shipped_evaluation(path)
+        measured_now = evaluation is not None and shipped_evaluation_version(path) == spec.version
+        if trained_on < spec.version and not measured_now:
             return (
                 f"agent trained on an earlier version of {spec.name} (v{trained_on}, now v{spec.version}): "
                 "expect mistakes"
             )
-        from gtr2l.training.pretrained import shipped_evaluation, target_shortfall
-
-        evaluation = shipped_evaluation(path)
         if evaluation is not None:  # a shipped agent: judged by its held-out evaluation against its target
             shortfall = target_shortfall(spec, evaluation)
             return f"agent below its target ({shortfall} on held-out seeds): expect mistakes" if shortfall else ""

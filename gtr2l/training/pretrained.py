@@ -63,6 +63,21 @@ def agent_metrics(info: dict) -> dict:
     return next(iter(info["evaluation"]["metrics"].values()))["mean"]
 
 
+def evaluated_version(info: dict, checkpoint: Path) -> int:
+    """The scenario version a shipped agent's evaluation rows were measured on: recorded in its json since
+    `--reevaluate` existed; before that, the version the agent was trained (and then evaluated) on."""
+    recorded = info.get("evaluation", {}).get("scenario_version")
+    return int(recorded) if recorded else int(read_checkpoint(checkpoint).get("scenario_version") or 1)
+
+
+def shipped_evaluation_version(checkpoint: Path) -> int | None:
+    """`evaluated_version` of the json beside a shipped checkpoint (None without one)."""
+    try:
+        return evaluated_version(json.loads(Path(checkpoint).with_suffix(".json").read_text()), Path(checkpoint))
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
 def shipped_evaluation(checkpoint: Path) -> dict | None:
     """`agent_metrics` of the .json beside a shipped checkpoint, or None when there is no such record (e.g. a
     run's own checkpoint)."""
@@ -147,6 +162,7 @@ def export(run_dir: Path, episodes: int, compare: list[str], note: str = "") -> 
         "evaluation": {
             "episodes": episodes,
             "episode_seeds": f"evaluate.episode_seeds(0, {episodes})",
+            "scenario_version": spec.version,
             "metrics": metrics,
         },
         "note": note,
@@ -189,8 +205,9 @@ def install_calibrated(checkpoint: Path, command: str = "") -> Path:
         )
     info = json.loads(js.read_text())
     agent = load_agent(checkpoint, spec)
+    evaluated_on = evaluated_version(info, out)
     agent.save(out)
-    if agent.scenario_version == spec.version:
+    if evaluated_on == spec.version:
         episodes = int(info["evaluation"]["episodes"])
         entries: list[tuple[str, str | None]] = [("gtr2l (shield)", str(out)), ("gtr2l (no shield)", str(out))]
         info["evaluation"]["metrics"].update(evaluate_methods(spec, info["training"]["flow"], entries, episodes))
@@ -198,7 +215,7 @@ def install_calibrated(checkpoint: Path, command: str = "") -> Path:
     else:  # its rows and the comparison rows were measured on an earlier version: re-running only its own would
         # compare across versions
         rows = (
-            f"the rows were measured before this calibration, on scenario version {agent.scenario_version} (now "
+            f"the rows were measured before this calibration, on scenario version {evaluated_on} (now "
             f"{spec.version}); they were not re-evaluated, so the shield row is the shield before calibration"
         )
     cfg = state["config"]
@@ -212,10 +229,46 @@ def install_calibrated(checkpoint: Path, command: str = "") -> Path:
         "shield_threshold": cfg.get("shield_threshold"),
         "shield_noise": cfg.get("shield_noise"),
         "command": command,
-        "rows_reevaluated": agent.scenario_version == spec.version,
+        "rows_reevaluated": evaluated_on == spec.version,
         "rows": rows,
     }
     info["size_bytes"] = out.stat().st_size
+    js.write_text(json.dumps(info, indent=2) + "\n")
+    return out
+
+
+def reevaluate(scenario: str, episodes: int) -> Path:
+    """Re-measure a shipped agent on the scenario as it is now: its own rows and the rule-based ones (IDM, and
+    the reference driver on S1-S5) on `episodes` evaluation seeds. Rows whose checkpoint is not kept (e.g. SAC
+    of the same budget) cannot be re-run: they move to `evaluation.earlier`, with the version they were
+    measured on, so that no table compares across versions."""
+    from gtr2l.training.evaluate import RULE_METHODS
+
+    spec = get_spec(scenario)
+    out = pretrained_path(spec.name)
+    js = out.with_suffix(".json")
+    if not out.is_file() or not js.is_file():
+        raise UserError(f"no shipped agent for {spec.name} ({out}); ship one with `main.py pretrained RUN_DIR`")
+    info = json.loads(js.read_text())
+    method = info["training"]["method"]
+    before = info["evaluation"]
+    entries: list[tuple[str, str | None]] = [(f"{method} (shield)", str(out))]
+    if method == "gtr2l":
+        entries.append(("gtr2l (no shield)", str(out)))
+    rules = [m for m in RULE_METHODS if m in before["metrics"] or (m == "reference" and spec.paper_index <= 5)]
+    entries += [(m, None) for m in rules]
+    metrics = evaluate_methods(spec, info["training"]["flow"], entries, episodes)
+    kept = {label: m for label, m in before["metrics"].items() if label not in metrics}
+    earlier = dict(before.get("earlier", {}))
+    if kept:
+        earlier[f"version {evaluated_version(info, out)}, {before['episodes']} episodes"] = kept
+    info["evaluation"] = {
+        "episodes": episodes,
+        "episode_seeds": f"evaluate.episode_seeds(0, {episodes})",
+        "scenario_version": spec.version,
+        "metrics": metrics,
+        **({"earlier": earlier} if earlier else {}),
+    }
     js.write_text(json.dumps(info, indent=2) + "\n")
     return out
 
@@ -233,12 +286,13 @@ def write_readme() -> Path:
         "300-1000 episodes on a shared 2-core CPU (the paper trains 1000 episodes over several seeds): read the",
         "numbers as such.",
         "",
-        "Scenario version: the one the agent was trained and evaluated on, and the current one; an agent trained on",
-        "an earlier version still loads and drives, but its numbers are not those of the current scenario. Target:",
+        "Scenario version: the one the agent was trained on, the one its rows were measured on (`main.py pretrained",
+        "--reevaluate SCENARIO` re-measures the agent's and the rule-based rows on the current one), and the current",
+        "one; rows that could not be re-run keep the version they were measured on. Target:",
         "issue 15's held-out target for a shipped agent (`SHIPPING_TARGETS`; S1-S3 SR >= 0.95 and CR <= 0.03, S4-S6",
         "SR >= 0.9), checked on the agent's own row; the app says when an agent misses it.",
         "",
-        "| scenario | version (trained / now) | training (episodes / env steps / wall) | method | DS | SR | CR | VR | "
+        "| scenario | version (trained / evaluated / now) | training (episodes / env steps / wall) | method | DS | SR | CR | VR | "
         "mean speed (m/s) | mean abs acc (m/s²) |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -248,16 +302,23 @@ def write_readme() -> Path:
         spec = get_spec(t["scenario"])
         trained_on = read_checkpoint(js.with_suffix(".pt")).get("scenario_version") or 1
         budget = f"{t['episodes']} / {t['env_steps']} / {t['wall_s'] / 60:.0f} min"
-        for label, m in info["evaluation"]["metrics"].items():
+        evaluated_on = evaluated_version(info, js.with_suffix(".pt"))
+        rows = [(label, m) for label, m in info["evaluation"]["metrics"].items()]
+        for when, old_rows in info["evaluation"].get("earlier", {}).items():
+            rows += [(f"{label} ({when}, not re-measured)", m) for label, m in old_rows.items()]
+        for label, m in rows:
             v = m["mean"]
             lines.append(
-                f"| {t['scenario']} | {trained_on} / {spec.version} | {budget} | {label} | {v['DS']:.2f} | "
-                f"{v['SR']:.2f} | {v['CR']:.2f} | {v['VR']:.2f} | {v['speed']:.1f} | {v['abs_acc']:.2f} |"
+                f"| {t['scenario']} | {trained_on} / {evaluated_on} / {spec.version} | {budget} | {label} | "
+                f"{v['DS']:.2f} | {v['SR']:.2f} | {v['CR']:.2f} | {v['VR']:.2f} | {v['speed']:.1f} | "
+                f"{v['abs_acc']:.2f} |"
             )
         shortfall = target_shortfall(spec, agent_metrics(info))
         verdict = f"misses its target ({shortfall})" if shortfall else "meets its target"
         if trained_on < spec.version:
             verdict += f"; trained on version {trained_on}, the scenario is at {spec.version}"
+        if evaluated_on < spec.version:
+            verdict += f"; evaluated on version {evaluated_on}"
         note = f"{info['note']}; " if info.get("note") else ""
         if info.get("risk_calibration"):
             c = info["risk_calibration"]
@@ -293,6 +354,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="instead of a run: ship this calibrated copy of a shipped agent (main.py risk-quality --write-checkpoint)",
     )
     p.add_argument("--calibration-command", default="", help="the risk-quality command that wrote --calibrated")
+    p.add_argument(
+        "--reevaluate",
+        default=None,
+        metavar="SCENARIO",
+        help="instead of a run: re-measure the shipped agent of SCENARIO (and IDM / the reference driver) on the "
+        "scenario as it is now, on --episodes evaluation seeds",
+    )
     p.add_argument("--episodes", type=int, default=20, help="evaluation episodes on fresh seeds")
     p.add_argument("--compare", nargs="*", default=["idm"], help="idm and/or METHOD:RUN_DIR of a baseline run")
     p.add_argument("--note", default="", help="free text stored in the json (e.g. 'briefly trained')")
@@ -301,8 +369,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """`main.py pretrained`: export the run's agent, evaluate it beside --compare, rewrite the README table."""
     torch.set_num_threads(1)
-    if (args.run_dir is None) == (args.calibrated is None):
-        raise UserError("give a training run folder, or --calibrated FILE (not both)")
+    if sum(x is not None for x in (args.run_dir, args.calibrated, args.reevaluate)) != 1:
+        raise UserError("give one of: a training run folder, --calibrated FILE, --reevaluate SCENARIO")
+    if args.reevaluate is not None:
+        out = reevaluate(args.reevaluate, args.episodes)
+        print(f"wrote {out.with_suffix('.json')}; table in {write_readme()}")
+        return 0
     if args.calibrated is not None:
         out = install_calibrated(args.calibrated, args.calibration_command)
         print(f"wrote {out} and {out.with_suffix('.json')}; table in {write_readme()}")

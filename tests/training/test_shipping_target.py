@@ -120,10 +120,16 @@ def test_a_calibration_of_the_shipped_agent_is_shipped_and_recorded(tmp_path, mo
     assert pretrained.main(["--calibrated", str(tmp_path / "plain.pt")]) == 2
     assert "carries no risk calibration" in capsys.readouterr().err
     assert (shipped / "left-turn.pt").read_bytes() == before
-    with pytest.raises(UserError, match="not both"):
+    with pytest.raises(UserError, match="give one of"):
         pretrained.run(
             argparse.Namespace(
-                run_dir=Path("x"), calibrated=Path("y"), calibration_command="", episodes=1, compare=[], note=""
+                run_dir=Path("x"),
+                calibrated=Path("y"),
+                reevaluate=None,
+                calibration_command="",
+                episodes=1,
+                compare=[],
+                note="",
             )
         )
 
@@ -157,3 +163,37 @@ def test_a_resaved_agent_keeps_the_scenario_version_it_was_trained_on(tmp_path, 
     assert got["evaluation"]["metrics"] == info["evaluation"]["metrics"]
     assert got["risk_calibration"]["rows_reevaluated"] is False
     assert "its rows were measured before the calibration" in (shipped / "README.md").read_text()
+
+
+def test_reevaluate_measures_an_old_agent_on_the_scenario_as_it_is_now(tmp_path, monkeypatch):
+    from app import session_setup
+    from gtr2l.training import pretrained
+
+    shipped = tmp_path / "pretrained"
+    shipped.mkdir()
+    shutil.copy(ROOT / "gtr2l" / "pretrained" / "crossing.pt", shipped / "crossing.pt")  # trained on version 1
+    info = json.loads((ROOT / "gtr2l" / "pretrained" / "crossing.json").read_text())
+    (shipped / "crossing.json").write_text(json.dumps(info))
+    monkeypatch.setattr(pretrained, "PRETRAINED_DIR", shipped)
+    spec = get_spec("crossing")
+    setup = session_setup.AppSetup(argparse.Namespace(checkpoint=None), "crossing")
+    monkeypatch.setattr(setup, "checkpoint", lambda spec: shipped / "crossing.pt")
+    driver = SimpleNamespace(name="agent", human=False)
+    assert "trained on an earlier version" in setup.notice(spec, driver)
+
+    assert pretrained.main(["--reevaluate", "crossing", "--episodes", "2"]) == 0
+    got = json.loads((shipped / "crossing.json").read_text())["evaluation"]
+    assert got["scenario_version"] == spec.version and got["episodes"] == 2
+    assert set(got["metrics"]) == {"gtr2l (shield)", "gtr2l (no shield)", "idm", "reference"}
+    # SAC's checkpoint is not kept: its row stays, with the version and size it was measured on
+    assert (
+        got["earlier"]["version 1, 40 episodes"]["sac (same budget)"]
+        == info["evaluation"]["metrics"]["sac (same budget)"]
+    )
+    readme = (shipped / "README.md").read_text()
+    assert f"| crossing | 1 / {spec.version} / {spec.version} |" in readme
+    assert "sac (same budget) (version 1, 40 episodes, not re-measured)" in readme
+    # measured on today's version, the agent is judged by its target, not by the version it was trained on
+    notice = setup.notice(spec, driver)
+    assert "earlier version" not in notice
+    assert notice == "" or "below its target" in notice
