@@ -107,7 +107,6 @@ class AppSetup:
         if path is None:
             return "no trained agent for this scenario: no live risk or shadow" if driver.human else ""
         from gtr2l.agents import read_checkpoint
-
         from gtr2l.training.pretrained import shipped_evaluation, shipped_evaluation_version, target_shortfall
 
         trained_on = read_checkpoint(path).get("scenario_version") or 1
