@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -269,8 +270,18 @@ def reevaluate(scenario: str, episodes: int) -> Path:
         "metrics": metrics,
         **({"earlier": earlier} if earlier else {}),
     }
+    info["note"] = note_after_reevaluation(info.get("note", ""), episodes, spec.version)
     js.write_text(json.dumps(info, indent=2) + "\n")
     return out
+
+
+def note_after_reevaluation(note: str, episodes: int, version: int) -> str:
+    """The json's note with its evaluation size brought up to date (the rest of it stays as written)."""
+    now = f"re-evaluated on {episodes} episodes of version {version} (main.py pretrained --reevaluate)"
+    new, n = re.subn(
+        r"(re-)?evaluated on \d+ (held-out )?episodes( of version \d+ \(main\.py pretrained --reevaluate\))?", now, note
+    )
+    return new if n else (f"{note}; {now}" if note else now)
 
 
 def write_readme() -> Path:

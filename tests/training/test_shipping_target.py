@@ -173,6 +173,14 @@ def test_reevaluate_measures_an_old_agent_on_the_scenario_as_it_is_now(tmp_path,
     shipped.mkdir()
     shutil.copy(ROOT / "gtr2l" / "pretrained" / "crossing.pt", shipped / "crossing.pt")  # trained on version 1
     info = json.loads((ROOT / "gtr2l" / "pretrained" / "crossing.json").read_text())
+    row = info["evaluation"]["metrics"]["gtr2l (shield)"]
+    # the json as written when the agent was shipped: measured on its own version 1, beside a SAC row
+    info["evaluation"] = {
+        "episodes": 40,
+        "episode_seeds": "evaluate.episode_seeds(0, 40)",
+        "metrics": {"gtr2l (shield)": row, "gtr2l (no shield)": row, "idm": row, "sac (same budget)": row},
+    }
+    info["note"] = "one seed; evaluated on 40 episodes"
     (shipped / "crossing.json").write_text(json.dumps(info))
     monkeypatch.setattr(pretrained, "PRETRAINED_DIR", shipped)
     spec = get_spec("crossing")
@@ -184,6 +192,8 @@ def test_reevaluate_measures_an_old_agent_on_the_scenario_as_it_is_now(tmp_path,
     assert pretrained.main(["--reevaluate", "crossing", "--episodes", "2"]) == 0
     got = json.loads((shipped / "crossing.json").read_text())["evaluation"]
     assert got["scenario_version"] == spec.version and got["episodes"] == 2
+    note = json.loads((shipped / "crossing.json").read_text())["note"]
+    assert "evaluated on 40 episodes" not in note and f"re-evaluated on 2 episodes of version {spec.version}" in note
     assert set(got["metrics"]) == {"gtr2l (shield)", "gtr2l (no shield)", "idm", "reference"}
     # SAC's checkpoint is not kept: its row stays, with the version and size it was measured on
     assert (
