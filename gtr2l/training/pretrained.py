@@ -271,6 +271,12 @@ def reevaluate(scenario: str, episodes: int) -> Path:
         **({"earlier": earlier} if earlier else {}),
     }
     info["note"] = note_after_reevaluation(info.get("note", ""), episodes, spec.version)
+    if info.get("risk_calibration"):  # the agent's rows now include its calibrated shield
+        info["risk_calibration"]["rows_reevaluated"] = True
+        info["risk_calibration"]["rows"] = (
+            f"the agent's rows were re-evaluated with this calibration on version {spec.version} "
+            "(main.py pretrained --reevaluate)"
+        )
     js.write_text(json.dumps(info, indent=2) + "\n")
     return out
 
