@@ -111,7 +111,7 @@ class AppSetup:
 
         trained_on = read_checkpoint(path).get("scenario_version") or 1
         evaluation = shipped_evaluation(path)
-        measured_now = evaluation is not None and shipped_evaluation_version(path) == spec.version
+        measured_now = evaluation is not None and shipped_evaluation_version(path, trained_on) == spec.version
         if trained_on < spec.version and not measured_now:
             return (
                 f"agent trained on an earlier version of {spec.name} (v{trained_on}, now v{spec.version}): "

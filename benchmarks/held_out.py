@@ -37,21 +37,14 @@ VALIDATION_BASE = 20_500_000
 TEST_BASE = 10_500_000
 
 
-def run_label(run_dir: Path) -> str:
-    """'<label> seed n' from the run's config.json (the grid's label, else the method)."""
+def run_entry(run_dir: Path) -> tuple[str, str, str]:
+    """('<label> seed n', method, checkpoint) of a finished run, from its config.json (the grid's label, else
+    the method)."""
+    from gtr2l.training.train import FINAL_NAME
+
     cfg = json.loads((run_dir / "config.json").read_text())
     label = (cfg.get("experiment") or {}).get("label") or cfg["method"]
-    return f"{label} seed {cfg['seed']}"
-
-
-def paired_difference(
-    a: np.ndarray, b: np.ndarray, n_boot: int, rng: np.random.Generator
-) -> tuple[float, float, float]:
-    """mean(a - b) and its 95 % percentile bootstrap interval over paired episodes."""
-    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
-    draws = [d[rng.integers(len(d), size=len(d))].mean() for _ in range(n_boot)]
-    lo, hi = np.quantile(draws, [0.025, 0.975])
-    return float(d.mean()), float(lo), float(hi)
+    return f"{label} seed {cfg['seed']}", cfg["method"], str(run_dir / FINAL_NAME)
 
 
 def rate_ci(x: np.ndarray, n_boot: int, rng: np.random.Generator) -> tuple[float, float, float]:
@@ -60,6 +53,13 @@ def rate_ci(x: np.ndarray, n_boot: int, rng: np.random.Generator) -> tuple[float
     draws = [x[rng.integers(len(x), size=len(x))].mean() for _ in range(n_boot)]
     lo, hi = np.quantile(draws, [0.025, 0.975])
     return float(x.mean()), float(lo), float(hi)
+
+
+def paired_difference(
+    a: np.ndarray, b: np.ndarray, n_boot: int, rng: np.random.Generator
+) -> tuple[float, float, float]:
+    """mean(a - b) and its 95 % percentile bootstrap interval over paired episodes."""
+    return rate_ci(np.asarray(a, dtype=float) - np.asarray(b, dtype=float), n_boot, rng)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -90,9 +90,7 @@ def main(argv: list[str] | None = None) -> int:
         if not (run_dir / FINAL_NAME).is_file():
             print(f"error: {run_dir} is not a finished run (no {FINAL_NAME}); pass a run folder", file=sys.stderr)
             return 2
-    entries: list[tuple[str, str, str | None]] = [
-        (run_label(d), json.loads((d / "config.json").read_text())["method"], str(d / FINAL_NAME)) for d in args.runs
-    ]
+    entries: list[tuple[str, str, str | None]] = [run_entry(d) for d in args.runs]
     for ckpt in args.checkpoints:
         if not ckpt.is_file():
             print(f"error: {ckpt}: no such checkpoint file; pass an agent checkpoint (.pt)", file=sys.stderr)

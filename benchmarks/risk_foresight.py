@@ -32,10 +32,16 @@ sys.path.insert(0, str(ROOT))
 K = 4  # rollout steps (2 s at the 0.5 s decision interval)
 
 
-def nearest_distance(obs: np.ndarray, dist_idx: np.ndarray, sensor_range: float) -> np.ndarray:
+def distances_m(obs: np.ndarray, sem) -> np.ndarray:
+    """Metres to each sector's road user (the sensor range where none), per row: StateSemantics.distances_m."""
+    import torch
+
+    return sem.distances_m(torch.as_tensor(np.asarray(obs), dtype=torch.float64)).numpy()
+
+
+def nearest_distance(obs: np.ndarray, sem) -> np.ndarray:
     """Metres to the nearest observed road user per row (sensor_range where none)."""
-    d = (obs[..., dist_idx] + 1.0) / 2.0 * sensor_range
-    return d.min(axis=-1)
+    return distances_m(obs, sem).min(axis=-1)
 
 
 def rollout(wm, obs0: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -90,7 +96,6 @@ def one_step_table(env, agent, spec, driver: str, seeds: list[int]) -> str:
     from tqdm import tqdm
 
     sem = agent.world_model.semantics
-    idx, rng_m = np.array(sem.distance_indices), float(sem.sensor_range)
     cases: dict[str, list[tuple[float, float]]] = {
         "same road user, closing": [],
         "same road user": [],
@@ -102,9 +107,9 @@ def one_step_table(env, agent, spec, driver: str, seeds: list[int]) -> str:
         obs, acts, hit, occ = play(env, agent, driver, seed, spec)
         with torch.no_grad():
             pred = agent.world_model.predict(obs[:-1], acts).next_obs.numpy()
-        now, nxt, got = [(x[:, idx] + 1.0) / 2.0 * rng_m for x in (obs[:-1], obs[1:], pred)]
+        now, nxt, got = [distances_m(x, sem) for x in (obs[:-1], obs[1:], pred)]
         for t in range(len(acts)):
-            for k in range(len(idx)):
+            for k in range(len(sem.distance_indices)):
                 a, b = occ[t][k], occ[t + 1][k]
                 if a is None and b is None:
                     continue
@@ -152,7 +157,6 @@ def main(argv: list[str] | None = None) -> int:
     agent = load_agent(args.checkpoint)
     spec = get_spec(agent.scenario)
     sem = agent.world_model.semantics
-    dist_idx, rng_m = np.array(sem.distance_indices), float(sem.sensor_range)
     env = make_env(spec.name)
     if args.one_step:
         try:
@@ -184,13 +188,13 @@ def main(argv: list[str] | None = None) -> int:
                 s_true, c_true = rollout(agent.world_model, obs[t], true_acts)
                 s_held, c_held = rollout(agent.world_model, obs[t], held)
                 k = len(true_acts)  # the step that contains the collision
-                real = nearest_distance(obs[t + k], dist_idx, rng_m)
+                real = nearest_distance(obs[t + k], sem)
                 rows[lead].append(
                     (
-                        nearest_distance(obs[t], dist_idx, rng_m),
+                        nearest_distance(obs[t], sem),
                         real,
-                        nearest_distance(s_true[k - 1], dist_idx, rng_m),
-                        nearest_distance(s_held[k - 1], dist_idx, rng_m),
+                        nearest_distance(s_true[k - 1], sem),
+                        nearest_distance(s_held[k - 1], sem),
                         c_true[k - 1],
                         c_held[k - 1],
                         c_true.max(),

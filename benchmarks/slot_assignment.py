@@ -74,24 +74,16 @@ class StableSlots:
 
 def stable_observation(frame, base_obs: np.ndarray, slots: list[int | None], spec) -> np.ndarray:
     """The scenario's observation with its six sector blocks replaced by the stable slots' road users."""
-    from gtr2l.scenarios.frame import wrap_angle
-    from gtr2l.scenarios.observation import EMPTY_SECTOR, FEATURES_PER_USER, _speed_feature, normalised_distance
+    from gtr2l.scenarios.observation import EMPTY_SECTOR, FEATURES_PER_USER, road_user_features
 
     ego = frame.ego
-    c, s = math.cos(ego.heading), math.sin(ego.heading)
     out = base_obs.copy()
     for k, i in enumerate(slots):
         if i is None:
             block = EMPTY_SECTOR
         else:
             a = frame.actors[i]
-            rx, ry = a.x - ego.x, a.y - ego.y
-            block = (
-                normalised_distance(math.hypot(rx, ry)),
-                math.atan2(-s * rx + c * ry, c * rx + s * ry) / math.pi,
-                _speed_feature(a.speed, spec.v_max),
-                wrap_angle(a.heading - ego.heading) / math.pi,
-            )
+            block = road_user_features(ego, a, math.hypot(a.x - ego.x, a.y - ego.y), spec.v_max)
         out[FEATURES_PER_USER * k : FEATURES_PER_USER * (k + 1)] = block
     return out
 

@@ -164,28 +164,27 @@ def sector_users(frame: Frame, choice: str = "nearest", band: str = "straight") 
     return best
 
 
+def road_user_features(ego, user, dist: float, v_max: float) -> tuple[float, float, float, float]:
+    """One road user's four features (distance, bearing, speed, relative heading), `dist` metres from the ego."""
+    c, s = math.cos(ego.heading), math.sin(ego.heading)
+    rx, ry = user.x - ego.x, user.y - ego.y
+    bearing = math.atan2(-s * rx + c * ry, c * rx + s * ry)
+    return (
+        normalised_distance(dist),
+        bearing / math.pi,
+        _speed_feature(user.speed, v_max),
+        wrap_angle(user.heading - ego.heading) / math.pi,
+    )
+
+
 def build_observation(frame: Frame, spec: ScenarioSpec) -> np.ndarray:
     """The state vector of the paper for this frame (float32, shape (spec.obs_dim,))."""
     ego = frame.ego
-    ex, ey, heading = ego.x, ego.y, ego.heading
-    c, s = math.cos(heading), math.sin(heading)
-    v_max, pi, atan2, actors = spec.v_max, math.pi, math.atan2, frame.actors
+    heading, v_max, actors = ego.heading, spec.v_max, frame.actors
     values: list[float] = []  # in layout order; one conversion to float32 costs less than a numpy write per value
     for hit in sector_users(frame, spec.sector_choice, spec.sector_band):
-        if hit is None:
-            values += EMPTY_SECTOR
-            continue
-        i, dist = hit
-        a = actors[i]
-        rx, ry = a.x - ex, a.y - ey
-        bearing = atan2(-s * rx + c * ry, c * rx + s * ry)
-        values += (
-            normalised_distance(dist),
-            bearing / pi,
-            _speed_feature(a.speed, v_max),
-            wrap_angle(a.heading - heading) / pi,
-        )
-    values += (_speed_feature(ego.speed, v_max), wrap_angle(heading) / pi)
+        values += EMPTY_SECTOR if hit is None else road_user_features(ego, actors[hit[0]], hit[1], v_max)
+    values += (_speed_feature(ego.speed, v_max), wrap_angle(heading) / math.pi)
     if spec.has_goal_feature:
         gd = _clip(frame.goal_distance, spec.d_max)
         values.append(2.0 * gd / spec.d_max - 1.0)

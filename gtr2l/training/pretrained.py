@@ -64,17 +64,18 @@ def agent_metrics(info: dict) -> dict:
     return next(iter(info["evaluation"]["metrics"].values()))["mean"]
 
 
-def evaluated_version(info: dict, checkpoint: Path) -> int:
+def evaluated_version(info: dict, trained_on: int) -> int:
     """The scenario version a shipped agent's evaluation rows were measured on: recorded in its json since
-    `--reevaluate` existed; before that, the version the agent was trained (and then evaluated) on."""
+    `--reevaluate` existed; before that, `trained_on`, the version the agent was trained (and then evaluated) on."""
     recorded = info.get("evaluation", {}).get("scenario_version")
-    return int(recorded) if recorded else int(read_checkpoint(checkpoint).get("scenario_version") or 1)
+    return int(recorded) if recorded else int(trained_on)
 
 
-def shipped_evaluation_version(checkpoint: Path) -> int | None:
-    """`evaluated_version` of the json beside a shipped checkpoint (None without one)."""
+def shipped_evaluation_version(checkpoint: Path, trained_on: int) -> int | None:
+    """`evaluated_version` of the json beside a shipped checkpoint trained on version `trained_on` (None
+    without a json)."""
     try:
-        return evaluated_version(json.loads(Path(checkpoint).with_suffix(".json").read_text()), Path(checkpoint))
+        return evaluated_version(json.loads(Path(checkpoint).with_suffix(".json").read_text()), trained_on)
     except (OSError, ValueError, KeyError, TypeError):
         return None
 
@@ -199,14 +200,15 @@ def install_calibrated(checkpoint: Path, command: str = "") -> Path:
     js = out.with_suffix(".json")
     if not out.is_file() or not js.is_file():
         raise UserError(f"no shipped agent for {spec.name} ({out}); ship one with `main.py pretrained RUN_DIR`")
-    if not _same_networks(state, read_checkpoint(out)):
+    shipped = read_checkpoint(out)
+    if not _same_networks(state, shipped):
         raise UserError(
             f"{checkpoint} does not hold the networks of the shipped {out.name}: calibrate the shipped agent "
             f"(`main.py risk-quality --checkpoint {out} ... --write-checkpoint FILE`)"
         )
     info = json.loads(js.read_text())
     agent = load_agent(checkpoint, spec)
-    evaluated_on = evaluated_version(info, out)
+    evaluated_on = evaluated_version(info, shipped.get("scenario_version") or 1)
     agent.save(out)
     if evaluated_on == spec.version:
         episodes = int(info["evaluation"]["episodes"])
@@ -262,7 +264,8 @@ def reevaluate(scenario: str, episodes: int) -> Path:
     kept = {label: m for label, m in before["metrics"].items() if label not in metrics}
     earlier = dict(before.get("earlier", {}))
     if kept:
-        earlier[f"version {evaluated_version(info, out)}, {before['episodes']} episodes"] = kept
+        trained_on = read_checkpoint(out).get("scenario_version") or 1
+        earlier[f"version {evaluated_version(info, trained_on)}, {before['episodes']} episodes"] = kept
     info["evaluation"] = {
         "episodes": episodes,
         "episode_seeds": f"evaluate.episode_seeds(0, {episodes})",
@@ -319,7 +322,7 @@ def write_readme() -> Path:
         spec = get_spec(t["scenario"])
         trained_on = read_checkpoint(js.with_suffix(".pt")).get("scenario_version") or 1
         budget = f"{t['episodes']} / {t['env_steps']} / {t['wall_s'] / 60:.0f} min"
-        evaluated_on = evaluated_version(info, js.with_suffix(".pt"))
+        evaluated_on = evaluated_version(info, trained_on)
         rows = [(label, m) for label, m in info["evaluation"]["metrics"].items()]
         for when, old_rows in info["evaluation"].get("earlier", {}).items():
             rows += [(f"{label} ({when}, not re-measured)", m) for label, m in old_rows.items()]

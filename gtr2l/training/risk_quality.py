@@ -496,6 +496,19 @@ def use_reading(agent, name: str, calibration) -> None:
     agent.risk_calibration = calibration
 
 
+def apply_shield_settings(agent, args: argparse.Namespace) -> None:
+    """The shield's settings from the command line. It scores the calibrated risk, so its threshold is on that
+    scale: the calibrated alarm threshold (the shield acts when the overlay alarms) unless --shield-threshold
+    chose another; candidate noise and perturbed dimensions stay the checkpoint's unless given."""
+    agent.config.shield_threshold = (
+        agent.risk_calibration.threshold if args.shield_threshold is None else args.shield_threshold
+    )
+    if args.shield_noise is not None:
+        agent.config.shield_noise = args.shield_noise
+    if args.shield_perturb is not None:
+        agent.config.shield_perturb = args.shield_perturb
+
+
 def run(args: argparse.Namespace) -> int:
     import json
 
@@ -601,13 +614,7 @@ def run(args: argparse.Namespace) -> int:
         shield = None
         if args.shield_episodes:
             use_reading(agent, args.warning_reading, calibs["warning"])
-            agent.config.shield_threshold = (
-                calibs["warning"].threshold if args.shield_threshold is None else args.shield_threshold
-            )
-            if args.shield_noise is not None:
-                agent.config.shield_noise = args.shield_noise
-            if args.shield_perturb is not None:
-                agent.config.shield_perturb = args.shield_perturb
+            apply_shield_settings(agent, args)
             shield = shield_comparison(
                 env, agent, [args.test_seed_base + args.shield_first_seed + i for i in range(args.shield_episodes)]
             )
@@ -655,15 +662,7 @@ def run(args: argparse.Namespace) -> int:
     if args.write_checkpoint is not None:
         reading = "path" if args.checkpoint_reading == "paper" else args.warning_reading
         use_reading(agent, reading, calibs["calibrated" if args.checkpoint_reading == "paper" else "warning"])
-        # The shield now scores the calibrated risk, so its threshold is on that scale: the alarm threshold
-        # (the shield acts when the overlay alarms) unless --shield-threshold chose another.
-        agent.config.shield_threshold = (
-            agent.risk_calibration.threshold if args.shield_threshold is None else args.shield_threshold
-        )
-        if args.shield_noise is not None:
-            agent.config.shield_noise = args.shield_noise
-        if args.shield_perturb is not None:
-            agent.config.shield_perturb = args.shield_perturb
+        apply_shield_settings(agent, args)
         agent.save(args.write_checkpoint)
         print(
             f"wrote {args.write_checkpoint} (overlay reading {reading}, alarm threshold "
@@ -687,13 +686,7 @@ def run_shield_only(args, agent, spec, out: Path) -> int:
             f"{args.checkpoint} carries no risk calibration; write one first with "
             "`main.py risk-quality --checkpoint ... --write-checkpoint FILE`"
         )
-    agent.config.shield_threshold = (
-        agent.risk_calibration.threshold if args.shield_threshold is None else args.shield_threshold
-    )
-    if args.shield_noise is not None:
-        agent.config.shield_noise = args.shield_noise
-    if args.shield_perturb is not None:
-        agent.config.shield_perturb = args.shield_perturb
+    apply_shield_settings(agent, args)
     env = make_env(spec.name, flow=args.flow)
     try:
         first = args.test_seed_base + args.shield_first_seed

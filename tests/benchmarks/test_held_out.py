@@ -2,24 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
 
-
-def _held_out():
-    spec = importlib.util.spec_from_file_location("held_out", ROOT / "benchmarks" / "held_out.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_paired_difference_and_rate_by_hand():
-    mod = _held_out()
+def test_paired_difference_and_rate_by_hand(load_benchmark):
+    mod = load_benchmark("held_out")
     rng = np.random.default_rng(0)
     a, b = np.array([1, 1, 0, 1]), np.array([1, 0, 0, 0])
     d, lo, hi = mod.paired_difference(a, b, 500, rng)
@@ -28,14 +16,14 @@ def test_paired_difference_and_rate_by_hand():
     assert mod.rate_ci(np.ones(5), 100, rng) == (1.0, 1.0, 1.0)
 
 
-def test_a_folder_that_is_not_a_finished_run_is_exit_2(tmp_path, capsys):
-    mod = _held_out()
+def test_a_folder_that_is_not_a_finished_run_is_exit_2(load_benchmark, tmp_path, capsys):
+    mod = load_benchmark("held_out")
     assert mod.main(["--scenario", "left-turn", "--runs", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
     assert "is not a finished run" in capsys.readouterr().err
 
 
-def test_a_missing_or_broken_checkpoint_is_exit_2(tmp_path, capsys, monkeypatch):
-    mod = _held_out()
+def test_a_missing_or_broken_checkpoint_is_exit_2(load_benchmark, tmp_path, capsys, monkeypatch):
+    mod = load_benchmark("held_out")
     missing = tmp_path / "none.pt"
     assert mod.main(["--scenario", "left-turn", "--checkpoints", str(missing), "--out", str(tmp_path / "o")]) == 2
     assert "none.pt: no such checkpoint file" in capsys.readouterr().err

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -11,25 +10,21 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _foresight():
-    spec = importlib.util.spec_from_file_location("risk_foresight", ROOT / "benchmarks" / "risk_foresight.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_nearest_distance_by_hand():
-    mod = _foresight()
+def test_nearest_distance_by_hand(load_benchmark):
+    mod = load_benchmark("risk_foresight")
     obs = np.zeros((2, 8))
     obs[0, [0, 4]] = [-0.5, 0.0]  # (d + 1) / 2 * 40 m: 10 m and 20 m
     obs[1, [0, 4]] = [1.0, 1.0]  # nobody: the sensor range
-    assert mod.nearest_distance(obs, np.array([0, 4]), 40.0) == pytest.approx([10.0, 40.0])
+    from gtr2l.models import StateSemantics
+
+    sem = StateSemantics(distance_indices=(0, 4), sensor_range=40.0)
+    assert mod.nearest_distance(obs, sem) == pytest.approx([10.0, 40.0])
 
 
-def test_rollout_follows_the_model_step_by_step():
+def test_rollout_follows_the_model_step_by_step(load_benchmark):
     from gtr2l.agents import load_agent
 
-    mod = _foresight()
+    mod = load_benchmark("risk_foresight")
     agent = load_agent(ROOT / "gtr2l" / "pretrained" / "left-turn.pt")
     obs0 = np.zeros(agent.obs_dim, dtype=np.float32)
     acts = np.stack([np.full(agent.act_dim, 0.5), np.full(agent.act_dim, -0.5)]).astype(np.float32)

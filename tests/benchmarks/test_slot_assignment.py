@@ -2,18 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
 from types import SimpleNamespace
-
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def _module():
-    spec = importlib.util.spec_from_file_location("slot_assignment", ROOT / "benchmarks" / "slot_assignment.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _frame(*actors):
@@ -23,8 +12,8 @@ def _frame(*actors):
     )
 
 
-def test_stable_slots_by_hand():
-    slots = _module().StableSlots(3)
+def test_stable_slots_by_hand(load_benchmark):
+    slots = load_benchmark("slot_assignment").StableSlots(3)
     # b is nearer (sooner at zero closing speed) than a: b takes slot 0, a slot 1
     assert slots.assign(_frame(("a", 20.0, 0.0), ("b", 10.0, 0.0))) == [1, 0, None]
     # a overtakes b in distance, and c arrives: a and b keep their slots, c takes the free one
@@ -34,10 +23,10 @@ def test_stable_slots_by_hand():
     assert slots.assign(_frame(("a", 5.0, 0.0), ("c", 30.0, 0.0), ("d", 12.0, 0.0))) == [2, 0, 1]
 
 
-def test_cost_within_k_steps_by_hand():
+def test_cost_within_k_steps_by_hand(load_benchmark):
     import numpy as np
 
-    cost_within = _module().cost_within
+    cost_within = load_benchmark("slot_assignment").cost_within
     cost = np.array([0.0, 0.0, 0.0, 1.0])
     assert cost_within(cost, 1).tolist() == [0.0, 0.0, 0.0, 1.0]  # the paper's label
     assert cost_within(cost, 2).tolist() == [0.0, 0.0, 1.0, 1.0]
