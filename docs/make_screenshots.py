@@ -44,15 +44,15 @@ CHECKPOINTS: dict[str, Path] = {}  # scenario -> checkpoint to use instead of th
 
 
 def _session(scenario: str, driver: str, seed: int, view, record: bool = False):
-    from app import cli
+    from app.session_setup import AppSetup, build_session
     from gtr2l.scenarios.registry import get_spec
 
     spec = get_spec(scenario)
     args = _args(
         scenario=scenario, driver=driver, seed=seed, no_record=not record, checkpoint=CHECKPOINTS.get(scenario)
     )
-    setup = cli.AppSetup(args, spec.name)
-    session = cli._session(spec, spec.flows[0], args, setup, [view] if view is not None else [], auto_next=None)
+    setup = AppSetup(args, spec.name)
+    session = build_session(spec, spec.flows[0], args, setup, [view] if view is not None else [], auto_next=None)
     session.sync_risk = True  # score every decision step (the live app scores on a worker thread)
     return session
 
