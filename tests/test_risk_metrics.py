@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gtr2l.scenarios.frame import EgoState, Frame, RoadUser
-from gtr2l.scenarios.ttc import inverse_ttc
+from gtr2l.scenarios.ttc import closest_gap, inverse_gap, inverse_ttc
 from gtr2l.training import risk_metrics as M
 from gtr2l.training.risk_quality import load_logs, save_logs
 
@@ -87,6 +87,23 @@ def test_inverse_ttc_by_hand():
     # entered at (20 - 3.15) / 10 = 1.685 s too
     assert t == pytest.approx(1 / 1.685, rel=1e-3)
     assert inverse_ttc(frame_with(car(3.0, 0.0, 10.0))) == pytest.approx(10.0)  # overlapping now: capped
+
+
+def test_closest_gap_by_hand():
+    # same lane, 20 m bumper gap closing at 5 m/s: after 3 s the gap is 20 - 15 = 5 m
+    assert closest_gap(frame_with(car(24.5, 0.0, 5.0)), horizon=3.0) == pytest.approx(5.0)
+    # one lane over, passing: the lateral gap 3.5 - (0.9 + 0.9) = 1.7 m stays once the longitudinal one closes
+    # (x gap 20 - 5 t <= 1.7 from t = 3.66 s on): the near miss inverse TTC scores 0
+    passing = frame_with(car(24.5, 3.5, 5.0))
+    assert inverse_ttc(passing) == 0.0
+    assert closest_gap(passing, horizon=6.0) == pytest.approx(1.7)
+    assert inverse_gap(passing, horizon=6.0) == pytest.approx(1 / 1.7)
+    # the crossing car of the TTC test overlaps from 1.685 s on: gap <= 0, scored at the floor
+    cross = frame_with(car(20.0, -20.0, 10.0, heading=math.pi / 2))
+    assert closest_gap(cross, horizon=3.0) <= 0.0 and inverse_gap(cross, horizon=3.0) == pytest.approx(10.0)
+    # at t = 1 s it is still 10 m short in both axes: gap max(10 - 3.15, 10 - 3.15) = 6.85
+    assert closest_gap(cross, horizon=1.0) == pytest.approx(6.85)
+    assert math.isinf(closest_gap(frame_with())) and inverse_gap(frame_with()) == 0.0
 
 
 def test_logs_round_trip_through_npz(tmp_path):

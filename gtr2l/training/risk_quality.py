@@ -16,6 +16,7 @@ Scores, all on the same decision steps and for the action the driver is about to
   pi_path_h{k}  k fixed steps, the given action first and the agent's deterministic policy after it
   warning       `--warning-reading` (default path_h4) through its own calibration: the warning option
   inv_ttc       the baseline: 1 / time-to-collision from the Frame (constant velocities, boxes in the ego frame)
+  inv_gap       the second kinematic baseline: 1 / the closest predicted gap (m) within 3 s, same assumptions
 
 Seeds: validation episodes use --val-seed-base + i (default 40 000 000) and test episodes --test-seed-base + i
 (default 30 000 000), disjoint from training (run_seed·100 000 + i, below 10^7), from `main.py evaluate`
@@ -38,7 +39,7 @@ import numpy as np
 
 from gtr2l.errors import UserError
 from gtr2l.scenarios.frame import Frame
-from gtr2l.scenarios.ttc import inverse_ttc
+from gtr2l.scenarios.ttc import inverse_gap, inverse_ttc
 from gtr2l.training import risk_metrics as M
 
 VALIDATION_SEED_BASE = 40_000_000  # not 20 000 000: the experiment grid picks models on 20 000 000 + 1000n + i
@@ -62,6 +63,7 @@ REPORT_SCORES = (
     "pi_path_h6",
     "warning",
     "inv_ttc",
+    "inv_gap",
 )
 DRIVERS = ("idm", "agent", "reference", "reckless")
 
@@ -154,6 +156,7 @@ class Scorer:
             out["kappa"], out["sigma_hat"] = float(p0.kappa[0]), float(p0.sigma_hat[0])
             out["aleatoric"], out["epistemic"] = float(p0.aleatoric_var[0]), float(p0.epistemic_var[0])
         out["inv_ttc"] = inverse_ttc(frame)
+        out["inv_gap"] = inverse_gap(frame)
         out["nearest_m"] = min(
             (math.hypot(u.x - frame.ego.x, u.y - frame.ego.y) for u in frame.actors), default=math.inf
         )
@@ -621,7 +624,9 @@ def run(args: argparse.Namespace) -> int:
     finally:
         env.close()
     table, val_table = markdown(rows), markdown(val_rows)
-    tradeoff = tradeoff_markdown(val, groups, tuple(n for n in ("path", "f_m", "warning", "inv_ttc") if n in scores))
+    tradeoff = tradeoff_markdown(
+        val, groups, tuple(n for n in ("path", "f_m", "warning", "inv_ttc", "inv_gap") if n in scores)
+    )
     (out / "tradeoff.md").write_text(
         "thresholds set on the validation episodes for each budget; reported on the test episodes\n\n" + tradeoff + "\n"
     )
