@@ -2,8 +2,9 @@
 inverse of the closest predicted gap (which also grades near misses).
 
 They need no learning and see only the current positions and velocities, so they are what the world model's
-risk is judged against (gtr2l.training.risk_quality) and what the app's overlay shows next to it, labelled, where it
-warns and the model does not. The one piece of gtr2l.models that reads a Frame rather than an observation.
+risk is judged against (gtr2l.training.risk_quality); inverse TTC is also what the app's overlay shows next to
+it, labelled, where it warns and the model does not. The one piece of the risk code that reads a Frame rather
+than an observation.
 """
 
 from __future__ import annotations
