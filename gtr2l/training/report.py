@@ -128,7 +128,7 @@ def table2(exp: Experiment) -> tuple[str, list[list]]:
     csv_rows = []
     for label in labels:
         for k, metric in enumerate(TABLE2_METRICS):
-            cells, means, stds = [], [], []
+            cells, means, stds = [], [], []  # stds: only configs with two or more seeds have one
             for c in configs:
                 runs = exp.finished(c.runs.get(label, []))
                 if metric == "VR" and not c.has_lights or not runs:
@@ -144,10 +144,12 @@ def table2(exp: Experiment) -> tuple[str, list[list]]:
                 digits = 0 if metric == "TNC" else 2
                 cells.append(cell(vals, digits))
                 means.append(float(np.mean(vals)))
-                stds.append(float(np.std(vals, ddof=1)) if len(vals) > 1 else 0.0)
-                csv_rows.append([c.name, label, metric, means[-1], stds[-1], len(vals)])
+                std = float(np.std(vals, ddof=1)) if len(vals) > 1 else 0.0
+                stds += [std] if len(vals) > 1 else []
+                csv_rows.append([c.name, label, metric, means[-1], std, len(vals)])
             digits = 0 if metric == "TNC" else 2
-            summary = f"{np.mean(means):.{digits}f} ({np.mean(stds):.{digits}f})" if means else "–"
+            spread = f"({np.mean(stds):.{digits}f})" if stds else "(n=1)"
+            summary = f"{np.mean(means):.{digits}f} {spread}" if means else "–"
             lines.append("| " + " | ".join([label if k == 0 else "", metric, *cells, summary]) + " |")
     return "\n".join(lines), csv_rows
 
@@ -480,8 +482,9 @@ def write_report(root: Path) -> Path:
         "## Table II — training",
         "",
         "Over all training episodes of a run (rates per 10-episode window, averaged); TNC = collisions during "
-        "training; mean (std) over seeds; Summary = mean over the configs a method ran of the means (stds). "
-        "VR – where the scenario has no traffic lights.",
+        "training; mean (std) over seeds; Summary = mean over the configs a method ran of the means (and of the "
+        "stds of its configs with two or more seeds; n=1 where it has none). VR – where the scenario has no "
+        "traffic lights.",
         "",
         md2,
         "",

@@ -118,6 +118,8 @@ def test_a_run_that_raises_is_reported_and_the_grid_goes_on(ray_session, tmp_pat
     assert main.main(["report", str(tmp_path / "out" / "fails")]) == 0
     report = (tmp_path / "out" / "fails" / "report" / "report.md").read_text()
     assert "1 of 2 runs finished" in report and "- two-signals-flow1/sac/seed-0: " in report
+    sac_ds = next(line for line in report.splitlines() if line.startswith("| SAC | DS |"))
+    assert sac_ds.endswith(" (n=1) |")  # one seed: no std in the summary column, not a misleading (0.00)
 
 
 @pytest.mark.parametrize(
