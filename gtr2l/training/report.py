@@ -145,7 +145,8 @@ def table2(exp: Experiment) -> tuple[str, list[list]]:
                 cells.append(cell(vals, digits))
                 means.append(float(np.mean(vals)))
                 std = float(np.std(vals, ddof=1)) if len(vals) > 1 else 0.0
-                stds += [std] if len(vals) > 1 else []
+                if len(vals) > 1:
+                    stds.append(std)
                 csv_rows.append([c.name, label, metric, means[-1], std, len(vals)])
             digits = 0 if metric == "TNC" else 2
             spread = f"({np.mean(stds):.{digits}f})" if stds else "(n=1)"
