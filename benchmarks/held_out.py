@@ -134,23 +134,26 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         f"{spec.name} flow {args.flow or 'default'}: validation episodes {VALIDATION_BASE:,} + i (i < {args.val_episodes}),"
         f" test episodes {TEST_BASE:,} + i (i < {args.test_episodes}); 95 % bootstrap intervals over episodes"
-        f" ({args.bootstrap} resamples); paired differences against {base or '(none)'} on the same test episodes.",
+        f" ({args.bootstrap} resamples)"
+        + (f"; paired differences against {base} on the same test episodes." if base else "."),
         "",
-        f"| run | validation SR / CR | test SR [95% CI] | test CR [95% CI] | test SR − {base} [95% CI] |",
-        "|---|---|---|---|---|",
+        "| run | validation SR / CR | test SR [95% CI] | test CR [95% CI] |"
+        + (f" test SR − {base} [95% CI] |" if base else ""),
+        "|---|---|---|---|" + ("---|" if base else ""),
     ]
     for label, _, checkpoint in entries:
         val = outcome.get((label, "validation"))
         val_cell = f"{val['success'].mean():.2f} / {val['collision'].mean():.2f}" if val is not None else "–"
         t = outcome[label, "test"]
         sr, cr = rate_ci(t["success"], args.bootstrap, rng), rate_ci(t["collision"], args.bootstrap, rng)
-        diff = "–"
-        if base is not None and label != base:
-            d = paired_difference(t["success"], outcome[base, "test"]["success"], args.bootstrap, rng)
-            diff = f"{d[0]:+.3f} [{d[1]:+.3f}, {d[2]:+.3f}]"
-        lines.append(
-            f"| {label} | {val_cell} | {sr[0]:.3f} [{sr[1]:.3f}, {sr[2]:.3f}] | {cr[0]:.3f} [{cr[1]:.3f}, {cr[2]:.3f}] | {diff} |"
-        )
+        row = f"| {label} | {val_cell} | {sr[0]:.3f} [{sr[1]:.3f}, {sr[2]:.3f}] | {cr[0]:.3f} [{cr[1]:.3f}, {cr[2]:.3f}] |"
+        if base is not None:
+            diff = "–"
+            if label != base:
+                d = paired_difference(t["success"], outcome[base, "test"]["success"], args.bootstrap, rng)
+                diff = f"{d[0]:+.3f} [{d[1]:+.3f}, {d[2]:+.3f}]"
+            row += f" {diff} |"
+        lines.append(row)
     chosen = max(
         (lab for lab, _, ck in entries if (lab, "validation") in outcome),
         key=lambda lab: (outcome[lab, "validation"]["success"].mean(), -outcome[lab, "validation"]["collision"].mean()),
