@@ -9,6 +9,9 @@ test episodes. Each `--variant` names the variant and its runs as `EPISODES_CSV:
         --variant "Full" "benchmarks/results/held_out_s1/episodes.csv::GTR2L seed 0" "...::GTR2L seed 1" \\
         --variant "w/o RC" "benchmarks/results/held_out_s1/ablation/episodes.csv::w/o RC seed 0" ...
 
+A "variant" is any group of runs: the same script pools the methods of one config over their seeds
+(benchmarks/results/held_out_s1/methods-seeds/).
+
 Writes table.md (per variant: each seed's test SR, the mean over seeds with a hierarchical bootstrap interval
 (seeds, then episodes within each seed), the mean CR, and the difference from the first variant on the paired
 test episodes, seeds averaged per episode) and ablation.png (SR and CR per variant, one dot per seed).
