@@ -49,7 +49,7 @@ def paired_matrix(runs: list[dict[int, tuple[int, int]]], seeds: list[int], colu
 
 def summarize(variants: dict[str, list[dict[int, tuple[int, int]]]], rng: np.random.Generator) -> list[dict]:
     """Per variant: seed SRs, mean SR with its hierarchical interval, mean CR, and SR − first variant's."""
-    from gtr2l.training.report import hierarchical_ci
+    from gtr2l.training.report import hierarchical_ci, paired_difference
 
     common = sorted(set.intersection(*(set(run) for runs in variants.values() for run in runs)))
     first = None
@@ -59,8 +59,7 @@ def summarize(variants: dict[str, list[dict[int, tuple[int, int]]]], rng: np.ran
         collision = paired_matrix(runs, common, 1)
         per_episode = success.mean(axis=0)  # seeds averaged, episode by episode
         first = per_episode if first is None else first
-        diff = per_episode - first
-        draws = [diff[rng.integers(len(diff), size=len(diff))].mean() for _ in range(2000)]
+        diff = paired_difference(per_episode, first, 2000, rng)
         out.append(
             {
                 "variant": name,
@@ -69,7 +68,7 @@ def summarize(variants: dict[str, list[dict[int, tuple[int, int]]]], rng: np.ran
                 "sr": float(success.mean()),
                 "sr_ci": hierarchical_ci(list(success), rng),
                 "cr": float(collision.mean()),
-                "diff": (float(diff.mean()), *map(float, np.quantile(draws, [0.025, 0.975]))),
+                "diff": diff,
                 "episodes": len(common),
             }
         )

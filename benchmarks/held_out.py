@@ -33,6 +33,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from gtr2l.training.report import paired_difference, rate_ci  # noqa: E402  (episode bootstraps, shared)
+
 VALIDATION_BASE = 20_500_000
 TEST_BASE = 10_500_000
 
@@ -45,21 +47,6 @@ def run_entry(run_dir: Path) -> tuple[str, str, str]:
     cfg = json.loads((run_dir / "config.json").read_text())
     label = (cfg.get("experiment") or {}).get("label") or cfg["method"]
     return f"{label} seed {cfg['seed']}", cfg["method"], str(run_dir / FINAL_NAME)
-
-
-def rate_ci(x: np.ndarray, n_boot: int, rng: np.random.Generator) -> tuple[float, float, float]:
-    """mean(x) and its 95 % percentile bootstrap interval over episodes."""
-    x = np.asarray(x, dtype=float)
-    draws = [x[rng.integers(len(x), size=len(x))].mean() for _ in range(n_boot)]
-    lo, hi = np.quantile(draws, [0.025, 0.975])
-    return float(x.mean()), float(lo), float(hi)
-
-
-def paired_difference(
-    a: np.ndarray, b: np.ndarray, n_boot: int, rng: np.random.Generator
-) -> tuple[float, float, float]:
-    """mean(a - b) and its 95 % percentile bootstrap interval over paired episodes."""
-    return rate_ci(np.asarray(a, dtype=float) - np.asarray(b, dtype=float), n_boot, rng)
 
 
 def main(argv: list[str] | None = None) -> int:

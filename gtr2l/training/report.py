@@ -177,6 +177,21 @@ def hierarchical_ci(per_seed: list[np.ndarray], rng: np.random.Generator, level:
     return float(lo), float(hi)
 
 
+def rate_ci(x: np.ndarray, n_boot: int, rng: np.random.Generator) -> tuple[float, float, float]:
+    """mean(x) and its 95 % percentile bootstrap interval over episodes."""
+    x = np.asarray(x, dtype=float)
+    draws = [x[rng.integers(len(x), size=len(x))].mean() for _ in range(n_boot)]
+    lo, hi = np.quantile(draws, [0.025, 0.975])
+    return float(x.mean()), float(lo), float(hi)
+
+
+def paired_difference(
+    a: np.ndarray, b: np.ndarray, n_boot: int, rng: np.random.Generator
+) -> tuple[float, float, float]:
+    """mean(a - b) and its 95 % percentile bootstrap interval over paired episodes."""
+    return rate_ci(np.asarray(a, dtype=float) - np.asarray(b, dtype=float), n_boot, rng)
+
+
 def iqm(x: np.ndarray) -> float:
     """Interquartile mean (rliable): the mean of the middle 50% of the scores."""
     from scipy.stats import trim_mean
