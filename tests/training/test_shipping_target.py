@@ -9,6 +9,8 @@ from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 
+import torch
+
 from gtr2l.scenarios import get_spec
 from gtr2l.training.pretrained import shipped_evaluation, target_shortfall
 
@@ -171,7 +173,9 @@ def test_reevaluate_measures_an_old_agent_on_the_scenario_as_it_is_now(tmp_path,
 
     shipped = tmp_path / "pretrained"
     shipped.mkdir()
-    shutil.copy(ROOT / "gtr2l" / "pretrained" / "crossing.pt", shipped / "crossing.pt")  # trained on version 1
+    # the shipped S2 agent, relabelled as trained on version 1 (today's is trained on the current version)
+    state = torch.load(ROOT / "gtr2l" / "pretrained" / "crossing.pt", map_location="cpu", weights_only=True)
+    torch.save({**state, "scenario_version": 1}, shipped / "crossing.pt")
     info = json.loads((ROOT / "gtr2l" / "pretrained" / "crossing.json").read_text())
     row = info["evaluation"]["metrics"]["gtr2l (shield)"]
     # the json as written when the agent was shipped: measured on its own version 1, beside a SAC row
