@@ -343,6 +343,7 @@ def reliability_png(logs: list[M.EpisodeLog], names: tuple[str, ...], path: Path
 # --- shield on vs off -----------------------------------------------------------------------------------------
 def shield_comparison(env, agent, seeds: list[int], n_boot: int = 2000) -> dict[str, Any]:
     """CR with the shield off and on over the same seeds, and the paired difference with a bootstrap interval."""
+    from gtr2l.training.report import paired_difference
     from gtr2l.training.evaluate import evaluate_policy
 
     off = evaluate_policy(env, lambda o, f: agent.act(o, deterministic=True), seeds, desc="shield off")
@@ -359,11 +360,7 @@ def shield_comparison(env, agent, seeds: list[int], n_boot: int = 2000) -> dict[
     c_on = np.array([r.collision for r in on], dtype=float)
     s_off = np.array([r.success for r in off], dtype=float)
     s_on = np.array([r.success for r in on], dtype=float)
-    rng = np.random.default_rng(0)
-    diffs = [
-        float(np.mean(c_on[i] - c_off[i])) for i in (rng.integers(len(seeds), size=len(seeds)) for _ in range(n_boot))
-    ]
-    lo, hi = np.quantile(diffs, [0.025, 0.975])
+    _, lo, hi = paired_difference(c_on, c_off, n_boot, np.random.default_rng(0))
     return {
         "episodes": len(seeds),
         "cr_off": float(c_off.mean()),
