@@ -343,8 +343,8 @@ def reliability_png(logs: list[M.EpisodeLog], names: tuple[str, ...], path: Path
 # --- shield on vs off -----------------------------------------------------------------------------------------
 def shield_comparison(env, agent, seeds: list[int], n_boot: int = 2000) -> dict[str, Any]:
     """CR with the shield off and on over the same seeds, and the paired difference with a bootstrap interval."""
-    from gtr2l.training.report import paired_difference
     from gtr2l.training.evaluate import evaluate_policy
+    from gtr2l.training.report import paired_difference
 
     off = evaluate_policy(env, lambda o, f: agent.act(o, deterministic=True), seeds, desc="shield off")
     used = [0, 0]
